@@ -1,0 +1,74 @@
+cmake_minimum_required(VERSION 3.25)
+project(voxsphere VERSION 0.1.0 LANGUAGES CXX)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(VOXSPHERE_WERROR "Treat warnings as errors" OFF)
+set(VOXSPHERE_SANITIZE "" CACHE STRING "Sanitizer: address|undefined|thread or empty")
+option(VOXSPHERE_BUILD_TESTS "Build the tests" ON)
+option(VOXSPHERE_BUILD_BENCHMARKS "Build the benchmarks" ON)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(TBB REQUIRED)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(CLI11 REQUIRED)
+find_package(tomlplusplus REQUIRED)
+find_package(ZLIB REQUIRED)
+find_package(ITK 5.2 REQUIRED COMPONENTS
+  ITKCommon ITKIOImageBase ITKIONIFTI ITKIONRRD ITKIOMeta ITKIOMINC ITKIOTIFF)
+
+# --- flags -------------------------------------------------------------------------------------
+add_library(voxsphere_warnings INTERFACE)
+target_compile_features(voxsphere_warnings INTERFACE cxx_std_20)
+target_compile_options(voxsphere_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
+  -Wnon-virtual-dtor -Wconversion -Wno-sign-conversion)
+if(VOXSPHERE_WERROR)
+  target_compile_options(voxsphere_warnings INTERFACE -Werror)
+endif()
+if(VOXSPHERE_SANITIZE)
+  target_compile_options(voxsphere_warnings INTERFACE -fsanitize=${VOXSPHERE_SANITIZE} -fno-omit-frame-pointer)
+  target_link_options(voxsphere_warnings INTERFACE -fsanitize=${VOXSPHERE_SANITIZE})
+endif()
+set(VOXSPHERE_VERSION_STRING "${PROJECT_VERSION}")
+execute_process(COMMAND git rev-parse --short HEAD WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}
+  OUTPUT_VARIABLE VOXSPHERE_GIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(VOXSPHERE_GIT)
+  set(VOXSPHERE_VERSION_STRING "${PROJECT_VERSION}+${VOXSPHERE_GIT}")
+endif()
+
+# --- engine: records, config, graph, errors ---------------------------------------------------
+file(GLOB VOXSPHERE_ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/engine/*.cpp)
+add_library(voxsphere_engine STATIC ${VOXSPHERE_ENGINE_SOURCES})
+target_include_directories(voxsphere_engine PUBLIC ${CMAKE_SOURCE_DIR})
+target_compile_definitions(voxsphere_engine PUBLIC VOXSPHERE_VERSION="${VOXSPHERE_VERSION_STRING}")
+target_link_libraries(voxsphere_engine PUBLIC voxsphere_warnings TBB::tbb tomlplusplus::tomlplusplus)
+
+# --- stages: numerical kernels (Eigen, TBB, engine types only) --------------------------------
+file(GLOB VOXSPHERE_STAGES_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/stages/*.cpp)
+add_library(voxsphere_stages STATIC ${VOXSPHERE_STAGES_SOURCES})
+target_link_libraries(voxsphere_stages PUBLIC voxsphere_engine Eigen3::Eigen TBB::tbb)
+
+# --- io: images (ITK, only in io/*.cpp), HDF5 store, meshes -----------------------------------
+file(GLOB VOXSPHERE_IO_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/io/*.cpp)
+add_library(voxsphere_io STATIC ${VOXSPHERE_IO_SOURCES})
+target_link_libraries(voxsphere_io PUBLIC voxsphere_engine PRIVATE ${ITK_LIBRARIES}
+  ${HDF5_C_LIBRARIES} ZLIB::ZLIB)
+target_include_directories(voxsphere_io PRIVATE ${ITK_INCLUDE_DIRS} ${HDF5_C_INCLUDE_DIRS})
+target_compile_definitions(voxsphere_io PRIVATE ${HDF5_C_DEFINITIONS})
+
+# --- apps ----------------------------------------------------------------------------------------
+file(GLOB VOXSPHERE_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/apps/*.cpp)
+add_executable(voxsphere ${VOXSPHERE_APP_SOURCES})
+target_link_libraries(voxsphere PRIVATE voxsphere_io voxsphere_stages CLI11::CLI11)
+
+# --- tests: one executable per tests/**/<name>_test.cpp ---------------------------------------
+if(VOXSPHERE_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(VOXSPHERE_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()

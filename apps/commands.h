@@ -1,0 +1,48 @@
+#pragma once
+/// The subcommands of the voxsphere executable (DESIGN §5).
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "engine/config.h"
+
+namespace voxsphere::apps {
+
+/// Exit codes, documented in --help.
+enum ExitCode : int {
+    kExitOk = 0,             ///< every object done
+    kExitError = 1,          ///< the run failed as a whole (config, input paths, store I/O)
+    kExitUsage = 2,          ///< bad command line
+    kExitObjectsFailed = 3,  ///< the run completed, but some objects have failure records
+};
+
+struct RunRequest {
+    std::vector<std::string> inputs;
+    std::string store;
+    engine::Config config;
+    bool overwrite = false;
+    bool quiet = false;
+};
+
+/// `voxsphere run`: every object of every input into the store; returns an ExitCode.
+int run_command(const RunRequest& request);
+
+/// `voxsphere demo`: writes the phantoms to DIR/phantoms/<id>.nii.gz, runs them into
+/// DIR/demo.h5 and prints the metrics table.
+int demo_command(const std::string& dir, engine::Config config, bool quiet);
+
+/// `voxsphere inspect STORE [ID] [--json]`.
+int inspect_command(const std::string& store, const std::string& id, bool json);
+
+struct ExportRequest {
+    std::string store, id, out_dir, format = "ply";
+    std::vector<std::string> what{"surface", "sphere"};
+    int32_t degree = -1;  ///< reconstruction degree; −1 = the fitted degree
+};
+/// `voxsphere export STORE ID ...`.
+int export_command(const ExportRequest& request);
+
+/// Prints the per-object metrics table of a store (used by demo and inspect).
+void print_metrics_table(const std::string& store);
+
+}  // namespace voxsphere::apps

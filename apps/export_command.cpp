@@ -1,0 +1,78 @@
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+
+#include "apps/commands.h"
+#include "engine/errors.h"
+#include "io/mesh_io.h"
+#include "io/store.h"
+#include "stages/sh_fit.h"
+
+namespace voxsphere::apps {
+
+int export_command(const ExportRequest& request) {
+    namespace fs = std::filesystem;
+    try {
+        const io::MeshFormat format = io::parse_mesh_format(request.format);
+        io::StoreReader store(request.store);
+        const engine::ObjectRecord record = store.read_object(request.id);
+        if (record.status != engine::ObjectStatus::done)
+            throw engine::InvalidInput(request.store + ": object '" + request.id +
+                                       "' failed (" + record.reason + "): nothing to export");
+        std::error_code ec;
+        fs::create_directories(request.out_dir, ec);
+        if (ec)
+            throw engine::IoError(request.out_dir + ": cannot create folder (" + ec.message() +
+                                  ")");
+        const fs::path dir(request.out_dir);
+        const std::string ext = request.format;
+        for (const auto& what : request.what) {
+            if (what == "surface") {
+                const auto p = (dir / (request.id + ".surface." + ext)).string();
+                io::write_mesh(p, format, record.surface.vertices, record.surface.triangles);
+                std::printf("%s\n", p.c_str());
+            } else if (what == "sphere") {
+                const auto p = (dir / (request.id + ".sphere." + ext)).string();
+                io::write_mesh(p, format, record.sphere, record.surface.triangles);
+                std::printf("%s\n", p.c_str());
+            } else if (what == "reconstruction") {
+                const int32_t degree = request.degree < 0 ? record.sh_degree : request.degree;
+                if (degree > record.sh_degree)
+                    throw engine::InvalidInput("--degree " + std::to_string(degree) +
+                                               " exceeds the fitted degree " +
+                                               std::to_string(record.sh_degree));
+                const auto points = stages::evaluate_sh_expansion(
+                    record.coefficients, record.sh_degree, degree, record.sphere);
+                const auto p =
+                    (dir / (request.id + ".reconstruction_L" + std::to_string(degree) + "." + ext))
+                        .string();
+                io::write_mesh(p, format, points, record.surface.triangles);
+                std::printf("%s\n", p.c_str());
+            } else if (what == "coefficients") {
+                const auto p = (dir / (request.id + ".coefficients.csv")).string();
+                std::ofstream out(p);
+                out << "l,m,x,y,z\n" << std::setprecision(17);
+                for (int32_t l = 0; l <= record.sh_degree; ++l)
+                    for (int32_t m = -l; m <= l; ++m) {
+                        const auto i = static_cast<size_t>(stages::sh_index(l, m));
+                        out << l << ',' << m << ',' << record.coefficients[3 * i] << ','
+                            << record.coefficients[3 * i + 1] << ','
+                            << record.coefficients[3 * i + 2] << '\n';
+                    }
+                out.close();
+                if (!out) throw engine::IoError(p + ": write failed");
+                std::printf("%s\n", p.c_str());
+            } else {
+                throw engine::InvalidInput("--what: unknown item '" + what +
+                                           "' (surface, sphere, reconstruction, coefficients)");
+            }
+        }
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "voxsphere: %s\n", e.what());
+        return kExitError;
+    }
+    return kExitOk;
+}
+
+}  // namespace voxsphere::apps

@@ -1,0 +1,136 @@
+#include <cmath>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+
+#include "apps/commands.h"
+#include "io/store.h"
+
+namespace voxsphere::apps {
+
+namespace {
+
+nlohmann::json number(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
+
+/// The --json fields of DESIGN §5: identity, status, counts and every §6 metric by name.
+nlohmann::json row_json(const io::IndexRow& r, const engine::ObjectRecord* full) {
+    nlohmann::json j;
+    j["id"] = r.id;
+    j["source"] = r.source;
+    j["label"] = r.label;
+    j["status"] = r.status;
+    j["reason"] = r.reason;
+    j["failed_stage"] = r.failed_stage;
+    j["method"] = r.method;
+    j["vertices"] = r.vertices;
+    j["triangles"] = r.triangles;
+    j["sh_degree"] = r.sh_degree;
+    const auto& m = r.metrics;
+    j["flips"] = m.flips;
+    j["spherical_area_sum"] = number(m.spherical_area_sum);
+    j["area_distortion"] = number(m.area_distortion);
+    j["area_ratio_min"] = number(m.area_ratio_min);
+    j["area_ratio_max"] = number(m.area_ratio_max);
+    j["area_ratio_outside"] = number(m.area_ratio_outside);
+    j["length_distortion"] = number(m.length_distortion);
+    j["surface_area"] = number(m.surface_area);
+    const auto& e = r.extract;
+    j["voxels"] = e.object_voxels;
+    j["voxel_volume"] = number(e.voxel_volume);
+    j["components"] = e.components;
+    j["removed_voxels"] = e.removed_voxels;
+    j["cavities"] = e.cavities;
+    j["filled_voxels"] = e.filled_voxels;
+    j["seconds"] = number(r.total_seconds);
+    if (full != nullptr) {
+        j["north"] = full->north;
+        j["south"] = full->south;
+        j["split_vertices"] = full->surface.split_vertices;
+        for (const auto& rec : full->reconstruction) {
+            const std::string d = std::to_string(rec.degree);
+            j["reconstruction_rms_L" + d] = number(rec.rms);
+            j["reconstruction_max_L" + d] = number(rec.max);
+            j["reconstruction_rms_voxels_L" + d] = number(rec.rms_voxels);
+            j["reconstruction_max_voxels_L" + d] = number(rec.max_voxels);
+            j["volume_rel_error_L" + d] = number(rec.volume_rel_error);
+        }
+        nlohmann::json timings = nlohmann::json::object();
+        for (const auto& t : full->timings) timings[t.stage] = t.seconds;
+        j["stage_seconds"] = timings;
+        j["peak_rss_bytes"] = full->timings.empty() ? 0 : full->timings.back().peak_rss_bytes;
+        for (const auto* rep : {&full->latitude_report, &full->longitude_report}) {
+            const std::string name = rep == &full->latitude_report ? "latitude" : "longitude";
+            j[name + "_solver"] = rep->solver;
+            j[name + "_iterations"] = rep->iterations;
+            j[name + "_residual"] = number(rep->residual);
+        }
+    }
+    return j;
+}
+
+std::string fmt(double v, const char* f = "%.3g") {
+    if (!std::isfinite(v)) return "-";
+    char buf[64];
+    std::snprintf(buf, sizeof buf, f, v);
+    return buf;
+}
+
+}  // namespace
+
+void print_metrics_table(const std::string& path) {
+    io::StoreReader store(path);
+    std::printf("%-24s %-7s %-9s %8s %8s %6s %8s %9s %9s %8s %10s %8s\n", "id", "status",
+                "method", "vertices", "triangles", "flips", "D_A", "r_min", "r_max", "D_L",
+                "rms_vox", "seconds");
+    for (const auto& r : store.index()) {
+        if (r.status != "done") {
+            std::printf("%-24s %-7s %s: %s\n", r.id.c_str(), r.status.c_str(),
+                        r.failed_stage.c_str(), r.reason.c_str());
+            continue;
+        }
+        const auto record = store.read_object(r.id);
+        const double rms = record.reconstruction.empty() ? engine::kNaN
+                                                         : record.reconstruction.back().rms_voxels;
+        const auto& m = r.metrics;
+        std::printf("%-24s %-7s %-9s %8lld %8lld %6lld %8s %9s %9s %8s %10s %8s\n", r.id.c_str(),
+                    r.status.c_str(), r.method.c_str(), static_cast<long long>(r.vertices),
+                    static_cast<long long>(r.triangles), static_cast<long long>(m.flips),
+                    fmt(m.area_distortion).c_str(), fmt(m.area_ratio_min).c_str(),
+                    fmt(m.area_ratio_max).c_str(), fmt(m.length_distortion).c_str(),
+                    fmt(rms).c_str(), fmt(r.total_seconds, "%.3f").c_str());
+    }
+    std::printf("(D_A area distortion, r = area ratios, D_L length distortion, rms_vox = "
+                "reconstruction RMS in voxels at the highest error degree)\n");
+}
+
+int inspect_command(const std::string& path, const std::string& id, bool json) {
+    try {
+        io::StoreReader store(path);
+        if (!json && id.empty()) {
+            std::printf("store %s: format %d, voxsphere %s, %zu objects\n", path.c_str(),
+                        store.format_version(), store.software_version().c_str(),
+                        store.index().size());
+            print_metrics_table(path);
+            return kExitOk;
+        }
+        bool found = false;
+        for (const auto& r : store.index()) {
+            if (!id.empty() && r.id != id) continue;
+            found = true;
+            engine::ObjectRecord full;
+            const bool have_full = r.status == "done" || !id.empty();
+            if (have_full) full = store.read_object(r.id);
+            const auto j = row_json(r, have_full ? &full : nullptr);
+            std::printf("%s\n", json ? j.dump().c_str() : j.dump(2).c_str());
+        }
+        if (!found) {
+            std::fprintf(stderr, "voxsphere: %s: no object '%s'\n", path.c_str(), id.c_str());
+            return kExitError;
+        }
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "voxsphere: %s\n", e.what());
+        return kExitError;
+    }
+    return kExitOk;
+}
+
+}  // namespace voxsphere::apps

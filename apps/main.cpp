@@ -1,0 +1,152 @@
+// voxsphere: segmented 3D images → surfaces → bijective sphere maps → spherical harmonics.
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <sstream>
+
+#include "apps/commands.h"
+#include "engine/config.h"
+#include "engine/errors.h"
+
+using namespace voxsphere;
+
+namespace {
+
+constexpr const char* kExitCodes =
+    "Exit codes: 0 every object done; 1 the run failed as a whole (config, input paths, store "
+    "I/O, all objects failed); 2 bad command line; 3 completed, some objects failed (see their "
+    "failure records: voxsphere inspect STORE).";
+
+struct ConfigArgs {
+    std::string config_file;
+    std::vector<std::string> sets;
+    int threads = -1;
+    int connectivity = 0;
+    bool binary = false;
+    std::string labels;
+};
+
+void add_config_options(CLI::App* cmd, ConfigArgs& a) {
+    cmd->add_option("--config", a.config_file, "TOML config file (default: built-in defaults, "
+                                               "as in configs/default.toml)");
+    cmd->add_option("--set", a.sets, "Override a config key, e.g. --set sh.degree=30")
+        ->take_all();
+    cmd->add_option("--threads", a.threads, "Worker threads (0 = all cores)");
+    cmd->add_option("--connectivity", a.connectivity,
+                    "Object connectivity: 6 (default, background 26) or 26 (SPHARM-PDM)")
+        ->check(CLI::IsMember({6, 26}));
+}
+
+engine::Config make_config(const ConfigArgs& a) {
+    engine::Config c = a.config_file.empty() ? engine::Config{} : engine::load_config(a.config_file);
+    for (const auto& s : a.sets) engine::apply_override(c, s);
+    if (a.threads >= 0) c.run.threads = a.threads;
+    if (a.connectivity != 0) c.input.connectivity = a.connectivity;
+    if (a.binary) c.input.binary = true;
+    if (!a.labels.empty()) {
+        c.input.labels.clear();
+        std::stringstream ss(a.labels);
+        std::string item;
+        while (std::getline(ss, item, ',')) {
+            try {
+                size_t used = 0;
+                const long long v = std::stoll(item, &used);
+                if (used != item.size() || v <= 0) throw std::invalid_argument(item);
+                c.input.labels.push_back(v);
+            } catch (const std::exception&) {
+                throw engine::ConfigError("--labels: '" + item + "' is not a positive label");
+            }
+        }
+    }
+    engine::validate(c);
+    return c;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    CLI::App app{"voxsphere: spherical parameterization and SPHARM shape description of "
+                 "segmented 3D objects"};
+    app.footer(kExitCodes);
+    app.require_subcommand(1);
+    app.set_version_flag("--version", VOXSPHERE_VERSION);
+    bool quiet = false;
+    app.add_flag("--quiet,-q", quiet, "No progress or summary on stderr");
+
+    ConfigArgs run_cfg, demo_cfg;
+    apps::RunRequest run;
+    auto* run_cmd = app.add_subcommand("run", "Parameterize every object of the inputs into a store");
+    run_cmd->add_option("inputs", run.inputs, "Image files, folders (recursive) or CSV manifests")
+        ->required();
+    run_cmd->add_option("--out,-o", run.store, "HDF5 store to write")->required();
+    run_cmd->add_flag("--overwrite", run.overwrite, "Replace an existing store");
+    run_cmd->add_flag("--binary", run_cfg.binary, "All non-zero voxels of an image are one object");
+    run_cmd->add_option("--labels", run_cfg.labels, "Only these labels, e.g. 3,17");
+    add_config_options(run_cmd, run_cfg);
+    run_cmd->footer(kExitCodes);
+
+    std::string demo_dir = "voxsphere-demo";
+    auto* demo_cmd = app.add_subcommand(
+        "demo", "Run the built-in phantoms (ellipsoid, cube_concavity, bar, bent_bar, "
+                "protrusions) and print their metrics");
+    demo_cmd->add_option("--out,-o", demo_dir, "Output folder (phantoms/ and demo.h5)")
+        ->capture_default_str();
+    add_config_options(demo_cmd, demo_cfg);
+    demo_cmd->footer(kExitCodes);
+
+    std::string inspect_store, inspect_id;
+    bool inspect_json = false;
+    auto* inspect_cmd = app.add_subcommand("inspect", "Print a store's index or one object");
+    inspect_cmd->add_option("store", inspect_store, "HDF5 store")->required();
+    inspect_cmd->add_option("id", inspect_id, "Object id");
+    inspect_cmd->add_flag("--json", inspect_json, "One JSON object per line");
+    inspect_cmd->footer(kExitCodes);
+
+    apps::ExportRequest ex;
+    std::string what = "surface,sphere";
+    auto* export_cmd = app.add_subcommand("export", "Write an object's meshes and coefficients");
+    export_cmd->add_option("store", ex.store, "HDF5 store")->required();
+    export_cmd->add_option("id", ex.id, "Object id")->required();
+    export_cmd->add_option("--what", what,
+                           "Comma list of surface, sphere, reconstruction, coefficients")
+        ->capture_default_str();
+    export_cmd->add_option("--degree", ex.degree, "Reconstruction degree (default: fitted)");
+    export_cmd->add_option("--format", ex.format, "Mesh format: ply or obj")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"ply", "obj"}));
+    export_cmd->add_option("--out-dir", ex.out_dir, "Output folder")->required();
+    export_cmd->footer(kExitCodes);
+
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::CallForHelp& e) {
+        return app.exit(e);
+    } catch (const CLI::CallForAllHelp& e) {
+        return app.exit(e);
+    } catch (const CLI::CallForVersion& e) {
+        return app.exit(e);
+    } catch (const CLI::ParseError& e) {
+        app.exit(e);
+        return apps::kExitUsage;
+    }
+
+    try {
+        if (*run_cmd) {
+            run.config = make_config(run_cfg);
+            run.quiet = quiet;
+            return apps::run_command(run);
+        }
+        if (*demo_cmd) return apps::demo_command(demo_dir, make_config(demo_cfg), quiet);
+        if (*inspect_cmd) return apps::inspect_command(inspect_store, inspect_id, inspect_json);
+        if (*export_cmd) {
+            ex.what.clear();
+            std::stringstream ss(what);
+            std::string item;
+            while (std::getline(ss, item, ',')) ex.what.push_back(item);
+            return apps::export_command(ex);
+        }
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "voxsphere: %s\n", e.what());
+        return apps::kExitError;
+    }
+    return apps::kExitUsage;
+}

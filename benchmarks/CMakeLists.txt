@@ -1,0 +1,7 @@
+find_package(benchmark REQUIRED)
+file(GLOB VOXSPHERE_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cpp)
+foreach(src ${VOXSPHERE_BENCH_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE voxsphere_io voxsphere_stages benchmark::benchmark)
+endforeach()

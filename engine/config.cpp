@@ -1,0 +1,211 @@
+#include "engine/config.h"
+
+#include <functional>
+#include <sstream>
+#include <toml++/toml.h>
+#include <variant>
+
+#include "engine/errors.h"
+
+namespace voxsphere::engine {
+
+namespace {
+
+using FieldRef = std::variant<int32_t*, int64_t*, double*, bool*, std::string*,
+                              std::vector<int64_t>*>;
+
+struct Field {
+    const char* key;  // "section.name"
+    FieldRef ref;
+};
+
+// The one list of configurable keys: loading, overrides and serialization all go through it.
+std::vector<Field> fields(Config& c) {
+    return {
+        {"input.connectivity", &c.input.connectivity},
+        {"input.binary", &c.input.binary},
+        {"input.labels", &c.input.labels},
+        {"input.max_voxels", &c.input.max_voxels},
+        {"extract.largest_component", &c.extract.largest_component},
+        {"extract.fill_cavities", &c.extract.fill_cavities},
+        {"surface.diagonal", &c.surface.diagonal},
+        {"surface.max_vertices", &c.surface.max_vertices},
+        {"param.method", &c.param.method},
+        {"param.graph", &c.param.graph},
+        {"param.solver", &c.param.solver},
+        {"param.tolerance", &c.param.tolerance},
+        {"param.max_iterations", &c.param.max_iterations},
+        {"sh.degree", &c.sh.degree},
+        {"sh.error_degrees", &c.sh.error_degrees},
+        {"run.threads", &c.run.threads},
+        {"run.max_in_flight", &c.run.max_in_flight},
+        {"run.progress", &c.run.progress},
+    };
+}
+
+[[noreturn]] void fail(const std::string& where, const std::string& key, const std::string& why) {
+    throw ConfigError(where + ": " + key + ": " + why);
+}
+
+int64_t as_integer(const toml::node& node, const std::string& where, const std::string& key) {
+    if (auto v = node.value_exact<int64_t>()) return *v;
+    fail(where, key, "expected an integer");
+}
+
+void assign(const Field& field, const toml::node& node, const std::string& where) {
+    const std::string key = field.key;
+    std::visit(
+        [&](auto* target) {
+            using T = std::remove_pointer_t<decltype(target)>;
+            if constexpr (std::is_same_v<T, int32_t>) {
+                const int64_t v = as_integer(node, where, key);
+                if (v < INT32_MIN || v > INT32_MAX) fail(where, key, "out of range");
+                *target = static_cast<int32_t>(v);
+            } else if constexpr (std::is_same_v<T, int64_t>) {
+                *target = as_integer(node, where, key);
+            } else if constexpr (std::is_same_v<T, double>) {
+                auto v = node.value<double>();  // integers are accepted too
+                if (!v) fail(where, key, "expected a number");
+                *target = *v;
+            } else if constexpr (std::is_same_v<T, bool>) {
+                auto v = node.value_exact<bool>();
+                if (!v) fail(where, key, "expected true or false");
+                *target = *v;
+            } else if constexpr (std::is_same_v<T, std::string>) {
+                auto v = node.value_exact<std::string>();
+                if (!v) fail(where, key, "expected a string");
+                *target = *v;
+            } else {
+                const auto* arr = node.as_array();
+                if (arr == nullptr) fail(where, key, "expected an array of integers");
+                target->clear();
+                for (const auto& element : *arr) target->push_back(as_integer(element, where, key));
+            }
+        },
+        field.ref);
+}
+
+const Field* find_field(const std::vector<Field>& list, const std::string& key) {
+    for (const auto& f : list)
+        if (key == f.key) return &f;
+    return nullptr;
+}
+
+void apply_table(Config& config, const toml::table& table, const std::string& where) {
+    const auto list = fields(config);
+    for (const auto& [section, node] : table) {
+        const auto* sub = node.as_table();
+        const std::string section_name(section.str());
+        if (sub == nullptr) fail(where, section_name, "expected a [section]");
+        for (const auto& [name, value] : *sub) {
+            const std::string key = section_name + "." + std::string(name.str());
+            const Field* f = find_field(list, key);
+            if (f == nullptr) fail(where, key, "unknown key");
+            assign(*f, value, where);
+        }
+    }
+}
+
+}  // namespace
+
+Config load_config(const std::string& path) {
+    Config config;
+    toml::table table;
+    try {
+        table = toml::parse_file(path);
+    } catch (const toml::parse_error& e) {
+        std::ostringstream msg;
+        msg << path << ": " << e.description() << " (line " << e.source().begin.line << ")";
+        throw ConfigError(msg.str());
+    }
+    apply_table(config, table, path);
+    validate(config);
+    return config;
+}
+
+void apply_override(Config& config, const std::string& assignment) {
+    const auto eq = assignment.find('=');
+    const std::string where = "--set " + assignment;
+    if (eq == std::string::npos || eq == 0) throw ConfigError(where + ": expected key=value");
+    const std::string key = assignment.substr(0, eq);
+    std::string value = assignment.substr(eq + 1);
+    const auto list = fields(config);
+    const Field* f = find_field(list, key);
+    if (f == nullptr) throw ConfigError(where + ": unknown key '" + key + "'");
+    toml::table parsed;
+    try {
+        parsed = toml::parse("v = " + value);
+    } catch (const toml::parse_error&) {
+        // A bare word is a string: --set param.method=harmonic
+        try {
+            parsed = toml::parse("v = \"" + value + "\"");
+        } catch (const toml::parse_error& e) {
+            throw ConfigError(where + ": cannot parse value (" + std::string(e.description()) +
+                              ")");
+        }
+    }
+    assign(*f, *parsed.get("v"), where);
+    validate(config);
+}
+
+void validate(const Config& c) {
+    auto bad = [](const std::string& key, const std::string& why) {
+        throw ConfigError("config: " + key + ": " + why);
+    };
+    if (c.input.connectivity != 6 && c.input.connectivity != 26)
+        bad("input.connectivity", "must be 6 or 26");
+    if (c.input.max_voxels <= 0) bad("input.max_voxels", "must be positive");
+    if (c.surface.diagonal != "alternate" && c.surface.diagonal != "parallel")
+        bad("surface.diagonal", "must be parallel or alternate");
+    if (c.surface.max_vertices <= 0) bad("surface.max_vertices", "must be positive");
+    const std::string& m = c.param.method;
+    if (m != "auto" && m != "harmonic") {
+        if (m == "cluster_resolve" || m == "convex" || m == "hierarchy" || m == "starshaped")
+            bad("param.method", "'" + m + "' is not implemented yet in this version");
+        bad("param.method", "unknown method '" + m + "' (auto, harmonic)");
+    }
+    if (c.param.graph != "triangles" && c.param.graph != "quads")
+        bad("param.graph", "must be triangles or quads");
+    if (c.param.solver != "cholesky" && c.param.solver != "cg")
+        bad("param.solver", "must be cholesky or cg");
+    if (!(c.param.tolerance > 0.0 && c.param.tolerance < 1.0))
+        bad("param.tolerance", "must be in (0, 1)");
+    if (c.param.max_iterations <= 0) bad("param.max_iterations", "must be positive");
+    if (c.sh.degree < 0 || c.sh.degree > 100) bad("sh.degree", "must be in [0, 100]");
+    for (int64_t d : c.sh.error_degrees)
+        if (d < 0 || d > c.sh.degree)
+            bad("sh.error_degrees", "degree " + std::to_string(d) + " outside [0, sh.degree]");
+    if (c.run.threads < 0) bad("run.threads", "must be >= 0");
+    if (c.run.max_in_flight < 0) bad("run.max_in_flight", "must be >= 0");
+}
+
+std::string to_toml(const Config& config) {
+    Config copy = config;
+    toml::table root;
+    for (const auto& f : fields(copy)) {
+        const std::string key = f.key;
+        const auto dot = key.find('.');
+        const std::string section = key.substr(0, dot), name = key.substr(dot + 1);
+        if (!root.contains(section)) root.insert(section, toml::table{});
+        auto* sub = root.get_as<toml::table>(section);
+        std::visit(
+            [&](auto* v) {
+                using T = std::remove_pointer_t<decltype(v)>;
+                if constexpr (std::is_same_v<T, std::vector<int64_t>>) {
+                    toml::array arr;
+                    for (int64_t x : *v) arr.push_back(x);
+                    sub->insert(name, std::move(arr));
+                } else if constexpr (std::is_same_v<T, int32_t>) {
+                    sub->insert(name, static_cast<int64_t>(*v));
+                } else {
+                    sub->insert(name, *v);
+                }
+            },
+            f.ref);
+    }
+    std::ostringstream out;
+    out << root;
+    return out.str();
+}
+
+}  // namespace voxsphere::engine

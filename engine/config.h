@@ -1,0 +1,58 @@
+#pragma once
+/// Run configuration (TOML, configs/default.toml), with `--set key=value` overrides.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace voxsphere::engine {
+
+struct Config {
+    struct Input {
+        int32_t connectivity = 6;       ///< 6 (thesis, background 26) or 26 (SPHARM-PDM)
+        bool binary = false;            ///< all non-zero voxels form one object
+        std::vector<int64_t> labels;    ///< empty = every non-zero label
+        int64_t max_voxels = 1'000'000'000;  ///< refuse larger images before allocating
+    } input;
+    struct Extract {
+        bool largest_component = true;  ///< keep only the largest component
+        bool fill_cavities = true;      ///< fill background not connected to the border
+    } extract;
+    struct SurfaceCfg {
+        /// "parallel" (one direction per plane) or "alternate" (through the even lattice corners)
+        std::string diagonal = "parallel";
+        int64_t max_vertices = 2'000'000;    ///< objects with more surface vertices fail
+    } surface;
+    struct Param {
+        std::string method = "auto";        ///< auto | harmonic (more in later issues)
+        std::string graph = "triangles";    ///< neighbours of the harmonic map: triangles | quads
+        std::string solver = "cholesky";    ///< cholesky | cg
+        double tolerance = 1e-12;           ///< CG relative residual
+        int32_t max_iterations = 20000;     ///< CG iterations
+    } param;
+    struct Sh {
+        int32_t degree = 20;                ///< fitted degree N
+        std::vector<int64_t> error_degrees{5, 10, 20};  ///< reconstruction errors reported
+    } sh;
+    struct Run {
+        int32_t threads = 0;                ///< 0 = all cores
+        int32_t max_in_flight = 0;          ///< objects in flight; 0 = 2 × threads
+        bool progress = true;
+    } run;
+};
+
+/// Reads a TOML config file on top of the defaults. Unknown keys and wrong types are errors.
+/// \throws ConfigError naming the file, the key and the reason.
+[[nodiscard]] Config load_config(const std::string& path);
+
+/// Applies one `key=value` override (`param.method=harmonic`, `sh.error_degrees=[5,10]`);
+/// the value is parsed as a TOML value, bare words as strings.
+/// \throws ConfigError for unknown keys, wrong types or out-of-range values.
+void apply_override(Config& config, const std::string& assignment);
+
+/// Checks ranges and combinations. \throws ConfigError.
+void validate(const Config& config);
+
+/// The effective config as TOML text (stored in the store).
+[[nodiscard]] std::string to_toml(const Config& config);
+
+}  // namespace voxsphere::engine

@@ -1,0 +1,82 @@
+#include "engine/graph_util.h"
+
+#include <algorithm>
+#include <string>
+
+#include "engine/errors.h"
+
+namespace voxsphere::engine {
+
+Adjacency adjacency_from_triangles(std::span<const int32_t> triangles, int32_t vertex_count) {
+    const auto nt = static_cast<int64_t>(triangles.size() / 3);
+    // Per vertex, the corners it appears in; each corner gives the directed pair (next, prev),
+    // i.e. the fan triangle (v, next, prev) sweeps counter-clockwise from next to prev.
+    std::vector<int32_t> count(static_cast<size_t>(vertex_count) + 1, 0);
+    for (int64_t i = 0; i < nt * 3; ++i) {
+        const int32_t v = triangles[i];
+        if (v < 0 || v >= vertex_count)
+            throw InvalidInput("triangle index " + std::to_string(v) + " out of range");
+        ++count[static_cast<size_t>(v) + 1];
+    }
+    for (int32_t v = 0; v < vertex_count; ++v) count[v + 1] += count[v];
+    std::vector<int32_t> next(static_cast<size_t>(nt) * 3), prev(next.size());
+    std::vector<int32_t> fill(count.begin(), count.end() - 1);
+    for (int64_t t = 0; t < nt; ++t) {
+        for (int k = 0; k < 3; ++k) {
+            const int32_t v = triangles[t * 3 + k];
+            const int32_t pos = fill[v]++;
+            next[pos] = triangles[t * 3 + (k + 1) % 3];
+            prev[pos] = triangles[t * 3 + (k + 2) % 3];
+        }
+    }
+    Adjacency adj;
+    adj.offsets = count;
+    adj.neighbors.resize(static_cast<size_t>(count.back()));
+    for (int32_t v = 0; v < vertex_count; ++v) {
+        const int32_t b = count[v], e = count[v + 1];
+        const int32_t deg = e - b;
+        if (deg == 0) continue;
+        // Walk the fan: after the corner (next=a, prev=b) comes the corner whose next is b.
+        int32_t current = b;
+        for (int32_t k = 0; k < deg; ++k) {
+            adj.neighbors[b + k] = next[current];
+            const int32_t want = prev[current];
+            int32_t found = -1;
+            for (int32_t j = b; j < e; ++j) {
+                if (next[j] == want) {
+                    if (found >= 0) {
+                        throw TopologyError("vertex " + std::to_string(v) +
+                                            " is not a manifold vertex (edge to " +
+                                            std::to_string(want) + " used twice)");
+                    }
+                    found = j;
+                }
+            }
+            if (found < 0)
+                throw TopologyError("vertex " + std::to_string(v) +
+                                    " is on a boundary or non-orientable edge");
+            current = found;
+            if (current == b && k + 1 < deg)
+                throw TopologyError("vertex " + std::to_string(v) +
+                                    " has more than one triangle fan (non-manifold vertex)");
+        }
+        if (current != b)
+            throw TopologyError("vertex " + std::to_string(v) + " fan does not close");
+    }
+    return adj;
+}
+
+Adjacency edge_adjacency_from_ring(const Adjacency& ring) {
+    Adjacency adj;
+    const int32_t n = ring.vertex_count();
+    adj.offsets.resize(static_cast<size_t>(n) + 1, 0);
+    for (int32_t v = 0; v < n; ++v) adj.offsets[v + 1] = adj.offsets[v] + (ring.degree(v) + 1) / 2;
+    adj.neighbors.reserve(static_cast<size_t>(adj.offsets.back()));
+    for (int32_t v = 0; v < n; ++v) {
+        const auto r = ring.of(v);
+        for (size_t k = 0; k < r.size(); k += 2) adj.neighbors.push_back(r[k]);
+    }
+    return adj;
+}
+
+}  // namespace voxsphere::engine

@@ -1,0 +1,20 @@
+#pragma once
+/// Graph helpers shared by the stages (built from oriented triangles).
+#include <cstdint>
+#include <span>
+
+#include "engine/mesh.h"
+
+namespace voxsphere::engine {
+
+/// Vertex adjacency of a closed, oriented, manifold triangle mesh, each vertex's neighbours in
+/// counter-clockwise order around the outward normal (the triangles' orientation).
+/// \param triangles #F×3, \param vertex_count #V.
+/// \throws TopologyError if a vertex's triangles do not form one closed fan.
+[[nodiscard]] Adjacency adjacency_from_triangles(std::span<const int32_t> triangles,
+                                                 int32_t vertex_count);
+
+/// Edge-neighbour adjacency (every other entry of an Alg. 1 ring, starting with the first).
+[[nodiscard]] Adjacency edge_adjacency_from_ring(const Adjacency& ring);
+
+}  // namespace voxsphere::engine

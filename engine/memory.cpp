@@ -1,0 +1,25 @@
+#include "engine/memory.h"
+
+#include <cstdio>
+#include <sys/resource.h>
+#include <unistd.h>
+
+namespace voxsphere::engine {
+
+int64_t peak_rss_bytes() {
+    rusage usage{};
+    if (getrusage(RUSAGE_SELF, &usage) != 0) return 0;
+    return static_cast<int64_t>(usage.ru_maxrss) * 1024;  // Linux reports KiB
+}
+
+int64_t current_rss_bytes() {
+    std::FILE* f = std::fopen("/proc/self/statm", "r");
+    if (f == nullptr) return 0;
+    long pages_total = 0, pages_resident = 0;
+    const int n = std::fscanf(f, "%ld %ld", &pages_total, &pages_resident);
+    std::fclose(f);
+    if (n != 2) return 0;
+    return static_cast<int64_t>(pages_resident) * sysconf(_SC_PAGESIZE);
+}
+
+}  // namespace voxsphere::engine

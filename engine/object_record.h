@@ -1,0 +1,106 @@
+#pragma once
+/// The record of one object as it flows through the pipeline and into the store: flat arrays and
+/// plain numbers only (structure of arrays, DESIGN §3).
+#include <cstdint>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "engine/image.h"
+#include "engine/mesh.h"
+
+namespace voxsphere::engine {
+
+inline constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+enum class ObjectStatus : int8_t { pending = 0, done = 1, failed = 2 };
+
+/// What `extract` changed (thesis §2.2.1).
+struct ExtractReport {
+    int64_t input_voxels = 0;        ///< voxels carrying the label
+    int64_t components = 0;          ///< connected components under the chosen connectivity
+    int64_t removed_voxels = 0;      ///< voxels outside the largest component
+    int64_t cavities = 0;            ///< background components not connected to the border
+    int64_t filled_voxels = 0;       ///< voxels added by filling them
+    int64_t object_voxels = 0;       ///< voxels of the final object
+    double voxel_volume = kNaN;      ///< object_voxels × voxel volume (physical units³)
+};
+
+/// Quality of a sphere map (DESIGN §6, exact definitions there).
+struct MapMetrics {
+    int64_t flips = 0;                      ///< triangles with det[u_a,u_b,u_c] ≤ 0
+    double spherical_area_sum = kNaN;       ///< Σ E_t (4π for a bijective map)
+    double area_distortion = kNaN;          ///< D_A = Σ (A_t/A)|ln r_t|
+    double area_ratio_min = kNaN;           ///< min r_t
+    double area_ratio_max = kNaN;           ///< max r_t
+    double area_ratio_outside = kNaN;       ///< fraction of triangles with r_t ∉ [1/2, 2]
+    double length_distortion = kNaN;        ///< D_L = mean |ln(ℓ_sphere/ℓ_surface')|
+    double surface_area = kNaN;             ///< A (physical units²)
+};
+
+/// Reconstruction error of the degree-L truncation of the SH expansion (DESIGN §6).
+struct ReconstructionError {
+    int32_t degree = 0;
+    double rms = kNaN;                ///< physical units
+    double max = kNaN;                ///< physical units
+    double rms_voxels = kNaN;         ///< in voxels (divided by the geometric mean spacing)
+    double max_voxels = kNaN;
+    double volume = kNaN;             ///< volume of the reconstruction (same triangles)
+    double volume_rel_error = kNaN;   ///< (volume − voxel volume) / voxel volume
+};
+
+/// Wall time and memory of one stage of one object.
+struct StageTiming {
+    std::string stage;
+    double seconds = 0.0;
+    int64_t record_bytes = 0;     ///< bytes held by the object's arrays after the stage
+    int64_t peak_rss_bytes = 0;   ///< process peak resident set size at the end of the stage
+};
+
+/// How a linear or non-linear solve went (Eigen-style report, no throw on non-convergence).
+struct SolveReport {
+    std::string solver;
+    int32_t iterations = 0;
+    double residual = kNaN;
+    bool converged = false;
+};
+
+/// One object: identity, status, and every array the pipeline produced.
+struct ObjectRecord {
+    // identity (DESIGN §5)
+    std::string id;
+    std::string source;
+    int64_t label = 0;
+    ObjectStatus status = ObjectStatus::pending;
+    std::string reason;         ///< one line, for failures
+    std::string failed_stage;   ///< stage that failed
+    std::string method;         ///< parameterization method used
+
+    ImageFrame frame;           ///< frame of the source image
+    ExtractReport extract;
+    Surface surface;
+
+    // sphere map
+    int32_t north = -1;
+    int32_t south = -1;
+    std::vector<double> sphere;       ///< #V×3 unit vectors
+    std::vector<double> theta;        ///< #V latitude
+    std::vector<double> phi;          ///< #V longitude
+    SolveReport latitude_report;
+    SolveReport longitude_report;
+    MapMetrics metrics;
+
+    // spherical harmonics: (degree+1)² rows × 3 columns (x, y, z), row index l² + l + m
+    int32_t sh_degree = -1;
+    std::vector<double> coefficients;
+    std::vector<ReconstructionError> reconstruction;
+
+    std::vector<StageTiming> timings;
+
+    /// Bytes held by the record's arrays (for the per-stage memory figure).
+    [[nodiscard]] int64_t array_bytes() const;
+};
+
+[[nodiscard]] const char* to_string(ObjectStatus status);
+
+}  // namespace voxsphere::engine

@@ -1,0 +1,56 @@
+#include "engine/phantoms.h"
+
+#include "engine/errors.h"
+
+namespace voxsphere::engine {
+
+namespace {
+
+bool in_box(int64_t x, int64_t y, int64_t z, int64_t x0, int64_t y0, int64_t z0, int64_t sx,
+            int64_t sy, int64_t sz) {
+    return x >= x0 && x < x0 + sx && y >= y0 && y < y0 + sy && z >= z0 && z < z0 + sz;
+}
+
+}  // namespace
+
+std::vector<Phantom> demo_phantoms() {
+    std::vector<Phantom> out;
+    {
+        const double a = 20, b = 12, c = 8;
+        out.push_back({"ellipsoid", make_binary_image({45, 29, 21}, [&](auto x, auto y, auto z) {
+                           const double dx = static_cast<double>(x) - 22.0;
+                           const double dy = static_cast<double>(y) - 14.0;
+                           const double dz = static_cast<double>(z) - 10.0;
+                           return dx * dx / (a * a) + dy * dy / (b * b) + dz * dz / (c * c) <= 1.0;
+                       })});
+    }
+    out.push_back({"cube_concavity", make_binary_image({44, 44, 44}, [](auto x, auto y, auto z) {
+                       return in_box(x, y, z, 2, 2, 2, 40, 40, 40) &&
+                              !in_box(x, y, z, 14, 14, 26, 16, 16, 16);
+                   })});
+    out.push_back({"bar", make_binary_image({10, 10, 64}, [](auto x, auto y, auto z) {
+                       return in_box(x, y, z, 2, 2, 2, 6, 6, 60);
+                   })});
+    out.push_back({"bent_bar", make_binary_image({38, 10, 46}, [](auto x, auto y, auto z) {
+                       return in_box(x, y, z, 2, 2, 2, 6, 6, 42) ||
+                              in_box(x, y, z, 2, 2, 2, 34, 6, 6);
+                   })});
+    out.push_back({"protrusions", make_binary_image({73, 73, 25}, [](auto x, auto y, auto z) {
+                       const int64_t c = 36, cz = 12;
+                       const int64_t dx = x - c, dy = y - c, dz = z - cz;
+                       if (dx * dx + dy * dy + dz * dz <= 100) return true;
+                       const bool thin_z = dz >= -1 && dz <= 1;
+                       const bool arm_x = dy >= -1 && dy <= 1 && dx >= -34 && dx <= 34;
+                       const bool arm_y = dx >= -1 && dx <= 1 && dy >= -34 && dy <= 34;
+                       return thin_z && (arm_x || arm_y);
+                   })});
+    return out;
+}
+
+Phantom demo_phantom(const std::string& id) {
+    for (auto& p : demo_phantoms())
+        if (p.id == id) return p;
+    throw InvalidInput("unknown phantom '" + id + "'");
+}
+
+}  // namespace voxsphere::engine

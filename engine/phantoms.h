@@ -1,0 +1,39 @@
+#pragma once
+/// Built-in phantoms for `voxsphere demo` and the tests (DESIGN §5 ids), generated in code.
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "engine/image.h"
+
+namespace voxsphere::engine {
+
+struct Phantom {
+    std::string id;
+    LabelImage image;  ///< binary (0/1), spacing 1, with a background margin of ≥ 2 voxels
+};
+
+/// ellipsoid (semi-axes 20, 12, 8 voxels), cube_concavity (40³ cube with a 16³ cubic
+/// concavity in the middle of its +z face, Fig. 2.1), bar (6×6×60), bent_bar (an L of two
+/// 6×6 bars, 40 and 30 voxels long), protrusions (a ball of radius 10 with four 3×3 arms of
+/// length 24 along ±x and ±y).
+[[nodiscard]] std::vector<Phantom> demo_phantoms();
+
+/// One of demo_phantoms() by id. \throws InvalidInput for an unknown id.
+[[nodiscard]] Phantom demo_phantom(const std::string& id);
+
+/// A binary image of `size` voxels (spacing 1) whose voxel (x,y,z) is set when inside(x,y,z).
+template <class Inside>
+LabelImage make_binary_image(std::array<int64_t, 3> size, Inside inside) {
+    LabelImage image;
+    image.frame.size = size;
+    image.labels.assign(static_cast<size_t>(image.frame.voxel_count()), 0);
+    for (int64_t z = 0; z < size[2]; ++z)
+        for (int64_t y = 0; y < size[1]; ++y)
+            for (int64_t x = 0; x < size[0]; ++x)
+                if (inside(x, y, z)) image.labels[image.frame.linear(x, y, z)] = 1;
+    return image;
+}
+
+}  // namespace voxsphere::engine

@@ -1,0 +1,119 @@
+#include "engine/run_graph.h"
+
+#include <atomic>
+#include <chrono>
+#include <exception>
+#include <mutex>
+#include <oneapi/tbb/flow_graph.h>
+#include <oneapi/tbb/global_control.h>
+#include <oneapi/tbb/info.h>
+
+namespace voxsphere::engine {
+
+namespace {
+
+struct Message {
+    size_t sequence = 0;
+    std::shared_ptr<ObjectTask> task;
+    std::shared_ptr<ObjectRecord> record;
+};
+
+}  // namespace
+
+RunSummary run_objects(const RunCallbacks& callbacks, const RunOptions& options) {
+    namespace flow = oneapi::tbb::flow;
+    const int threads =
+        options.threads > 0 ? options.threads : oneapi::tbb::info::default_concurrency();
+    oneapi::tbb::global_control parallelism(oneapi::tbb::global_control::max_allowed_parallelism,
+                                            static_cast<size_t>(threads));
+    const size_t in_flight = options.max_in_flight > 0 ? static_cast<size_t>(options.max_in_flight)
+                                                       : static_cast<size_t>(2 * threads);
+    const auto start = std::chrono::steady_clock::now();
+
+    std::atomic<bool> stop{false};
+    std::exception_ptr failure;
+    std::mutex failure_mutex;
+    auto remember = [&](std::exception_ptr e) {
+        std::lock_guard lock(failure_mutex);
+        if (!failure) failure = e;
+        stop = true;
+    };
+    RunSummary summary;
+    size_t sequence = 0;
+
+    flow::graph g;
+    flow::input_node<Message> source(g, [&](oneapi::tbb::flow_control& fc) -> Message {
+        if (stop) {
+            fc.stop();
+            return {};
+        }
+        try {
+            auto task = callbacks.next();
+            if (!task) {
+                fc.stop();
+                return {};
+            }
+            return Message{sequence++, std::make_shared<ObjectTask>(std::move(*task)), nullptr};
+        } catch (...) {
+            remember(std::current_exception());
+            fc.stop();
+            return {};
+        }
+    });
+    flow::limiter_node<Message> limiter(g, in_flight);
+    flow::function_node<Message, Message> process(
+        g, flow::unlimited, [&](Message m) -> Message {
+            auto record = std::make_shared<ObjectRecord>();
+            record->id = m.task->id;
+            record->source = m.task->source;
+            record->label = m.task->label;
+            if (!m.task->error.empty()) {
+                record->status = ObjectStatus::failed;
+                record->failed_stage = "load";
+                record->reason = m.task->error;
+            } else if (!stop) {
+                try {
+                    callbacks.process(*m.task, *record);
+                    record->status = ObjectStatus::done;
+                } catch (const std::exception& e) {
+                    record->status = ObjectStatus::failed;
+                    record->reason = e.what();
+                } catch (...) {
+                    record->status = ObjectStatus::failed;
+                    record->reason = "unknown error";
+                }
+            }
+            m.task.reset();  // releases the image once its last object is processed
+            m.record = std::move(record);
+            return m;
+        });
+    flow::sequencer_node<Message> order(g, [](const Message& m) { return m.sequence; });
+    flow::function_node<Message, flow::continue_msg> writer(
+        g, flow::serial, [&](const Message& m) {
+            if (!stop && m.record->status != ObjectStatus::pending) {
+                try {
+                    callbacks.write(*m.record);
+                    if (m.record->status == ObjectStatus::done) ++summary.done;
+                    else ++summary.failed;
+                } catch (...) {
+                    remember(std::current_exception());
+                }
+            }
+            return flow::continue_msg{};
+        });
+
+    flow::make_edge(source, limiter);
+    flow::make_edge(limiter, process);
+    flow::make_edge(process, order);
+    flow::make_edge(order, writer);
+    flow::make_edge(writer, limiter.decrementer());
+    source.activate();
+    g.wait_for_all();
+
+    summary.seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (failure) std::rethrow_exception(failure);
+    return summary;
+}
+
+}  // namespace voxsphere::engine

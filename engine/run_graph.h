@@ -1,0 +1,51 @@
+#pragma once
+/// The object stream (DESIGN §3, STYLE "the graph is thin"): a TBB flow graph with a source, a
+/// limiter bounding the objects in flight, a processing node of unlimited concurrency, a
+/// sequencer restoring input order, and one serial writer — the only place results are written.
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+
+#include "engine/image.h"
+#include "engine/object_record.h"
+
+namespace voxsphere::engine {
+
+/// One unit of work: an object of an image (shared between the labels of one file), or an
+/// input that already failed (unreadable file): then `image` is null and `error` says why.
+struct ObjectTask {
+    std::shared_ptr<const LabelImage> image;
+    int64_t label = 0;      ///< 0 = all non-zero voxels
+    std::string id;
+    std::string source;
+    std::string error;      ///< non-empty: the object fails with this reason at stage "load"
+};
+
+struct RunCallbacks {
+    /// Next task, or nullopt when there are no more. Called from one thread at a time.
+    std::function<std::optional<ObjectTask>()> next;
+    /// Runs the pipeline; throws on failure (the engine turns it into a failure record).
+    /// Called concurrently for different objects.
+    std::function<void(const ObjectTask&, ObjectRecord&)> process;
+    /// Writes one finished record; called serially, in task order. A throw stops the run.
+    std::function<void(const ObjectRecord&)> write;
+};
+
+struct RunOptions {
+    int32_t threads = 0;        ///< 0 = all cores
+    int32_t max_in_flight = 0;  ///< 0 = 2 × threads
+};
+
+struct RunSummary {
+    int64_t done = 0;
+    int64_t failed = 0;
+    double seconds = 0.0;
+};
+
+/// Streams every task through process → write. One failing object never stops the run; a
+/// throw from `write` (or from `next`) does: the graph drains and the exception is rethrown.
+RunSummary run_objects(const RunCallbacks& callbacks, const RunOptions& options);
+
+}  // namespace voxsphere::engine

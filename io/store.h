@@ -1,0 +1,98 @@
+#pragma once
+/// The HDF5 store (DESIGN §4). Only io/store.cpp includes HDF5; only the engine's single serial
+/// writer node calls StoreWriter (HDF5 is not thread-safe).
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "engine/object_record.h"
+
+namespace voxsphere::io {
+
+inline constexpr int32_t kStoreFormatVersion = 1;
+
+/// One row of the object index table.
+struct IndexRow {
+    std::string id, source, status, reason, failed_stage, method;
+    int64_t label = 0;
+    int64_t vertices = 0, triangles = 0;
+    int64_t vertex_offset = 0, triangle_offset = 0, coefficient_offset = 0;
+    int32_t sh_degree = -1;
+    engine::MapMetrics metrics;
+    engine::ExtractReport extract;
+    double total_seconds = 0.0;
+
+    // Offsets (first row) and counts (rows) of the object's slices of the ragged datasets
+    // (docs/store_format.md). `vertices`, `triangles` above are the counts of /surface/vertices
+    // and /surface/triangles; every other ragged dataset has its own count, 0 when absent.
+    int64_t lattice_offset = 0, lattice_count = 0;
+    int64_t quad_offset = 0, quads = 0;
+    int64_t ring_offsets_offset = 0, ring_offsets_count = 0;  ///< /surface/ring_offsets (#V+1)
+    int64_t ring_offset = 0, ring_count = 0;                  ///< /surface/ring (neighbours)
+    int64_t sphere_offset = 0, sphere_count = 0;
+    int64_t theta_offset = 0, theta_count = 0;
+    int64_t phi_offset = 0, phi_count = 0;
+    int64_t coefficient_count = 0;
+    int64_t timing_offset = 0, timing_count = 0;
+    int64_t recon_offset = 0, recon_count = 0;
+
+    int64_t split_vertices = 0;
+    int32_t north = -1, south = -1;
+    engine::SolveReport latitude_report, longitude_report;
+    engine::ImageFrame frame;
+    /// Rows recon_offset .. recon_offset + recon_count of /reconstruction (loaded with the index).
+    std::vector<engine::ReconstructionError> reconstruction;
+};
+
+class StoreWriter {
+public:
+    /// Creates `path` (truncating an existing store only if `overwrite`), writing the effective
+    /// config (TOML text) and software version as attributes.
+    /// \throws engine::IoError if the file cannot be created or exists and !overwrite.
+    StoreWriter(const std::string& path, const std::string& config_toml, bool overwrite);
+    ~StoreWriter();
+    StoreWriter(const StoreWriter&) = delete;
+    StoreWriter& operator=(const StoreWriter&) = delete;
+
+    /// Appends one object (done or failed) and flushes; the index row is written last.
+    /// \throws engine::IoError on a write error (disk full names the file); the writer is
+    ///         unusable afterwards. engine::InvalidInput for a duplicate id or arrays whose sizes
+    ///         are not multiples of their widths.
+    void append(const engine::ObjectRecord& record);
+    /// Flushes and closes (also done by the destructor, which never throws).
+    void close();
+
+private:
+    struct Impl;
+    std::unique_ptr<Impl> impl_;
+};
+
+class StoreReader {
+public:
+    /// \throws engine::IoError if `path` is missing, not HDF5, not a voxsphere store, or of a
+    /// newer format version.
+    explicit StoreReader(const std::string& path);
+    ~StoreReader();
+    StoreReader(const StoreReader&) = delete;
+    StoreReader& operator=(const StoreReader&) = delete;
+
+    [[nodiscard]] const std::vector<IndexRow>& index() const;
+    [[nodiscard]] std::string config_toml() const;
+    [[nodiscard]] std::string software_version() const;
+    [[nodiscard]] int32_t format_version() const;
+    /// Creation time of the store (ISO 8601, UTC).
+    [[nodiscard]] std::string created() const;
+    /// Row of `id` in index(), or -1 if there is none.
+    [[nodiscard]] int64_t find(const std::string& id) const;
+    /// The whole record of one object (surface, sphere, coefficients, timings, metrics); reads
+    /// only that object's slices (hyperslabs).
+    /// \throws engine::InvalidInput if the id is unknown, engine::IoError on a read error.
+    [[nodiscard]] engine::ObjectRecord read_object(const std::string& id) const;
+
+private:
+    struct Impl;
+    std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace voxsphere::io

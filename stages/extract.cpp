@@ -1,0 +1,141 @@
+#include "stages/extract.h"
+
+#include <algorithm>
+#include <array>
+#include <map>
+#include <string>
+
+#include "engine/errors.h"
+
+namespace voxsphere::stages {
+
+namespace {
+
+std::vector<std::array<int, 3>> neighbourhood(int32_t connectivity) {
+    std::vector<std::array<int, 3>> offsets;
+    for (int dz = -1; dz <= 1; ++dz)
+        for (int dy = -1; dy <= 1; ++dy)
+            for (int dx = -1; dx <= 1; ++dx) {
+                const int n = std::abs(dx) + std::abs(dy) + std::abs(dz);
+                if (n == 0) continue;
+                if (connectivity == 6 && n > 1) continue;
+                if (connectivity == 18 && n > 2) continue;
+                offsets.push_back({dx, dy, dz});
+            }
+    return offsets;
+}
+
+}  // namespace
+
+Components connected_components(const engine::ImageFrame& frame, const std::vector<uint8_t>& mask,
+                                int32_t connectivity, uint8_t value) {
+    const auto& s = frame.size;
+    const auto offsets = neighbourhood(connectivity);
+    Components out;
+    out.id.assign(mask.size(), -1);
+    std::vector<int64_t> stack;
+    for (int64_t start = 0; start < static_cast<int64_t>(mask.size()); ++start) {
+        if (mask[start] != value || out.id[start] >= 0) continue;
+        const auto comp = static_cast<int32_t>(out.sizes.size());
+        int64_t size = 0;
+        stack.push_back(start);
+        out.id[start] = comp;
+        while (!stack.empty()) {
+            const int64_t v = stack.back();
+            stack.pop_back();
+            ++size;
+            const int64_t x = v % s[0], y = (v / s[0]) % s[1], z = v / (s[0] * s[1]);
+            for (const auto& o : offsets) {
+                const int64_t nx = x + o[0], ny = y + o[1], nz = z + o[2];
+                if (nx < 0 || ny < 0 || nz < 0 || nx >= s[0] || ny >= s[1] || nz >= s[2]) continue;
+                const int64_t w = frame.linear(nx, ny, nz);
+                if (mask[w] == value && out.id[w] < 0) {
+                    out.id[w] = comp;
+                    stack.push_back(w);
+                }
+            }
+        }
+        out.sizes.push_back(size);
+    }
+    return out;
+}
+
+std::vector<std::pair<int64_t, int64_t>> label_counts(const engine::LabelImage& image) {
+    std::map<int64_t, int64_t> counts;
+    for (int32_t v : image.labels)
+        if (v != 0) ++counts[v];
+    return {counts.begin(), counts.end()};
+}
+
+ExtractResult extract_object(const engine::LabelImage& image, int64_t label,
+                             const ExtractOptions& options) {
+    const auto& f = image.frame;
+    std::array<int64_t, 3> lo{f.size[0], f.size[1], f.size[2]}, hi{-1, -1, -1};
+    int64_t count = 0;
+    auto selected = [&](int32_t v) { return label == 0 ? v != 0 : v == label; };
+    for (int64_t z = 0; z < f.size[2]; ++z)
+        for (int64_t y = 0; y < f.size[1]; ++y)
+            for (int64_t x = 0; x < f.size[0]; ++x) {
+                if (!selected(image.labels[f.linear(x, y, z)])) continue;
+                ++count;
+                lo = {std::min(lo[0], x), std::min(lo[1], y), std::min(lo[2], z)};
+                hi = {std::max(hi[0], x), std::max(hi[1], y), std::max(hi[2], z)};
+            }
+    const std::string what = label == 0 ? std::string("non-zero voxels")
+                                        : "label " + std::to_string(label);
+    if (count == 0) throw engine::InvalidInput(what + ": empty mask");
+
+    ExtractResult result;
+    auto& mask = result.mask;
+    auto& rep = result.report;
+    rep.input_voxels = count;
+    // Crop with a margin of one background voxel so that the surface closes at the border.
+    for (int a = 0; a < 3; ++a) {
+        mask.index_offset[a] = lo[a] - 1;
+        mask.frame.size[a] = hi[a] - lo[a] + 3;
+    }
+    mask.frame.spacing = f.spacing;
+    mask.frame.direction = f.direction;
+    mask.frame.origin = f.to_physical(static_cast<double>(mask.index_offset[0]),
+                                      static_cast<double>(mask.index_offset[1]),
+                                      static_cast<double>(mask.index_offset[2]));
+    mask.data.assign(static_cast<size_t>(mask.frame.voxel_count()), 0);
+    for (int64_t z = lo[2]; z <= hi[2]; ++z)
+        for (int64_t y = lo[1]; y <= hi[1]; ++y)
+            for (int64_t x = lo[0]; x <= hi[0]; ++x)
+                if (selected(image.labels[f.linear(x, y, z)]))
+                    mask.data[mask.frame.linear(x - lo[0] + 1, y - lo[1] + 1, z - lo[2] + 1)] = 1;
+
+    const auto comps = connected_components(mask.frame, mask.data, options.connectivity);
+    rep.components = static_cast<int64_t>(comps.sizes.size());
+    if (options.largest_component && comps.sizes.size() > 1) {
+        const auto best = static_cast<int32_t>(
+            std::max_element(comps.sizes.begin(), comps.sizes.end()) - comps.sizes.begin());
+        for (size_t i = 0; i < mask.data.size(); ++i) {
+            if (mask.data[i] != 0 && comps.id[i] != best) {
+                mask.data[i] = 0;
+                ++rep.removed_voxels;
+            }
+        }
+    }
+    if (options.fill_cavities) {
+        const int32_t background_connectivity = options.connectivity == 6 ? 26 : 6;
+        const auto bg = connected_components(mask.frame, mask.data, background_connectivity, 0);
+        // The margin makes voxel 0 background, and it touches the border: component 0 is outside.
+        for (size_t i = 0; i < mask.data.size(); ++i) {
+            if (mask.data[i] == 0 && bg.id[i] != 0) {
+                mask.data[i] = 1;
+                ++rep.filled_voxels;
+            }
+        }
+        rep.cavities = static_cast<int64_t>(bg.sizes.size()) - 1;
+    }
+    rep.object_voxels = rep.input_voxels - rep.removed_voxels + rep.filled_voxels;
+    rep.voxel_volume = static_cast<double>(rep.object_voxels) * f.spacing[0] * f.spacing[1] *
+                       f.spacing[2];
+    // After largest_component=false the mask may hold several components; the bounding box is
+    // kept as is (not re-cropped) so that index_offset stays meaningful.
+    return result;
+}
+
+}  // namespace voxsphere::stages

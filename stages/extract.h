@@ -1,0 +1,46 @@
+#pragma once
+/// `extract` (thesis §2.2.1): one object's voxels from a label image, its largest connected
+/// component, cavities filled, cropped to its bounding box with a one-voxel background margin.
+#include <cstdint>
+#include <utility>
+#include <vector>
+
+#include "engine/image.h"
+#include "engine/object_record.h"
+
+namespace voxsphere::stages {
+
+struct ExtractOptions {
+    int32_t connectivity = 6;        ///< object connectivity; the background uses the other one
+    bool largest_component = true;   ///< drop all but the largest component
+    bool fill_cavities = true;       ///< fill background components not reaching the border
+};
+
+struct ExtractResult {
+    engine::VoxelMask mask;          ///< cropped, margin of one background voxel on every side
+    engine::ExtractReport report;
+};
+
+/// The voxels of `image` equal to `label` (label 0: every non-zero voxel, i.e. `--binary`).
+/// Components: 6-connectivity = face neighbours, 26 = face, edge and corner neighbours; the
+/// background of a 6-object is 26-connected and vice versa. Ties between equally large
+/// components go to the one with the lowest first voxel (x fastest order).
+/// \throws engine::InvalidInput "label L: empty mask" if no voxel carries the label.
+[[nodiscard]] ExtractResult extract_object(const engine::LabelImage& image, int64_t label,
+                                           const ExtractOptions& options = {});
+
+/// Non-zero labels of the image with their voxel counts, ascending by label.
+[[nodiscard]] std::vector<std::pair<int64_t, int64_t>> label_counts(
+    const engine::LabelImage& image);
+
+/// Components of `mask` (values != 0) under `connectivity` (6, 18 or 26): component id per
+/// voxel (−1 for background) and the component sizes. Used by extract and by the tests.
+struct Components {
+    std::vector<int32_t> id;     ///< #voxels
+    std::vector<int64_t> sizes;  ///< per component, in order of first voxel
+};
+[[nodiscard]] Components connected_components(const engine::ImageFrame& frame,
+                                              const std::vector<uint8_t>& mask,
+                                              int32_t connectivity, uint8_t value = 1);
+
+}  // namespace voxsphere::stages

@@ -1,0 +1,36 @@
+#pragma once
+/// Quality metrics of DESIGN §6.
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "engine/object_record.h"
+
+namespace voxsphere::stages {
+
+/// Spherical triangle area by Van Oosterom–Strackee: tan(E/2) = |a·(b×c)| / (1 + a·b + b·c + c·a).
+[[nodiscard]] double spherical_triangle_area(const double* a, const double* b, const double* c);
+
+/// Per-triangle spherical areas E_t (#F) of the map `sphere` (#V×3 unit vectors).
+[[nodiscard]] std::vector<double> spherical_areas(std::span<const double> sphere,
+                                                  std::span<const int32_t> triangles);
+
+/// Flips, D_A, r_t range and outside fraction, D_L, Σ E_t, A for a map of `vertices` (#V×3,
+/// physical) with `triangles` (#F×3, outward) onto `sphere` (#V×3).
+[[nodiscard]] engine::MapMetrics compute_map_metrics(std::span<const double> vertices,
+                                                     std::span<const int32_t> triangles,
+                                                     std::span<const double> sphere);
+
+/// Volume enclosed by a closed outward-oriented triangle mesh (divergence theorem).
+[[nodiscard]] double mesh_volume(std::span<const double> vertices,
+                                 std::span<const int32_t> triangles);
+
+/// Reconstruction error of the degree-L truncation at the map's points against the vertices;
+/// the volume is that of the reconstruction with the surface's triangles.
+/// \param voxel_size length that converts physical units to voxels (geometric mean spacing).
+[[nodiscard]] engine::ReconstructionError reconstruction_error(
+    std::span<const double> vertices, std::span<const int32_t> triangles,
+    std::span<const double> sphere, std::span<const double> coefficients,
+    int32_t coefficient_degree, int32_t degree, double voxel_size, double voxel_volume);
+
+}  // namespace voxsphere::stages

@@ -1,0 +1,129 @@
+#include "stages/pipeline.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "engine/errors.h"
+#include "engine/graph_util.h"
+#include "engine/memory.h"
+#include "stages/extract.h"
+#include "stages/latitude.h"
+#include "stages/longitude.h"
+#include "stages/metrics.h"
+#include "stages/poles.h"
+#include "stages/sh_fit.h"
+#include "stages/surface.h"
+#include "stages/topology.h"
+
+namespace voxsphere::stages {
+
+namespace {
+
+template <class F>
+void timed(engine::ObjectRecord& record, const char* stage, F&& f) {
+    record.failed_stage = stage;
+    const auto start = std::chrono::steady_clock::now();
+    f();
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    record.timings.push_back(
+        {stage, seconds, record.array_bytes(), engine::peak_rss_bytes()});
+}
+
+HarmonicOptions harmonic_options(const engine::Config& config) {
+    HarmonicOptions o;
+    o.solver = config.param.solver == "cg" ? LinearSolver::cg : LinearSolver::cholesky;
+    o.tolerance = config.param.tolerance;
+    o.max_iterations = config.param.max_iterations;
+    return o;
+}
+
+}  // namespace
+
+void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::Config& config,
+                  engine::ObjectRecord& record) {
+    record.frame = image.frame;
+    engine::VoxelMask mask;
+    timed(record, "extract", [&] {
+        ExtractOptions o;
+        o.connectivity = config.input.connectivity;
+        o.largest_component = config.extract.largest_component;
+        o.fill_cavities = config.extract.fill_cavities;
+        auto result = extract_object(image, label, o);
+        mask = std::move(result.mask);
+        record.extract = result.report;
+    });
+    timed(record, "surface", [&] {
+        SurfaceOptions o;
+        o.connectivity = config.input.connectivity;
+        o.diagonal = config.surface.diagonal == "alternate" ? Diagonal::alternate
+                                                            : Diagonal::parallel;
+        o.max_vertices = config.surface.max_vertices;
+        record.surface = build_surface(mask, o);
+        mask = {};
+    });
+    const auto& surface = record.surface;
+    engine::Adjacency graph;
+    timed(record, "topology", [&] {
+        check_sphere_topology(surface.triangles, surface.vertex_count());
+        graph = config.param.graph == "quads"
+                    ? engine::edge_adjacency_from_ring(surface.ring)
+                    : engine::adjacency_from_triangles(surface.triangles, surface.vertex_count());
+    });
+    // Only the harmonic initial map exists so far; `auto` uses it and says so.
+    record.method = "harmonic";
+    timed(record, "poles", [&] {
+        const Poles poles = find_poles(graph);
+        record.north = poles.north;
+        record.south = poles.south;
+    });
+    const HarmonicOptions solve = harmonic_options(config);
+    timed(record, "latitude", [&] {
+        auto lat = solve_latitude(graph, record.north, record.south, solve);
+        record.theta = std::move(lat.theta);
+        record.latitude_report = lat.report;
+        if (!lat.report.converged)
+            throw engine::NumericalError("latitude solve did not converge (" +
+                                         lat.report.solver + ", residual " +
+                                         std::to_string(lat.report.residual) + ")");
+    });
+    timed(record, "longitude", [&] {
+        auto lon = solve_longitude(graph, record.theta, record.north, record.south, solve);
+        record.phi = std::move(lon.phi);
+        record.longitude_report = lon.report;
+        if (!lon.report.converged)
+            throw engine::NumericalError("longitude solve did not converge (" +
+                                         lon.report.solver + ", residual " +
+                                         std::to_string(lon.report.residual) + ")");
+        record.sphere = spherical_to_cartesian(record.theta, record.phi);
+    });
+    timed(record, "metrics", [&] {
+        record.metrics = compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
+    });
+    timed(record, "sh_fit", [&] {
+        // A fit needs at least (N+1)² points: small objects get a lower degree.
+        const auto max_degree =
+            static_cast<int32_t>(std::floor(std::sqrt(static_cast<double>(surface.vertex_count())))) -
+            1;
+        ShFitOptions o;
+        o.degree = std::max(0, std::min(config.sh.degree, max_degree));
+        auto fit = fit_sh(record.sphere, surface.vertices, o);
+        record.sh_degree = fit.degree;
+        record.coefficients = std::move(fit.coefficients);
+    });
+    timed(record, "reconstruction", [&] {
+        const auto& sp = image.frame.spacing;
+        const double voxel_size = std::cbrt(sp[0] * sp[1] * sp[2]);
+        for (int64_t d : config.sh.error_degrees) {
+            if (d > record.sh_degree) continue;  // the object was fitted at a lower degree
+            record.reconstruction.push_back(reconstruction_error(
+                surface.vertices, surface.triangles, record.sphere, record.coefficients,
+                record.sh_degree, static_cast<int32_t>(d), voxel_size,
+                record.extract.voxel_volume));
+        }
+    });
+    record.failed_stage.clear();
+}
+
+}  // namespace voxsphere::stages

@@ -1,0 +1,20 @@
+#pragma once
+/// The stages of one object in order (DESIGN §2): extract → surface → topology → poles →
+/// latitude → longitude → metrics → sh_fit → reconstruction errors. No files, no threads
+/// (beyond the stages' own parallel loops), no HDF5: the engine calls this per object.
+#include <cstdint>
+
+#include "engine/config.h"
+#include "engine/image.h"
+#include "engine/object_record.h"
+
+namespace voxsphere::stages {
+
+/// Runs every stage on the object `label` of `image` (0 = all non-zero voxels) and fills
+/// `record` (identity fields are left as they are). Each stage's time and memory is appended to
+/// record.timings; record.failed_stage names the stage running when an exception escapes.
+/// \throws whatever a stage throws (engine::InvalidInput, TopologyError, NumericalError).
+void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::Config& config,
+                  engine::ObjectRecord& record);
+
+}  // namespace voxsphere::stages

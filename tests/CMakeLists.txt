@@ -1,0 +1,24 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+add_library(voxsphere_test_helpers INTERFACE)
+target_include_directories(voxsphere_test_helpers INTERFACE ${CMAKE_SOURCE_DIR})
+target_compile_definitions(voxsphere_test_helpers INTERFACE
+  VOXSPHERE_SHARED_DATA="${CMAKE_SOURCE_DIR}/../shared/data"
+  VOXSPHERE_BINARY="$<TARGET_FILE:voxsphere>")
+
+# Tests whose file name contains "_slow_" (or that set the label themselves) get the label
+# "slow"; `ctest -LE slow` is the quick suite.
+file(GLOB_RECURSE VOXSPHERE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
+foreach(src ${VOXSPHERE_TEST_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE voxsphere_io voxsphere_stages voxsphere_test_helpers
+    GTest::gtest GTest::gtest_main)
+  add_dependencies(${name} voxsphere)
+  if(name MATCHES "_slow_")
+    gtest_discover_tests(${name} PROPERTIES LABELS slow TIMEOUT 1800 DISCOVERY_TIMEOUT 60)
+  else()
+    gtest_discover_tests(${name} PROPERTIES TIMEOUT 600 DISCOVERY_TIMEOUT 60)
+  endif()
+endforeach()

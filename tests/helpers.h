@@ -1,0 +1,43 @@
+#pragma once
+/// Procedural voxel fixtures for the tests (STYLE: tests/helpers.h).
+#include <array>
+#include <cstdint>
+#include <filesystem>
+#include <initializer_list>
+#include <string>
+
+#include "engine/image.h"
+#include "engine/phantoms.h"
+
+namespace voxsphere::testing {
+
+/// A mask of `size` voxels (with the caller's margin) holding the listed voxels.
+inline engine::VoxelMask mask_of(std::array<int64_t, 3> size,
+                                 std::initializer_list<std::array<int64_t, 3>> voxels) {
+    engine::VoxelMask m;
+    m.frame.size = size;
+    m.data.assign(static_cast<size_t>(m.frame.voxel_count()), 0);
+    for (const auto& v : voxels) m.data[m.frame.linear(v[0], v[1], v[2])] = 1;
+    return m;
+}
+
+/// A mask from a predicate over voxel indices.
+template <class Inside>
+engine::VoxelMask mask_from(std::array<int64_t, 3> size, Inside inside) {
+    engine::VoxelMask m;
+    m.frame.size = size;
+    m.data.assign(static_cast<size_t>(m.frame.voxel_count()), 0);
+    for (int64_t z = 0; z < size[2]; ++z)
+        for (int64_t y = 0; y < size[1]; ++y)
+            for (int64_t x = 0; x < size[0]; ++x)
+                if (inside(x, y, z)) m.data[m.frame.linear(x, y, z)] = 1;
+    return m;
+}
+
+/// Path into ../shared/data, or empty when the folder is absent (tests then GTEST_SKIP()).
+inline std::string shared_data(const std::string& relative) {
+    const std::filesystem::path p = std::filesystem::path(VOXSPHERE_SHARED_DATA) / relative;
+    return std::filesystem::exists(p) ? p.string() : std::string();
+}
+
+}  // namespace voxsphere::testing
