@@ -5,7 +5,8 @@ add_library(voxsphere_test_helpers INTERFACE)
 target_include_directories(voxsphere_test_helpers INTERFACE ${CMAKE_SOURCE_DIR})
 target_compile_definitions(voxsphere_test_helpers INTERFACE
   VOXSPHERE_SHARED_DATA="${CMAKE_SOURCE_DIR}/../shared/data"
-  VOXSPHERE_BINARY="$<TARGET_FILE:voxsphere>")
+  VOXSPHERE_BINARY="$<TARGET_FILE:voxsphere>"
+  VOXSPHERE_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
 # Tests whose file name contains "_slow_" (or that set the label themselves) get the label
 # "slow"; `ctest -LE slow` is the quick suite.

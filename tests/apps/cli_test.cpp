@@ -1,0 +1,158 @@
+// End-to-end tests of the voxsphere executable: demo, run, inspect --json, export, exit codes.
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <sys/wait.h>
+
+#include "tests/helpers.h"
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Result {
+    int code = -1;
+    std::string out;
+};
+
+Result run(const std::string& args) {
+    const std::string cmd = std::string(VOXSPHERE_BINARY) + " " + args + " 2>&1";
+    Result r;
+    FILE* p = popen(cmd.c_str(), "r");
+    if (p == nullptr) return r;
+    std::array<char, 4096> buf{};
+    size_t n;
+    while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
+    const int status = pclose(p);
+    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    return r;
+}
+
+std::map<std::string, nlohmann::json> inspect(const std::string& store) {
+    const auto r = run("inspect " + store + " --json");
+    EXPECT_EQ(r.code, 0) << r.out;
+    std::map<std::string, nlohmann::json> rows;
+    std::istringstream in(r.out);
+    std::string line;
+    while (std::getline(in, line)) {
+        if (line.empty()) continue;
+        auto j = nlohmann::json::parse(line);
+        rows[j["id"].get<std::string>()] = j;
+    }
+    return rows;
+}
+
+fs::path temp_dir(const std::string& name) {
+    const fs::path d = fs::temp_directory_path() / ("voxsphere_cli_test_" + name);
+    fs::remove_all(d);
+    fs::create_directories(d);
+    return d;
+}
+
+}  // namespace
+
+TEST(CliTest, demo_runs_every_phantom) {
+    const auto dir = temp_dir("demo");
+    const auto r = run("demo --quiet --out " + dir.string());
+    ASSERT_TRUE(r.code == 0 || r.code == 3) << r.out;
+    for (const char* id : {"ellipsoid", "cube_concavity", "bar", "bent_bar", "protrusions"})
+        EXPECT_TRUE(fs::exists(dir / "phantoms" / (std::string(id) + ".nii.gz"))) << id;
+    const auto rows = inspect((dir / "demo.h5").string());
+    ASSERT_EQ(rows.size(), 5u);
+    for (const auto& [id, j] : rows) {
+        SCOPED_TRACE(id);
+        for (const char* key : {"status", "method", "vertices", "triangles", "flips",
+                                "area_distortion", "area_ratio_min", "area_ratio_max",
+                                "length_distortion"})
+            EXPECT_TRUE(j.contains(key)) << key;
+    }
+    // The bar: the harmonic maps of the ellipsoid and the cube with the concavity are
+    // bijective; elongated phantoms may cluster but must be reported, not hidden.
+    for (const char* id : {"ellipsoid", "cube_concavity"}) {
+        const auto& j = rows.at(id);
+        EXPECT_EQ(j["status"], "done") << j.dump();
+        EXPECT_EQ(j["flips"], 0) << id;
+        EXPECT_NEAR(j["spherical_area_sum"].get<double>(), 4 * M_PI, 1e-6) << id;
+    }
+    EXPECT_NE(r.out.find("cube_concavity"), std::string::npos) << "metrics table printed";
+}
+
+TEST(CliTest, export_gives_matching_surface_and_sphere) {
+    const auto dir = temp_dir("export");
+    ASSERT_EQ(run("demo --quiet --out " + dir.string()).code == 1, false);
+    const auto store = (dir / "demo.h5").string();
+    for (const char* format : {"ply", "obj"}) {
+        const auto out = dir / format;
+        const auto r = run("export " + store + " ellipsoid --what surface,sphere,reconstruction," +
+                           "coefficients --degree 10 --format " + format + " --out-dir " +
+                           out.string());
+        ASSERT_EQ(r.code, 0) << r.out;
+        const auto surface = out / (std::string("ellipsoid.surface.") + format);
+        const auto sphere = out / (std::string("ellipsoid.sphere.") + format);
+        EXPECT_TRUE(fs::exists(out / (std::string("ellipsoid.reconstruction_L10.") + format)));
+        EXPECT_TRUE(fs::exists(out / "ellipsoid.coefficients.csv"));
+        const std::string check = "python3 " + std::string(VOXSPHERE_SOURCE_DIR) +
+                                  "/scripts/check_export.py " + surface.string() + " " +
+                                  sphere.string() + " --max-flips 0";
+        EXPECT_EQ(std::system(check.c_str()), 0) << check;
+    }
+    // An unknown id and a failed export give exit code 1 with a message.
+    const auto bad = run("export " + store + " nosuch --out-dir " + (dir / "x").string());
+    EXPECT_EQ(bad.code, 1);
+    EXPECT_NE(bad.out.find("nosuch"), std::string::npos) << bad.out;
+}
+
+TEST(CliTest, run_level_errors_exit_1_with_one_line) {
+    const auto dir = temp_dir("errors");
+    auto r = run("run /nonexistent/case01.nii.gz --out " + (dir / "s.h5").string());
+    EXPECT_EQ(r.code, 1);
+    EXPECT_NE(r.out.find("/nonexistent/case01.nii.gz"), std::string::npos) << r.out;
+    r = run("run x.nii --out y.h5 --set nosuch.key=1");
+    EXPECT_EQ(r.code, 1);
+    EXPECT_NE(r.out.find("nosuch.key"), std::string::npos) << r.out;
+    r = run("run --bogus-flag");
+    EXPECT_EQ(r.code, 2);
+    r = run("inspect " + (dir / "missing.h5").string());
+    EXPECT_EQ(r.code, 1);
+}
+
+TEST(CliTest, bad_objects_become_failure_records) {
+    const auto dir = temp_dir("objects");
+    // An unreadable file and a good phantom in one run: one failure record, one result.
+    const auto good = dir / "good";
+    ASSERT_EQ(run("demo --quiet --out " + good.string()).code == 1, false);
+    { std::ofstream(dir / "broken.nii.gz") << "this is not an image"; }
+    const auto store = (dir / "s.h5").string();
+    const auto r = run("run --quiet " + (dir / "broken.nii.gz").string() + " " +
+                       (good / "phantoms" / "ellipsoid.nii.gz").string() + " --out " + store);
+    EXPECT_EQ(r.code, 3) << r.out;
+    const auto rows = inspect(store);
+    ASSERT_EQ(rows.size(), 2u);
+    EXPECT_EQ(rows.at("broken")["status"], "failed");
+    EXPECT_NE(rows.at("broken")["reason"].get<std::string>().find("broken.nii.gz"),
+              std::string::npos);
+    EXPECT_EQ(rows.at("ellipsoid")["status"], "done");
+    // Rerunning into an existing store without --overwrite is refused.
+    EXPECT_EQ(run("run --quiet " + (good / "phantoms" / "ellipsoid.nii.gz").string() +
+                  " --out " + store).code, 1);
+}
+
+TEST(CliTest, real_hippocampus_end_to_end) {
+    const auto hippo = voxsphere::testing::shared_data("niivue-demo-images/hippo.nii.gz");
+    if (hippo.empty()) GTEST_SKIP() << "../shared/data absent";
+    const auto dir = temp_dir("hippo");
+    const auto store = (dir / "h.h5").string();
+    const auto r = run("run --quiet " + hippo + " --out " + store);
+    EXPECT_EQ(r.code, 0) << r.out;
+    const auto rows = inspect(store);
+    ASSERT_EQ(rows.size(), 1u);
+    const auto& j = rows.begin()->second;
+    EXPECT_EQ(j["status"], "done") << j.dump();
+    EXPECT_GT(j["vertices"].get<int64_t>(), 100);
+}
