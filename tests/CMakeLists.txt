@@ -16,7 +16,9 @@ foreach(src ${VOXSPHERE_TEST_SOURCES})
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE voxsphere_io voxsphere_stages voxsphere_test_helpers
     GTest::gtest GTest::gtest_main)
-  add_dependencies(${name} voxsphere)
+  if(name STREQUAL "cli_test")
+    add_dependencies(${name} voxsphere)  # runs the executable
+  endif()
   if(name MATCHES "_slow_")
     gtest_discover_tests(${name} PROPERTIES LABELS slow TIMEOUT 1800 DISCOVERY_TIMEOUT 60)
   else()
