@@ -66,15 +66,17 @@ Adjacency adjacency_from_triangles(std::span<const int32_t> triangles, int32_t v
     return adj;
 }
 
-Adjacency edge_adjacency_from_ring(const Adjacency& ring) {
+Adjacency edge_adjacency_from_ring(const Adjacency& ring, std::span<const uint8_t> ring_edge) {
     Adjacency adj;
     const int32_t n = ring.vertex_count();
-    adj.offsets.resize(static_cast<size_t>(n) + 1, 0);
-    for (int32_t v = 0; v < n; ++v) adj.offsets[v + 1] = adj.offsets[v] + (ring.degree(v) + 1) / 2;
-    adj.neighbors.reserve(static_cast<size_t>(adj.offsets.back()));
+    adj.offsets.assign(1, 0);
+    adj.neighbors.reserve(ring.neighbors.size() / 2 + 1);
     for (int32_t v = 0; v < n; ++v) {
-        const auto r = ring.of(v);
-        for (size_t k = 0; k < r.size(); k += 2) adj.neighbors.push_back(r[k]);
+        for (int32_t k = ring.offsets[v]; k < ring.offsets[v + 1]; ++k) {
+            const bool edge = ring_edge.empty() ? (k - ring.offsets[v]) % 2 == 0 : ring_edge[k] != 0;
+            if (edge) adj.neighbors.push_back(ring.neighbors[k]);
+        }
+        adj.offsets.push_back(static_cast<int32_t>(adj.neighbors.size()));
     }
     return adj;
 }

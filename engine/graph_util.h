@@ -14,7 +14,9 @@ namespace voxsphere::engine {
 [[nodiscard]] Adjacency adjacency_from_triangles(std::span<const int32_t> triangles,
                                                  int32_t vertex_count);
 
-/// Edge-neighbour adjacency (every other entry of an Alg. 1 ring, starting with the first).
-[[nodiscard]] Adjacency edge_adjacency_from_ring(const Adjacency& ring);
+/// Edge-neighbour adjacency of a voxel surface from its rings: the entries flagged in
+/// `ring_edge`, or every other entry starting with the first when `ring_edge` is empty.
+[[nodiscard]] Adjacency edge_adjacency_from_ring(const Adjacency& ring,
+                                                 std::span<const uint8_t> ring_edge = {});
 
 }  // namespace voxsphere::engine

@@ -31,7 +31,15 @@ struct Surface {
     std::vector<int32_t> triangles;  ///< #F×3 = 2#Q, counter-clockwise seen from outside
     /// Alg. 1 rings: per vertex, edge neighbours and face diagonals alternating, ccw from outside,
     /// starting with an edge neighbour (Fig. 2.2: {8,6,0,1,3,5,4,10}, edge neighbours {8,0,3,4}).
+    /// Rings stay as above for voxel faces; faces that received a midpoint vertex (below)
+    /// contribute all their corners after the vertex, so then `ring_edge` flags which entries
+    /// are edge neighbours (empty when every ring alternates edge, diagonal).
     Adjacency ring;
+    std::vector<uint8_t> ring_edge;
+    /// Vertices added at the midpoint of an edge along which two object voxels meet under
+    /// 26-connectivity (the edge would otherwise be shared by two sheets); numbered after the
+    /// lattice vertices, carrying the lattice point of the edge's lower end.
+    int64_t midpoint_vertices = 0;
     /// Vertices that were split because voxels meet only along an edge or at a corner
     /// (count of extra copies made, for the report).
     int64_t split_vertices = 0;

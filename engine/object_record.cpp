@@ -12,7 +12,7 @@ int64_t bytes(const std::vector<T>& v) {
 int64_t ObjectRecord::array_bytes() const {
     return bytes(surface.vertices) + bytes(surface.lattice) + bytes(surface.quads) +
            bytes(surface.triangles) + bytes(surface.ring.offsets) +
-           bytes(surface.ring.neighbors) + bytes(sphere) + bytes(theta) + bytes(phi) +
+           bytes(surface.ring.neighbors) + bytes(surface.ring_edge) + bytes(sphere) + bytes(theta) + bytes(phi) +
            bytes(coefficients);
 }
 

@@ -68,7 +68,7 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
     timed(record, "topology", [&] {
         check_sphere_topology(surface.triangles, surface.vertex_count());
         graph = config.param.graph == "quads"
-                    ? engine::edge_adjacency_from_ring(surface.ring)
+                    ? engine::edge_adjacency_from_ring(surface.ring, surface.ring_edge)
                     : engine::adjacency_from_triangles(surface.triangles, surface.vertex_count());
     });
     // Only the harmonic initial map exists so far; `auto` uses it and says so.

@@ -90,6 +90,8 @@ engine::Surface build_surface(const engine::VoxelMask& mask, const SurfaceOption
     // Faces: per voxel, a 6-bit set of boundary directions and the index of its first face.
     std::vector<uint8_t> face_bits(m.size(), 0);
     std::vector<int32_t> face_first(m.size(), 0);
+    std::vector<int64_t> face_voxel;
+    std::vector<int8_t> face_dir;
     int64_t face_count = 0;
     for (int64_t z = 0; z < nz; ++z)
         for (int64_t y = 0; y < ny; ++y)
@@ -105,6 +107,11 @@ engine::Surface build_surface(const engine::VoxelMask& mask, const SurfaceOption
                         bits = static_cast<uint8_t>(bits | (1u << d));
                 face_bits[v] = bits;
                 face_first[v] = static_cast<int32_t>(face_count);
+                for (int d = 0; d < 6; ++d)
+                    if (bits >> d & 1) {
+                        face_voxel.push_back(v);
+                        face_dir.push_back(static_cast<int8_t>(d));
+                    }
                 face_count += std::popcount(static_cast<unsigned>(bits));
                 if (face_count > INT32_MAX / 4)
                     throw engine::InvalidInput("surface: too many faces");
@@ -121,6 +128,7 @@ engine::Surface build_surface(const engine::VoxelMask& mask, const SurfaceOption
     std::vector<int32_t> lattice;
     fan.reserve(static_cast<size_t>(face_count) * 4);
     int64_t split_extra = 0, inconsistent = 0;
+    bool critical_edges = false;  // an edge shared by four boundary faces was seen
     std::array<int64_t, 3> first_inconsistent{0, 0, 0};
     const bool object26 = options.connectivity == 26;
 
@@ -172,6 +180,7 @@ engine::Surface build_surface(const engine::VoxelMask& mask, const SurfaceOption
                                                        : inc[g].object == inc[cur].object;
                             if (next == inc.size() || same) next = g;
                         }
+                        if (candidates > 1) critical_edges = true;
                         if (candidates == 0 || next == inc.size())
                             throw engine::TopologyError("surface: open edge at lattice point (" +
                                                         std::to_string(i) + "," +
@@ -214,58 +223,175 @@ engine::Surface build_surface(const engine::VoxelMask& mask, const SurfaceOption
             " (tunnels through the object; --connectivity 26 closes them)");
     }
 
+    // 26: where two object voxels meet only along an edge and neither end of the edge was split,
+    // the two sheets through the edge join the same two vertices (a doubled edge: a 2-manifold,
+    // but not a simplicial one). One sheet gets a new vertex at the edge's midpoint, so that
+    // every edge of the triangulation is shared by exactly two triangles.
+    struct Insert {
+        int32_t face, slot, vertex;  // `vertex` goes between corners slot and slot+1 of face
+    };
+    std::vector<Insert> inserts;
+    std::vector<std::array<int32_t, 2>> midpoint_ends;
+    const auto nv0 = static_cast<int32_t>(fan_offsets.size() - 1);
+    if (object26 && critical_edges) {
+        struct EdgeUse {
+            int32_t lo, hi, face, slot;
+        };
+        std::vector<EdgeUse> uses;
+        uses.reserve(static_cast<size_t>(face_count) * 4);
+        for (int32_t f = 0; f < static_cast<int32_t>(face_count); ++f)
+            for (int32_t sl = 0; sl < 4; ++sl) {
+                const int32_t a = corner_vertex[4 * f + sl], b = corner_vertex[4 * f + (sl + 1) % 4];
+                uses.push_back({std::min(a, b), std::max(a, b), f, sl});
+            }
+        std::sort(uses.begin(), uses.end(), [](const EdgeUse& x, const EdgeUse& y) {
+            return x.lo != y.lo ? x.lo < y.lo : x.hi != y.hi ? x.hi < y.hi : x.face < y.face;
+        });
+        auto background_of = [&](int32_t f) {
+            const int64_t v = face_voxel[f];
+            const int d = face_dir[f];
+            const int64_t x = v % nx, y = (v / nx) % ny, z = v / (nx * ny);
+            return frame.linear(x + kNormal[d][0], y + kNormal[d][1], z + kNormal[d][2]);
+        };
+        for (size_t i = 0; i < uses.size();) {
+            size_t j = i;
+            while (j < uses.size() && uses[j].lo == uses[i].lo && uses[j].hi == uses[i].hi) ++j;
+            if (j - i == 4) {
+                // The sheet wrapping the background voxel with the lower index gets the midpoint.
+                int64_t bg = INT64_MAX;
+                for (size_t u = i; u < j; ++u) bg = std::min(bg, background_of(uses[u].face));
+                const int32_t mid = nv0 + static_cast<int32_t>(midpoint_ends.size());
+                midpoint_ends.push_back({uses[i].lo, uses[i].hi});
+                for (size_t u = i; u < j; ++u)
+                    if (background_of(uses[u].face) == bg)
+                        inserts.push_back({uses[u].face, uses[u].slot, mid});
+            }
+            i = j;
+        }
+        std::sort(inserts.begin(), inserts.end(), [](const Insert& x, const Insert& y) {
+            return x.face != y.face ? x.face < y.face : x.slot < y.slot;
+        });
+    }
+    std::vector<int32_t> insert_first(static_cast<size_t>(face_count) + 1, 0);
+    for (const auto& ins : inserts) ++insert_first[static_cast<size_t>(ins.face) + 1];
+    for (int64_t f = 0; f < face_count; ++f) insert_first[f + 1] += insert_first[f];
+
+    const bool mirrored = frame.direction_determinant() < 0.0;
+    // Corners of face f counter-clockwise in physical space, midpoints included.
+    auto polygon = [&](int64_t f, std::array<int32_t, 8>& out) {
+        int n = 0;
+        int32_t k = insert_first[f];
+        for (int32_t sl = 0; sl < 4; ++sl) {
+            out[n++] = corner_vertex[4 * f + sl];
+            for (; k < insert_first[f + 1] && inserts[k].slot == sl; ++k) out[n++] = inserts[k].vertex;
+        }
+        if (mirrored) std::reverse(out.begin() + 1, out.begin() + n);
+        return n;
+    };
+
     engine::Surface surface;
-    const auto nv = static_cast<int32_t>(fan_offsets.size() - 1);
+    const auto nv = nv0 + static_cast<int32_t>(midpoint_ends.size());
     surface.split_vertices = split_extra;
+    surface.midpoint_vertices = static_cast<int64_t>(midpoint_ends.size());
     surface.lattice = std::move(lattice);
+    for (const auto& ends : midpoint_ends)  // a midpoint carries its lower end's lattice point
+        for (int a = 0; a < 3; ++a) surface.lattice.push_back(surface.lattice[3 * ends[0] + a]);
     surface.vertices.resize(static_cast<size_t>(nv) * 3);
-    for (int32_t v = 0; v < nv; ++v) {
+    for (int32_t v = 0; v < nv0; ++v) {
         const auto p = frame.to_physical(
             static_cast<double>(surface.lattice[3 * v] - mask.index_offset[0]) - 0.5,
             static_cast<double>(surface.lattice[3 * v + 1] - mask.index_offset[1]) - 0.5,
             static_cast<double>(surface.lattice[3 * v + 2] - mask.index_offset[2]) - 0.5);
         for (int a = 0; a < 3; ++a) surface.vertices[3 * static_cast<size_t>(v) + a] = p[a];
     }
-    const bool mirrored = frame.direction_determinant() < 0.0;
+    for (size_t i = 0; i < midpoint_ends.size(); ++i)
+        for (int a = 0; a < 3; ++a)
+            surface.vertices[3 * (nv0 + i) + a] =
+                0.5 * (surface.vertices[3 * static_cast<size_t>(midpoint_ends[i][0]) + a] +
+                       surface.vertices[3 * static_cast<size_t>(midpoint_ends[i][1]) + a]);
 
     surface.quads.resize(static_cast<size_t>(face_count) * 4);
-    surface.triangles.resize(static_cast<size_t>(face_count) * 6);
+    surface.triangles.reserve(static_cast<size_t>(face_count) * 6 + inserts.size() * 3);
+    std::array<int32_t, 8> poly{};
     for (int64_t f = 0; f < face_count; ++f) {
         std::array<int32_t, 4> q{corner_vertex[4 * f], corner_vertex[4 * f + 1],
                                  corner_vertex[4 * f + 2], corner_vertex[4 * f + 3]};
-        bool through_first = true;
-        if (options.diagonal == Diagonal::alternate) {
-            const int32_t* l = &surface.lattice[3 * static_cast<size_t>(q[0])];
-            through_first = ((l[0] + l[1] + l[2]) & 1) == 0;
-        }
         if (mirrored) q = {q[0], q[3], q[2], q[1]};  // keeps q[0] and the diagonal q[0]–q[2]
         for (int c = 0; c < 4; ++c) surface.quads[4 * f + c] = q[c];
-        int32_t* t = &surface.triangles[6 * f];
-        if (through_first) {
-            t[0] = q[0], t[1] = q[1], t[2] = q[2], t[3] = q[0], t[4] = q[2], t[5] = q[3];
-        } else {
-            t[0] = q[0], t[1] = q[1], t[2] = q[3], t[3] = q[1], t[4] = q[2], t[5] = q[3];
+        auto& t = surface.triangles;
+        if (insert_first[f] == insert_first[f + 1]) {
+            bool through_first = true;
+            if (options.diagonal == Diagonal::alternate) {
+                const int32_t* l = &surface.lattice[3 * static_cast<size_t>(q[0])];
+                through_first = ((l[0] + l[1] + l[2]) & 1) == 0;
+            }
+            if (through_first) t.insert(t.end(), {q[0], q[1], q[2], q[0], q[2], q[3]});
+            else t.insert(t.end(), {q[0], q[1], q[3], q[1], q[2], q[3]});
+            continue;
         }
+        // A face with midpoints: a fan from its first midpoint (no midpoint is collinear with
+        // two consecutive corners other than its own edge's ends, so no triangle is degenerate).
+        const int n = polygon(f, poly);
+        int first = 0;
+        while (poly[first] < nv0) ++first;
+        for (int k = 1; k + 1 < n; ++k)
+            t.insert(t.end(), {poly[first], poly[(first + k) % n], poly[(first + k + 1) % n]});
     }
 
-    // Rings: for each face around the vertex (ccw), its next corner (edge) and opposite corner
-    // (diagonal); the next face's edge neighbour is this face's previous corner.
+    // Rings: for each face around the vertex (ccw), the face's corners after the vertex up to,
+    // not including, its previous corner (which is the next face's first entry). For a quad
+    // that is its next corner (an edge neighbour) and its opposite corner (a diagonal).
+    std::vector<std::vector<int32_t>> midpoint_fans(midpoint_ends.size());
+    for (const auto& ins : inserts) midpoint_fans[ins.vertex - nv0].push_back(ins.face);
     auto& ring = surface.ring;
-    ring.offsets.resize(static_cast<size_t>(nv) + 1);
-    ring.neighbors.resize(fan.size() * 2);
-    for (int32_t v = 0; v <= nv; ++v) ring.offsets[v] = 2 * fan_offsets[v];
+    ring.offsets.assign(1, 0);
+    ring.neighbors.reserve(fan.size() * 2 + inserts.size() * 4);
+    surface.ring_edge.reserve(ring.neighbors.capacity());
+    std::vector<int32_t> faces_here;
     for (int32_t v = 0; v < nv; ++v) {
-        int32_t* out = &ring.neighbors[static_cast<size_t>(ring.offsets[v])];
-        const int32_t b = fan_offsets[v], e = fan_offsets[v + 1];
-        for (int32_t p = b; p < e; ++p) {
-            const int32_t face = fan[p] / 4, slot = fan[p] % 4;
-            out[2 * (p - b)] = corner_vertex[4 * face + (slot + 1) % 4];
-            out[2 * (p - b) + 1] = corner_vertex[4 * face + (slot + 2) % 4];
+        faces_here.clear();
+        if (v < nv0) {
+            for (int32_t p = fan_offsets[v]; p < fan_offsets[v + 1]; ++p)
+                faces_here.push_back(fan[p] / 4);
+            // Counter-clockwise in physical space: a mirrored frame reverses the fan (polygon()
+            // reverses each face), which keeps the first entry an edge neighbour.
+            if (mirrored) std::reverse(faces_here.begin(), faces_here.end());
+        } else {
+            // The two faces of the sheet, ordered so that the first one's previous corner is the
+            // second one's next corner.
+            faces_here = midpoint_fans[v - nv0];
         }
-        if (mirrored) {  // counter-clockwise in physical space: reverse, keep the first entry
-            std::reverse(out + 1, out + 2 * (e - b));
+        const size_t begin = ring.neighbors.size();
+        for (int32_t face : faces_here) {
+            const int n = polygon(face, poly);
+            int pos = 0;
+            while (poly[pos] != v) ++pos;
+            for (int k = 1; k + 1 < n; ++k) {
+                ring.neighbors.push_back(poly[(pos + k) % n]);
+                surface.ring_edge.push_back(k == 1 ? 1 : 0);
+            }
         }
+        if (v >= nv0 && ring.neighbors.size() - begin >= 2) {
+            // Fix the order of the midpoint's two faces: the ring must continue where it left.
+            const auto first_len = static_cast<size_t>(polygon(faces_here[0], poly) - 2);
+            const int32_t second_start = ring.neighbors[begin + first_len];
+            const int n0 = polygon(faces_here[0], poly);
+            int pos = 0;
+            while (poly[pos] != v) ++pos;
+            const int32_t prev = poly[(pos + n0 - 1) % n0];
+            if (prev != second_start) {
+                std::rotate(ring.neighbors.begin() + static_cast<std::ptrdiff_t>(begin),
+                            ring.neighbors.begin() + static_cast<std::ptrdiff_t>(begin + first_len),
+                            ring.neighbors.end());
+                std::rotate(surface.ring_edge.begin() + static_cast<std::ptrdiff_t>(begin),
+                            surface.ring_edge.begin() + static_cast<std::ptrdiff_t>(begin + first_len),
+                            surface.ring_edge.end());
+            }
+        }
+        ring.offsets.push_back(static_cast<int32_t>(ring.neighbors.size()));
     }
+    if (inserts.empty())
+        surface.ring_edge.clear();  // plain voxel surface: rings alternate edge, diagonal
     return surface;
 }
 

@@ -72,9 +72,9 @@ std::array<double, 3> extent(const engine::Surface& s) {
 }  // namespace
 
 TEST(SurfaceGoldenTest, genparamesh_well_composed_blob) {
-    const auto nrrd = testing::shared_data("spharm-pdm-testing/InputImageTestForGen.nrrd");
+    const auto nrrd = voxsphere::testing::shared_data("spharm-pdm-testing/InputImageTestForGen.nrrd");
     const auto vtk =
-        testing::shared_data("spharm-pdm-testing/InputImageTestForGen_GenParaMesh_surf.vtk");
+        voxsphere::testing::shared_data("spharm-pdm-testing/InputImageTestForGen_GenParaMesh_surf.vtk");
     if (nrrd.empty() || vtk.empty()) GTEST_SKIP() << "../shared/data absent";
     const auto ref = read_vtk(vtk);
     for (int32_t connectivity : {6, 26}) {
@@ -89,8 +89,8 @@ TEST(SurfaceGoldenTest, genparamesh_well_composed_blob) {
 }
 
 TEST(SurfaceGoldenTest, genparamesh_needs_26_for_corner_contacts) {
-    const auto nrrd = testing::shared_data("spharm-pdm-testing/OutputImageTestToCompare.nrrd");
-    const auto vtk = testing::shared_data(
+    const auto nrrd = voxsphere::testing::shared_data("spharm-pdm-testing/OutputImageTestToCompare.nrrd");
+    const auto vtk = voxsphere::testing::shared_data(
         "spharm-pdm-testing/OutputImageTestToCompare_GenParaMesh_surf.vtk");
     if (nrrd.empty() || vtk.empty()) GTEST_SKIP() << "../shared/data absent";
     const auto ref = read_vtk(vtk);

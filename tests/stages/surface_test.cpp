@@ -161,18 +161,31 @@ TEST(SurfaceTest, edge_contact_splits_under_6_and_bridges_under_26) {
     EXPECT_THROW(stages::check_sphere_topology(s6.triangles, s6.vertex_count()),
                  engine::TopologyError);
 
-    // Under 26 the faces are paired across the edge (the voxels are joined), so the edge's two
-    // endpoints are not split and the edge is shared by two sheets: a 2-manifold only after
-    // the edge is doubled, which this version does not do. It fails with that reason.
+    // Under 26 the faces are paired across the edge (the voxels are joined): the edge's ends are
+    // not split, so two sheets would share the edge; one of them gets a midpoint vertex.
     stages::SurfaceOptions o26;
     o26.connectivity = 26;
     const auto s26 = stages::build_surface(mask, o26);
-    EXPECT_EQ(s26.vertex_count(), 14);
+    EXPECT_EQ(s26.vertex_count(), 15);
     EXPECT_EQ(s26.split_vertices, 0);
-    const auto topo = stages::analyze_topology(s26.triangles, s26.vertex_count());
-    EXPECT_EQ(topo.nonmanifold_edges, 1);
-    EXPECT_THROW(stages::check_sphere_topology(s26.triangles, s26.vertex_count()),
-                 engine::TopologyError);
+    EXPECT_EQ(s26.midpoint_vertices, 1);
+    EXPECT_EQ(s26.triangle_count(), 26);  // 12 quads: 10 as two triangles, 2 pentagons as three
+    const auto topo = stages::check_sphere_topology(s26.triangles, s26.vertex_count());
+    EXPECT_EQ(topo.euler, 2);
+    EXPECT_NEAR(stages::mesh_volume(s26.vertices, s26.triangles), 2.0, 1e-12);
+    // The rings agree with the triangle fans, and the midpoint has the two edge ends as edge
+    // neighbours.
+    const auto tri = engine::adjacency_from_triangles(s26.triangles, s26.vertex_count());
+    const auto edges = engine::edge_adjacency_from_ring(s26.ring, s26.ring_edge);
+    for (int32_t v = 0; v < s26.vertex_count(); ++v) {
+        std::set<int32_t> t(tri.of(v).begin(), tri.of(v).end());
+        for (int32_t e : edges.of(v)) EXPECT_TRUE(t.count(e)) << v << " " << e;
+        const auto r = s26.ring.of(v);
+        for (int32_t n : t) EXPECT_NE(std::find(r.begin(), r.end(), n), r.end()) << v << " " << n;
+    }
+    EXPECT_EQ(edges.degree(14), 2);
+    const auto fan = tri.of(14);
+    EXPECT_EQ(fan.size(), 6u);
 }
 
 TEST(SurfaceTest, corner_contact_splits_under_6_and_fails_under_26) {
