@@ -30,6 +30,7 @@ struct IndexRow {
     int64_t quad_offset = 0, quads = 0;
     int64_t ring_offsets_offset = 0, ring_offsets_count = 0;  ///< /surface/ring_offsets (#V+1)
     int64_t ring_offset = 0, ring_count = 0;                  ///< /surface/ring (neighbours)
+    int64_t ring_edge_offset = 0, ring_edge_count = 0;  ///< /surface/ring_edge (0 or ring_count)
     int64_t sphere_offset = 0, sphere_count = 0;
     int64_t theta_offset = 0, theta_count = 0;
     int64_t phi_offset = 0, phi_count = 0;
@@ -38,6 +39,7 @@ struct IndexRow {
     int64_t recon_offset = 0, recon_count = 0;
 
     int64_t split_vertices = 0;
+    int64_t midpoint_vertices = 0;
     int32_t north = -1, south = -1;
     engine::SolveReport latitude_report, longitude_report;
     engine::ImageFrame frame;
@@ -58,7 +60,8 @@ public:
     /// Appends one object (done or failed) and flushes; the index row is written last.
     /// \throws engine::IoError on a write error (disk full names the file); the writer is
     ///         unusable afterwards. engine::InvalidInput for a duplicate id or arrays whose sizes
-    ///         are not multiples of their widths.
+    ///         are not multiples of their widths, or a non-empty surface.ring_edge whose length
+    ///         differs from surface.ring.neighbors.
     void append(const engine::ObjectRecord& record);
     /// Flushes and closes (also done by the destructor, which never throws).
     void close();
