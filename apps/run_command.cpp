@@ -56,13 +56,24 @@ private:
             add({nullptr, 0, stem, file.path, e.what()});
             return;
         }
-        const auto counts = stages::label_counts(*image);
+        const auto counts = stages::label_boxes(*image);
         auto id_for = [&](int64_t label, bool label_map) {
             return label_map ? stem + "_label" + std::to_string(label) : stem;
         };
         if (config_.input.binary) {
-            if (counts.empty()) add({nullptr, 0, stem, file.path, file.path + ": empty mask"});
-            else add({image, 0, stem, file.path, ""});
+            if (counts.empty()) {
+                add({nullptr, 0, stem, file.path, file.path + ": empty mask"});
+                return;
+            }
+            engine::ObjectTask task{image, 0, stem, file.path, ""};
+            task.box_lo = counts[0].lo;
+            task.box_hi = counts[0].hi;
+            for (const auto& c : counts)
+                for (int a = 0; a < 3; ++a) {
+                    task.box_lo[a] = std::min(task.box_lo[a], c.lo[a]);
+                    task.box_hi[a] = std::max(task.box_hi[a], c.hi[a]);
+                }
+            add(std::move(task));
             return;
         }
         // DESIGN §5 ids: a binary mask is `<stem>`, the labels of a label map `<stem>_label<v>`;
@@ -76,18 +87,22 @@ private:
             wanted = config_.input.labels;
             label_map = true;
         } else {
-            for (const auto& [label, n] : counts) wanted.push_back(label);
+            for (const auto& c : counts) wanted.push_back(c.label);
         }
         if (wanted.empty()) {
             add({nullptr, 0, stem, file.path, file.path + ": empty mask (no non-zero voxel)"});
             return;
         }
         for (int64_t label : wanted) {
-            const bool present = std::any_of(counts.begin(), counts.end(),
-                                             [&](const auto& c) { return c.first == label; });
+            const auto where = std::find_if(counts.begin(), counts.end(),
+                                            [&](const auto& c) { return c.label == label; });
             engine::ObjectTask task{image, label, id_for(label, label_map), file.path, ""};
-            if (!present)
+            if (where == counts.end()) {
                 task.error = file.path + ": label " + std::to_string(label) + ": empty mask";
+            } else {
+                task.box_lo = where->lo;
+                task.box_hi = where->hi;
+            }
             add(std::move(task));
         }
     }
@@ -123,7 +138,12 @@ int run_command(const RunRequest& request) {
         engine::RunCallbacks callbacks;
         callbacks.next = [&] { return source.next(); };
         callbacks.process = [&](const engine::ObjectTask& task, engine::ObjectRecord& record) {
-            stages::run_pipeline(*task.image, task.label, request.config, record);
+            stages::LabelBox box;
+            box.lo = task.box_lo;
+            box.hi = task.box_hi;
+            const bool known = task.box_hi[0] >= task.box_lo[0];
+            stages::run_pipeline(*task.image, task.label, request.config, record,
+                                 known ? &box : nullptr);
         };
         callbacks.write = [&](const engine::ObjectRecord& record) {
             store.append(record);

@@ -2,6 +2,7 @@
 /// The object stream (DESIGN §3, STYLE "the graph is thin"): a TBB flow graph with a source, a
 /// limiter bounding the objects in flight, a processing node of unlimited concurrency, a
 /// sequencer restoring input order, and one serial writer — the only place results are written.
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -21,6 +22,8 @@ struct ObjectTask {
     std::string id;
     std::string source;
     std::string error;      ///< non-empty: the object fails with this reason at stage "load"
+    /// Bounding box of the object's voxels in the image (inclusive), when known; hi < lo: unknown.
+    std::array<int64_t, 3> box_lo{0, 0, 0}, box_hi{-1, -1, -1};
 };
 
 struct RunCallbacks {

@@ -60,22 +60,52 @@ Components connected_components(const engine::ImageFrame& frame, const std::vect
     return out;
 }
 
-std::vector<std::pair<int64_t, int64_t>> label_counts(const engine::LabelImage& image) {
-    std::map<int64_t, int64_t> counts;
-    for (int32_t v : image.labels)
-        if (v != 0) ++counts[v];
-    return {counts.begin(), counts.end()};
+std::vector<LabelBox> label_boxes(const engine::LabelImage& image) {
+    std::map<int64_t, LabelBox> boxes;
+    const auto& f = image.frame;
+    LabelBox* last = nullptr;  // runs of one label are common: skip the map lookup
+    for (int64_t z = 0; z < f.size[2]; ++z)
+        for (int64_t y = 0; y < f.size[1]; ++y)
+            for (int64_t x = 0; x < f.size[0]; ++x) {
+                const int32_t v = image.labels[f.linear(x, y, z)];
+                if (v == 0) continue;
+                if (last == nullptr || last->label != v) {
+                    auto [it, fresh] = boxes.try_emplace(v);
+                    last = &it->second;
+                    if (fresh) {
+                        last->label = v;
+                        last->lo = {x, y, z};
+                        last->hi = {x, y, z};
+                    }
+                }
+                ++last->voxels;
+                last->lo = {std::min(last->lo[0], x), std::min(last->lo[1], y),
+                            std::min(last->lo[2], z)};
+                last->hi = {std::max(last->hi[0], x), std::max(last->hi[1], y),
+                            std::max(last->hi[2], z)};
+            }
+    std::vector<LabelBox> out;
+    out.reserve(boxes.size());
+    for (auto& [label, box] : boxes) out.push_back(box);
+    return out;
 }
 
 ExtractResult extract_object(const engine::LabelImage& image, int64_t label,
-                             const ExtractOptions& options) {
+                             const ExtractOptions& options, const LabelBox* box) {
     const auto& f = image.frame;
     std::array<int64_t, 3> lo{f.size[0], f.size[1], f.size[2]}, hi{-1, -1, -1};
     int64_t count = 0;
     auto selected = [&](int32_t v) { return label == 0 ? v != 0 : v == label; };
-    for (int64_t z = 0; z < f.size[2]; ++z)
-        for (int64_t y = 0; y < f.size[1]; ++y)
-            for (int64_t x = 0; x < f.size[0]; ++x) {
+    std::array<int64_t, 3> scan_lo{0, 0, 0}, scan_hi{f.size[0] - 1, f.size[1] - 1, f.size[2] - 1};
+    if (box != nullptr) {
+        for (int a = 0; a < 3; ++a) {
+            scan_lo[a] = std::max<int64_t>(0, box->lo[a]);
+            scan_hi[a] = std::min<int64_t>(f.size[a] - 1, box->hi[a]);
+        }
+    }
+    for (int64_t z = scan_lo[2]; z <= scan_hi[2]; ++z)
+        for (int64_t y = scan_lo[1]; y <= scan_hi[1]; ++y)
+            for (int64_t x = scan_lo[0]; x <= scan_hi[0]; ++x) {
                 if (!selected(image.labels[f.linear(x, y, z)])) continue;
                 ++count;
                 lo = {std::min(lo[0], x), std::min(lo[1], y), std::min(lo[2], z)};

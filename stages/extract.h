@@ -1,6 +1,7 @@
 #pragma once
 /// `extract` (thesis §2.2.1): one object's voxels from a label image, its largest connected
 /// component, cavities filled, cropped to its bounding box with a one-voxel background margin.
+#include <array>
 #include <cstdint>
 #include <utility>
 #include <vector>
@@ -21,17 +22,27 @@ struct ExtractResult {
     engine::ExtractReport report;
 };
 
+/// Where a label is in an image: its voxel count and bounding box (inclusive index ranges).
+struct LabelBox {
+    int64_t label = 0;
+    int64_t voxels = 0;
+    std::array<int64_t, 3> lo{0, 0, 0}, hi{-1, -1, -1};
+};
+
+/// Non-zero labels of the image with their voxel counts and bounding boxes, ascending by label;
+/// one pass over the image, so that extracting each of many labels scans only its box.
+[[nodiscard]] std::vector<LabelBox> label_boxes(const engine::LabelImage& image);
+
 /// The voxels of `image` equal to `label` (label 0: every non-zero voxel, i.e. `--binary`).
+/// `box`, if given, must contain every voxel of the label (from label_boxes); only it is scanned.
 /// Components: 6-connectivity = face neighbours, 26 = face, edge and corner neighbours; the
 /// background of a 6-object is 26-connected and vice versa. Ties between equally large
 /// components go to the one with the lowest first voxel (x fastest order).
 /// \throws engine::InvalidInput "label L: empty mask" if no voxel carries the label.
 [[nodiscard]] ExtractResult extract_object(const engine::LabelImage& image, int64_t label,
-                                           const ExtractOptions& options = {});
+                                           const ExtractOptions& options = {},
+                                           const LabelBox* box = nullptr);
 
-/// Non-zero labels of the image with their voxel counts, ascending by label.
-[[nodiscard]] std::vector<std::pair<int64_t, int64_t>> label_counts(
-    const engine::LabelImage& image);
 
 /// Components of `mask` (values != 0) under `connectivity` (6, 18 or 26): component id per
 /// voxel (−1 for background) and the component sizes. Used by extract and by the tests.

@@ -42,7 +42,7 @@ HarmonicOptions harmonic_options(const engine::Config& config) {
 }  // namespace
 
 void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::Config& config,
-                  engine::ObjectRecord& record) {
+                  engine::ObjectRecord& record, const LabelBox* box) {
     record.frame = image.frame;
     engine::VoxelMask mask;
     timed(record, "extract", [&] {
@@ -50,7 +50,7 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
         o.connectivity = config.input.connectivity;
         o.largest_component = config.extract.largest_component;
         o.fill_cavities = config.extract.fill_cavities;
-        auto result = extract_object(image, label, o);
+        auto result = extract_object(image, label, o, box);
         mask = std::move(result.mask);
         record.extract = result.report;
     });

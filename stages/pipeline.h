@@ -7,6 +7,7 @@
 #include "engine/config.h"
 #include "engine/image.h"
 #include "engine/object_record.h"
+#include "stages/extract.h"
 
 namespace voxsphere::stages {
 
@@ -14,7 +15,8 @@ namespace voxsphere::stages {
 /// `record` (identity fields are left as they are). Each stage's time and memory is appended to
 /// record.timings; record.failed_stage names the stage running when an exception escapes.
 /// \throws whatever a stage throws (engine::InvalidInput, TopologyError, NumericalError).
+/// \param box where the label is (from label_boxes), or null to scan the whole image.
 void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::Config& config,
-                  engine::ObjectRecord& record);
+                  engine::ObjectRecord& record, const LabelBox* box = nullptr);
 
 }  // namespace voxsphere::stages

@@ -233,7 +233,9 @@ engine::Surface build_surface(const engine::VoxelMask& mask, const SurfaceOption
     std::vector<Insert> inserts;
     std::vector<std::array<int32_t, 2>> midpoint_ends;
     const auto nv0 = static_cast<int32_t>(fan_offsets.size() - 1);
-    if (object26 && critical_edges) {
+    int64_t doubled_edges = 0;
+    std::array<int32_t, 3> first_doubled{0, 0, 0};
+    if (critical_edges) {
         struct EdgeUse {
             int32_t lo, hi, face, slot;
         };
@@ -256,7 +258,12 @@ engine::Surface build_surface(const engine::VoxelMask& mask, const SurfaceOption
         for (size_t i = 0; i < uses.size();) {
             size_t j = i;
             while (j < uses.size() && uses[j].lo == uses[i].lo && uses[j].hi == uses[i].hi) ++j;
-            if (j - i == 4) {
+            if (j - i == 4 && !object26) {
+                // 6: the two voxels along the edge are joined on both sides of it, around a
+                // background that is 26-connected through the edge: a handle.
+                if (doubled_edges++ == 0)
+                    for (int a = 0; a < 3; ++a) first_doubled[a] = lattice[3 * uses[i].lo + a];
+            } else if (j - i == 4) {
                 // The sheet wrapping the background voxel with the lower index gets the midpoint.
                 int64_t bg = INT64_MAX;
                 for (size_t u = i; u < j; ++u) bg = std::min(bg, background_of(uses[u].face));
@@ -271,6 +278,16 @@ engine::Surface build_surface(const engine::VoxelMask& mask, const SurfaceOption
         std::sort(inserts.begin(), inserts.end(), [](const Insert& x, const Insert& y) {
             return x.face != y.face ? x.face < y.face : x.slot < y.slot;
         });
+    }
+    if (doubled_edges > 0) {
+        std::string where = "(";  // built in steps: GCC 12 -Wrestrict false positive
+        where += std::to_string(first_doubled[0]) + ",";
+        where += std::to_string(first_doubled[1]) + ",";
+        where += std::to_string(first_doubled[2]) + ")";
+        throw engine::TopologyError(
+            "not genus 0 under 6-connectivity: voxels meeting only along an edge are joined on "
+            "both sides of it at " + std::to_string(doubled_edges) +
+            " edge(s), first at corner " + where + ": each is a handle around the edge");
     }
     std::vector<int32_t> insert_first(static_cast<size_t>(face_count) + 1, 0);
     for (const auto& ins : inserts) ++insert_first[static_cast<size_t>(ins.face) + 1];

@@ -72,12 +72,21 @@ TEST(ExtractTest, options_can_keep_everything) {
 
 TEST(ExtractTest, labels_and_binary) {
     const auto image = fixture();
-    const auto counts = stages::label_counts(image);
-    ASSERT_EQ(counts.size(), 2u);
-    EXPECT_EQ(counts[0].first, 2);
-    EXPECT_EQ(counts[0].second, 209);
-    EXPECT_EQ(counts[1].first, 5);
-    EXPECT_EQ(counts[1].second, 3);
+    const auto boxes = stages::label_boxes(image);
+    ASSERT_EQ(boxes.size(), 2u);
+    EXPECT_EQ(boxes[0].label, 2);
+    EXPECT_EQ(boxes[0].voxels, 209);
+    EXPECT_EQ(boxes[0].lo, (std::array<int64_t, 3>{2, 2, 2}));
+    EXPECT_EQ(boxes[0].hi, (std::array<int64_t, 3>{8, 8, 7}));
+    EXPECT_EQ(boxes[1].label, 5);
+    EXPECT_EQ(boxes[1].voxels, 3);
+    EXPECT_EQ(boxes[1].lo, (std::array<int64_t, 3>{11, 2, 2}));
+    EXPECT_EQ(boxes[1].hi, (std::array<int64_t, 3>{11, 4, 2}));
+    // With the box hint, extract scans only the box and gives the same result.
+    const auto hinted = stages::extract_object(image, 2, {}, &boxes[0]);
+    const auto full = stages::extract_object(image, 2);
+    EXPECT_EQ(hinted.mask.data, full.mask.data);
+    EXPECT_EQ(hinted.mask.index_offset, full.mask.index_offset);
     const auto all = stages::extract_object(image, 0);  // --binary: every non-zero voxel
     EXPECT_EQ(all.report.input_voxels, 212);
     EXPECT_EQ(stages::extract_object(image, 5).report.object_voxels, 3);

@@ -248,3 +248,18 @@ TEST(SurfaceTest, vertex_limit_is_enforced) {
     EXPECT_THROW((void)stages::build_surface(mask_of({4, 3, 3}, {{1, 1, 1}, {2, 1, 1}}), o),
                  engine::InvalidInput);
 }
+
+TEST(SurfaceTest, edge_contact_joined_on_both_sides_is_a_handle_under_6) {
+    // Two voxels meeting along a z edge, joined through the layers below and above it: under 6
+    // the loop goes around the background that passes through the edge (genus 1).
+    const auto mask = mask_of({5, 5, 5}, {{1, 1, 2}, {2, 2, 2},              // the edge contact
+                                          {1, 1, 1}, {2, 1, 1}, {2, 2, 1},   // below
+                                          {1, 1, 3}, {2, 1, 3}, {2, 2, 3}});  // above
+    try {
+        (void)stages::build_surface(mask);
+        FAIL() << "expected a TopologyError";
+    } catch (const engine::TopologyError& e) {
+        EXPECT_NE(std::string(e.what()).find("handle around the edge"), std::string::npos)
+            << e.what();
+    }
+}
