@@ -8,6 +8,9 @@
 
 namespace voxsphere::io::detail {
 
+/// True if the file starts with the HDF5 signature (MINC2 rather than MINC1/NetCDF).
+[[nodiscard]] bool is_hdf5_file(const std::string& path);
+
 /// Reads `/minc-2.0/image/0/image` with its `dimorder`, and step/start/direction_cosines of
 /// `/minc-2.0/dimensions/{x,y,z}space`. Image axes are xspace, yspace, zspace (x fastest);
 /// MINC's world frame (RAS) is returned in ITK's LPS convention.
