@@ -68,6 +68,7 @@ int main(int argc, char** argv) {
                  "segmented 3D objects"};
     app.footer(kExitCodes);
     app.require_subcommand(1);
+    app.fallthrough();  // --quiet may follow the subcommand
     app.set_version_flag("--version", VOXSPHERE_VERSION);
     bool quiet = false;
     app.add_flag("--quiet,-q", quiet, "No progress or summary on stderr");
