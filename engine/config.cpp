@@ -129,7 +129,8 @@ void apply_override(Config& config, const std::string& assignment) {
     if (eq == std::string::npos || eq == 0) throw ConfigError(where + ": expected key=value");
     const std::string key = assignment.substr(0, eq);
     std::string value = assignment.substr(eq + 1);
-    const auto list = fields(config);
+    Config updated = config;  // a rejected override leaves the config as it was
+    const auto list = fields(updated);
     const Field* f = find_field(list, key);
     if (f == nullptr) throw ConfigError(where + ": unknown key '" + key + "'");
     toml::table parsed;
@@ -145,7 +146,8 @@ void apply_override(Config& config, const std::string& assignment) {
         }
     }
     assign(*f, *parsed.get("v"), where);
-    validate(config);
+    validate(updated);
+    config = std::move(updated);
 }
 
 void validate(const Config& c) {

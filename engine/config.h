@@ -47,7 +47,7 @@ struct Config {
 /// Applies one `key=value` override (`param.method=harmonic`, `sh.error_degrees=[5,10]`);
 /// the value is parsed as a TOML value, bare words as strings.
 /// \throws ConfigError for unknown keys, wrong types or out-of-range values.
-void apply_override(Config& config, const std::string& assignment);
+void apply_override(Config& config, const std::string& assignment);  // unchanged if it throws
 
 /// Checks ranges and combinations. \throws ConfigError.
 void validate(const Config& config);

@@ -223,18 +223,17 @@ engine::Surface build_surface(const engine::VoxelMask& mask, const SurfaceOption
             ": each is a tunnel through the object (not under --connectivity 26)");
     }
 
-    // 26: where two object voxels meet only along an edge and neither end of the edge was split,
-    // the two sheets through the edge join the same two vertices (a doubled edge: a 2-manifold,
-    // but not a simplicial one). One sheet gets a new vertex at the edge's midpoint, so that
-    // every edge of the triangulation is shared by exactly two triangles.
+    // Where two object voxels meet only along an edge and neither end of the edge was split, the
+    // two sheets through the edge join the same two vertices (a doubled edge: a 2-manifold, but
+    // not a simplicial one). One sheet gets a new vertex at the edge's midpoint, so that every
+    // edge of the triangulation is shared by exactly two triangles; the Euler characteristic
+    // then decides the genus.
     struct Insert {
         int32_t face, slot, vertex;  // `vertex` goes between corners slot and slot+1 of face
     };
     std::vector<Insert> inserts;
     std::vector<std::array<int32_t, 2>> midpoint_ends;
     const auto nv0 = static_cast<int32_t>(fan_offsets.size() - 1);
-    int64_t doubled_edges = 0;
-    std::array<int32_t, 3> first_doubled{0, 0, 0};
     if (critical_edges) {
         struct EdgeUse {
             int32_t lo, hi, face, slot;
@@ -249,8 +248,9 @@ engine::Surface build_surface(const engine::VoxelMask& mask, const SurfaceOption
         std::sort(uses.begin(), uses.end(), [](const EdgeUse& x, const EdgeUse& y) {
             return x.lo != y.lo ? x.lo < y.lo : x.hi != y.hi ? x.hi < y.hi : x.face < y.face;
         });
-        auto background_of = [&](int32_t f) {
+        auto sheet_of = [&](int32_t f) {
             const int64_t v = face_voxel[f];
+            if (!object26) return v;
             const int d = face_dir[f];
             const int64_t x = v % nx, y = (v / nx) % ny, z = v / (nx * ny);
             return frame.linear(x + kNormal[d][0], y + kNormal[d][1], z + kNormal[d][2]);
@@ -258,19 +258,15 @@ engine::Surface build_surface(const engine::VoxelMask& mask, const SurfaceOption
         for (size_t i = 0; i < uses.size();) {
             size_t j = i;
             while (j < uses.size() && uses[j].lo == uses[i].lo && uses[j].hi == uses[i].hi) ++j;
-            if (j - i == 4 && !object26) {
-                // 6: the two voxels along the edge are joined on both sides of it, around a
-                // background that is 26-connected through the edge: a handle.
-                if (doubled_edges++ == 0)
-                    for (int a = 0; a < 3; ++a) first_doubled[a] = lattice[3 * uses[i].lo + a];
-            } else if (j - i == 4) {
-                // The sheet wrapping the background voxel with the lower index gets the midpoint.
-                int64_t bg = INT64_MAX;
-                for (size_t u = i; u < j; ++u) bg = std::min(bg, background_of(uses[u].face));
+            if (j - i == 4) {
+                // The sheet wrapping the voxel with the lower index gets the midpoint: under 26 a
+                // sheet is the two faces of one background voxel, under 6 of one object voxel.
+                int64_t key = INT64_MAX;
+                for (size_t u = i; u < j; ++u) key = std::min(key, sheet_of(uses[u].face));
                 const int32_t mid = nv0 + static_cast<int32_t>(midpoint_ends.size());
                 midpoint_ends.push_back({uses[i].lo, uses[i].hi});
                 for (size_t u = i; u < j; ++u)
-                    if (background_of(uses[u].face) == bg)
+                    if (sheet_of(uses[u].face) == key)
                         inserts.push_back({uses[u].face, uses[u].slot, mid});
             }
             i = j;
@@ -278,16 +274,6 @@ engine::Surface build_surface(const engine::VoxelMask& mask, const SurfaceOption
         std::sort(inserts.begin(), inserts.end(), [](const Insert& x, const Insert& y) {
             return x.face != y.face ? x.face < y.face : x.slot < y.slot;
         });
-    }
-    if (doubled_edges > 0) {
-        std::string where = "(";  // built in steps: GCC 12 -Wrestrict false positive
-        where += std::to_string(first_doubled[0]) + ",";
-        where += std::to_string(first_doubled[1]) + ",";
-        where += std::to_string(first_doubled[2]) + ")";
-        throw engine::TopologyError(
-            "not genus 0 under 6-connectivity: voxels meeting only along an edge are joined on "
-            "both sides of it at " + std::to_string(doubled_edges) +
-            " edge(s), first at corner " + where + ": each is a handle around the edge");
     }
     std::vector<int32_t> insert_first(static_cast<size_t>(face_count) + 1, 0);
     for (const auto& ins : inserts) ++insert_first[static_cast<size_t>(ins.face) + 1];

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <random>
 #include <set>
 
 #include "engine/errors.h"
@@ -249,17 +250,84 @@ TEST(SurfaceTest, vertex_limit_is_enforced) {
                  engine::InvalidInput);
 }
 
-TEST(SurfaceTest, edge_contact_joined_on_both_sides_is_a_handle_under_6) {
+// The (6,26) Euler number of the voxel-centre complex: voxels − face-adjacent pairs + full 2×2
+// squares − full 2×2×2 cubes (STATS.tsv's chi6); the surface of a connected object without
+// cavities has Euler characteristic 2·chi6.
+int64_t chi6(const engine::VoxelMask& m) {
+    const auto& s = m.frame.size;
+    auto at = [&](int64_t x, int64_t y, int64_t z) {
+        return x >= 0 && y >= 0 && z >= 0 && x < s[0] && y < s[1] && z < s[2] &&
+               m.data[m.frame.linear(x, y, z)] != 0;
+    };
+    int64_t v = 0, e = 0, f = 0, c = 0;
+    for (int64_t z = 0; z < s[2]; ++z)
+        for (int64_t y = 0; y < s[1]; ++y)
+            for (int64_t x = 0; x < s[0]; ++x) {
+                if (!at(x, y, z)) continue;
+                ++v;
+                e += at(x + 1, y, z) + at(x, y + 1, z) + at(x, y, z + 1);
+                f += (at(x + 1, y, z) && at(x, y + 1, z) && at(x + 1, y + 1, z)) +
+                     (at(x + 1, y, z) && at(x, y, z + 1) && at(x + 1, y, z + 1)) +
+                     (at(x, y + 1, z) && at(x, y, z + 1) && at(x, y + 1, z + 1));
+                c += at(x + 1, y, z) && at(x, y + 1, z) && at(x, y, z + 1) &&
+                     at(x + 1, y + 1, z) && at(x + 1, y, z + 1) && at(x, y + 1, z + 1) &&
+                     at(x + 1, y + 1, z + 1);
+            }
+    return v - e + f - c;
+}
+
+TEST(SurfaceTest, edge_contact_joined_on_both_sides_gets_a_midpoint_under_6) {
     // Two voxels meeting along a z edge, joined through the layers below and above it: under 6
-    // the loop goes around the background that passes through the edge (genus 1).
+    // neither end of the edge is split, so one of the two sheets gets a midpoint vertex.
     const auto mask = mask_of({5, 5, 5}, {{1, 1, 2}, {2, 2, 2},              // the edge contact
                                           {1, 1, 1}, {2, 1, 1}, {2, 2, 1},   // below
                                           {1, 1, 3}, {2, 1, 3}, {2, 2, 3}});  // above
-    try {
-        (void)stages::build_surface(mask);
-        FAIL() << "expected a TopologyError";
-    } catch (const engine::TopologyError& e) {
-        EXPECT_NE(std::string(e.what()).find("handle around the edge"), std::string::npos)
-            << e.what();
+    const auto s = stages::build_surface(mask);
+    EXPECT_EQ(s.midpoint_vertices, 1);
+    const auto topo = stages::analyze_topology(s.triangles, s.vertex_count());
+    EXPECT_EQ(topo.nonmanifold_edges, 0);
+    EXPECT_EQ(topo.nonmanifold_vertices, 0);
+    EXPECT_EQ(topo.components, 1);
+    EXPECT_EQ(topo.euler, 2 * chi6(mask));
+}
+
+// Property over random objects: whenever the surface stage accepts an object, its surface is a
+// closed manifold whose Euler characteristic is 2·chi6; every object it rejects has chi6 ≠ 1
+// (no genus-0 object is refused), under 6-connectivity.
+TEST(SurfaceTest, random_objects_match_the_voxel_euler_number) {
+    std::mt19937 rng(12345);
+    int accepted = 0, rejected = 0, with_midpoints = 0, with_splits = 0;
+    for (int trial = 0; trial < 3000; ++trial) {
+        const double density = 0.35 + 0.4 * std::uniform_real_distribution<double>(0, 1)(rng);
+        auto image = engine::make_binary_image({8, 8, 8}, [&](auto x, auto y, auto z) {
+            const bool inner = x >= 1 && y >= 1 && z >= 1 && x <= 6 && y <= 6 && z <= 6;
+            return inner && std::uniform_real_distribution<double>(0, 1)(rng) < density;
+        });
+        if (stages::label_boxes(image).empty()) continue;
+        const auto ex = stages::extract_object(image, 0);
+        const int64_t expected = chi6(ex.mask);
+        try {
+            const auto s = stages::build_surface(ex.mask);
+            const auto topo = stages::analyze_topology(s.triangles, s.vertex_count());
+            ASSERT_EQ(topo.boundary_edges + topo.nonmanifold_edges + topo.misoriented_edges +
+                          topo.nonmanifold_vertices,
+                      0)
+                << "trial " << trial;
+            ASSERT_EQ(topo.components, 1) << "trial " << trial;
+            ASSERT_EQ(topo.euler, 2 * expected) << "trial " << trial;
+            ASSERT_NEAR(stages::mesh_volume(s.vertices, s.triangles),
+                        static_cast<double>(ex.report.object_voxels), 1e-9);
+            ++accepted;
+            with_midpoints += s.midpoint_vertices > 0;
+            with_splits += s.split_vertices > 0;
+        } catch (const engine::TopologyError& e) {
+            ASSERT_NE(expected, 1) << "trial " << trial << ": " << e.what();
+            ++rejected;
+        }
     }
+    // The sample must exercise every branch.
+    EXPECT_GT(accepted, 100);
+    EXPECT_GT(rejected, 100);
+    EXPECT_GT(with_midpoints, 10);
+    EXPECT_GT(with_splits, 10);
 }

@@ -1,0 +1,88 @@
+#include "engine/config.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "engine/errors.h"
+
+using namespace voxsphere::engine;
+
+namespace {
+
+std::string write_temp(const std::string& name, const std::string& text) {
+    const auto p = std::filesystem::temp_directory_path() / ("voxsphere_config_" + name);
+    std::ofstream(p) << text;
+    return p.string();
+}
+
+std::string expect_config_error(const std::function<void()>& f) {
+    try {
+        f();
+    } catch (const ConfigError& e) {
+        return e.what();
+    }
+    ADD_FAILURE() << "expected a ConfigError";
+    return {};
+}
+
+}  // namespace
+
+TEST(ConfigTest, shipped_default_file_equals_built_in_defaults) {
+    const Config loaded = load_config(std::string(VOXSPHERE_SOURCE_DIR) + "/configs/default.toml");
+    EXPECT_EQ(to_toml(loaded), to_toml(Config{}));
+}
+
+TEST(ConfigTest, toml_round_trip) {
+    Config c;
+    apply_override(c, "sh.degree=30");
+    apply_override(c, "param.method=harmonic");
+    apply_override(c, "input.labels=[3, 17]");
+    apply_override(c, "param.tolerance=1e-9");
+    apply_override(c, "run.progress=false");
+    const Config back = load_config(write_temp("round.toml", to_toml(c)));
+    EXPECT_EQ(back.sh.degree, 30);
+    EXPECT_EQ(back.param.method, "harmonic");
+    EXPECT_EQ(back.input.labels, (std::vector<int64_t>{3, 17}));
+    EXPECT_DOUBLE_EQ(back.param.tolerance, 1e-9);
+    EXPECT_FALSE(back.run.progress);
+    EXPECT_EQ(to_toml(back), to_toml(c));
+}
+
+TEST(ConfigTest, overrides_are_checked) {
+    Config c;
+    EXPECT_NE(expect_config_error([&] { apply_override(c, "nosuch.key=1"); }).find("nosuch.key"),
+              std::string::npos);
+    EXPECT_NE(expect_config_error([&] { apply_override(c, "sh.degree=abc"); })
+                  .find("expected an integer"),
+              std::string::npos);
+    EXPECT_NE(expect_config_error([&] { apply_override(c, "input.connectivity=18"); })
+                  .find("must be 6 or 26"),
+              std::string::npos);
+    EXPECT_NE(expect_config_error([&] { apply_override(c, "param.method=hierarchy"); })
+                  .find("not implemented"),
+              std::string::npos);
+    EXPECT_NE(expect_config_error([&] { apply_override(c, "param.method=bogus"); })
+                  .find("unknown method"),
+              std::string::npos);
+    EXPECT_NE(expect_config_error([&] { apply_override(c, "sh.degree"); }).find("key=value"),
+              std::string::npos);
+    Config d;
+    d.sh.degree = 4;
+    EXPECT_NE(expect_config_error([&] { validate(d); }).find("sh.error_degrees"),
+              std::string::npos);
+}
+
+TEST(ConfigTest, file_errors_name_file_and_key) {
+    const auto bad_syntax = write_temp("syntax.toml", "[sh\ndegree = 3\n");
+    EXPECT_NE(expect_config_error([&] { (void)load_config(bad_syntax); }).find(bad_syntax),
+              std::string::npos);
+    const auto unknown = write_temp("unknown.toml", "[sh]\ndegre = 3\n");
+    const auto msg = expect_config_error([&] { (void)load_config(unknown); });
+    EXPECT_NE(msg.find(unknown), std::string::npos);
+    EXPECT_NE(msg.find("sh.degre"), std::string::npos);
+    const auto wrong_type = write_temp("type.toml", "[run]\nprogress = 1\n");
+    EXPECT_NE(expect_config_error([&] { (void)load_config(wrong_type); }).find("true or false"),
+              std::string::npos);
+}
