@@ -1,0 +1,108 @@
+// `voxsphere run` on every image of ../shared/data (label "slow": about 5 minutes on 2 cores):
+// every object of STATS.tsv gets a stored result or a failure record with a reason, every object
+// that STATS.tsv calls genus 0 under (6,26) is parameterized, and no other object is.
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <regex>
+#include <sstream>
+#include <sys/wait.h>
+
+#include "tests/helpers.h"
+
+namespace fs = std::filesystem;
+
+namespace {
+
+int run(const std::string& args, std::string* out = nullptr) {
+    const std::string cmd = std::string(VOXSPHERE_BINARY) + " " + args;
+    FILE* p = popen(cmd.c_str(), "r");
+    if (p == nullptr) return -1;
+    std::array<char, 65536> buf{};
+    size_t n;
+    while ((n = fread(buf.data(), 1, buf.size(), p)) > 0)
+        if (out != nullptr) out->append(buf.data(), n);
+    const int status = pclose(p);
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+std::string stem_of(const std::string& path) {
+    std::string name = fs::path(path).filename().string();
+    for (const char* ext : {".nii.gz", ".nii", ".nrrd", ".mnc", ".mgz", ".tif"}) {
+        const std::string e = ext;
+        if (name.size() > e.size() && name.compare(name.size() - e.size(), e.size(), e) == 0)
+            return name.substr(0, name.size() - e.size());
+    }
+    return name;
+}
+
+}  // namespace
+
+TEST(SharedDataSlowTest, every_object_has_a_result_or_a_reason) {
+    const auto data = voxsphere::testing::shared_data("");
+    const auto stats_path = voxsphere::testing::shared_data("STATS.tsv");
+    if (data.empty() || stats_path.empty()) GTEST_SKIP() << "../shared/data absent";
+    const fs::path dir = fs::temp_directory_path() / "voxsphere_shared_data_test";
+    fs::remove_all(dir);
+    fs::create_directories(dir);
+    const auto store = (dir / "all.h5").string();
+    std::string log;
+    const int code = run("run --quiet " + data + " --out " + store + " 2>&1", &log);
+    EXPECT_EQ(code, 3) << log.substr(0, 2000);  // completed, some objects failed
+
+    std::string json;
+    ASSERT_EQ(run("inspect " + store + " --json", &json), 0);
+    std::map<std::string, nlohmann::json> rows;
+    std::istringstream lines(json);
+    std::string line;
+    while (std::getline(lines, line))
+        if (!line.empty()) {
+            auto j = nlohmann::json::parse(line);
+            rows[j["id"].get<std::string>()] = j;
+        }
+
+    // STATS.tsv: file, shape, spacing, label, …, chi6 (column 10), …, g0 (column 19).
+    std::ifstream stats(stats_path);
+    std::getline(stats, line);
+    std::map<std::string, std::vector<std::pair<std::string, bool>>> by_file;  // label, g0
+    while (std::getline(stats, line)) {
+        std::vector<std::string> cells;
+        std::stringstream ss(line);
+        std::string cell;
+        while (std::getline(ss, cell, '\t')) cells.push_back(cell);
+        ASSERT_GE(cells.size(), 22u);
+        by_file[stem_of(cells[0])].push_back({cells[3], cells[18] == "1"});
+    }
+    int64_t checked = 0, genus0 = 0;
+    for (const auto& [stem, labels] : by_file) {
+        // STATS.tsv binarizes this file (label 1 = all non-zero voxels), but it stores labels
+        // 0–106 scaled into bytes; voxsphere reads the subfield labels back (io/minc_hdf5.cpp).
+        if (stem == "hippocampus-subfields_model_model_labels") continue;
+        for (const auto& [label, g0] : labels) {
+            const std::string id = labels.size() == 1 && rows.count(stem) ? stem
+                                                                          : stem + "_label" + label;
+            SCOPED_TRACE(id);
+            ASSERT_TRUE(rows.count(id)) << "no record";
+            const auto& j = rows[id];
+            ++checked;
+            if (j["status"] == "failed") {
+                EXPECT_FALSE(j["reason"].get<std::string>().empty());
+                EXPECT_FALSE(g0) << "a genus-0 object was refused: " << j["reason"];
+            } else {
+                EXPECT_EQ(j["status"], "done");
+                EXPECT_TRUE(g0) << "an object that is not genus 0 under (6,26) was accepted";
+                if (j["flips"] == 0)  // a bijective map covers the sphere once
+                    EXPECT_NEAR(j["spherical_area_sum"].get<double>(), 4 * M_PI, 1e-6);
+                ++genus0;
+            }
+        }
+    }
+    EXPECT_EQ(checked, 2787);
+    std::printf("[ shared   ] %lld objects checked, %lld parameterized\n",
+                static_cast<long long>(checked), static_cast<long long>(genus0));
+}
