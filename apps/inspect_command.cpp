@@ -45,6 +45,7 @@ nlohmann::json row_json(const io::IndexRow& r, const engine::ObjectRecord* full)
         j["north"] = full->north;
         j["south"] = full->south;
         j["split_vertices"] = full->surface.split_vertices;
+        j["midpoint_vertices"] = full->surface.midpoint_vertices;
         for (const auto& rec : full->reconstruction) {
             const std::string d = std::to_string(rec.degree);
             j["reconstruction_rms_L" + d] = number(rec.rms);
@@ -87,9 +88,8 @@ void print_metrics_table(const std::string& path) {
                         r.failed_stage.c_str(), r.reason.c_str());
             continue;
         }
-        const auto record = store.read_object(r.id);
-        const double rms = record.reconstruction.empty() ? engine::kNaN
-                                                         : record.reconstruction.back().rms_voxels;
+        const double rms = r.reconstruction.empty() ? engine::kNaN
+                                                    : r.reconstruction.back().rms_voxels;
         const auto& m = r.metrics;
         std::printf("%-24s %-7s %-9s %8lld %8lld %6lld %8s %9s %9s %8s %10s %8s\n", r.id.c_str(),
                     r.status.c_str(), r.method.c_str(), static_cast<long long>(r.vertices),
@@ -116,10 +116,8 @@ int inspect_command(const std::string& path, const std::string& id, bool json) {
         for (const auto& r : store.index()) {
             if (!id.empty() && r.id != id) continue;
             found = true;
-            engine::ObjectRecord full;
-            const bool have_full = r.status == "done" || !id.empty();
-            if (have_full) full = store.read_object(r.id);
-            const auto j = row_json(r, have_full ? &full : nullptr);
+            const engine::ObjectRecord full = store.read_object(r.id, /*with_arrays=*/false);
+            const auto j = row_json(r, &full);
             std::printf("%s\n", json ? j.dump().c_str() : j.dump(2).c_str());
         }
         if (!found) {

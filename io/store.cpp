@@ -966,7 +966,7 @@ int64_t StoreReader::find(const std::string& id) const {
     return it == impl_->by_id.end() ? -1 : it->second;
 }
 
-engine::ObjectRecord StoreReader::read_object(const std::string& id) const {
+engine::ObjectRecord StoreReader::read_object(const std::string& id, bool with_arrays) const {
     const Impl& s = *impl_;
     const int64_t i = find(id);
     if (i < 0) throw engine::InvalidInput(s.ctx.path + ": no object '" + id + "'");
@@ -1004,17 +1004,19 @@ engine::ObjectRecord StoreReader::read_object(const std::string& id) const {
                            static_cast<hsize_t>(count));
     };
     auto& sf = rec.surface;
-    slice(sf.vertices, kVertices, r.vertex_offset, r.vertices);
-    slice(sf.lattice, kLattice, r.lattice_offset, r.lattice_count);
-    slice(sf.triangles, kTriangles, r.triangle_offset, r.triangles);
-    slice(sf.quads, kQuads, r.quad_offset, r.quads);
-    slice(sf.ring.offsets, kRingOffsets, r.ring_offsets_offset, r.ring_offsets_count);
-    slice(sf.ring.neighbors, kRing, r.ring_offset, r.ring_count);
-    slice(sf.ring_edge, kRingEdge, r.ring_edge_offset, r.ring_edge_count);
-    slice(rec.sphere, kSphere, r.sphere_offset, r.sphere_count);
-    slice(rec.theta, kTheta, r.theta_offset, r.theta_count);
-    slice(rec.phi, kPhi, r.phi_offset, r.phi_count);
-    slice(rec.coefficients, kCoefficients, r.coefficient_offset, r.coefficient_count);
+    if (with_arrays) {  // else metrics and timings only (inspect)
+        slice(sf.vertices, kVertices, r.vertex_offset, r.vertices);
+        slice(sf.lattice, kLattice, r.lattice_offset, r.lattice_count);
+        slice(sf.triangles, kTriangles, r.triangle_offset, r.triangles);
+        slice(sf.quads, kQuads, r.quad_offset, r.quads);
+        slice(sf.ring.offsets, kRingOffsets, r.ring_offsets_offset, r.ring_offsets_count);
+        slice(sf.ring.neighbors, kRing, r.ring_offset, r.ring_count);
+        slice(sf.ring_edge, kRingEdge, r.ring_edge_offset, r.ring_edge_count);
+        slice(rec.sphere, kSphere, r.sphere_offset, r.sphere_count);
+        slice(rec.theta, kTheta, r.theta_offset, r.theta_count);
+        slice(rec.phi, kPhi, r.phi_offset, r.phi_count);
+        slice(rec.coefficients, kCoefficients, r.coefficient_offset, r.coefficient_count);
+    }
 
     if (r.timing_count > 0) {
         std::vector<double> seconds;

@@ -91,7 +91,10 @@ public:
     /// The whole record of one object (surface, sphere, coefficients, timings, metrics); reads
     /// only that object's slices (hyperslabs).
     /// \throws engine::InvalidInput if the id is unknown, engine::IoError on a read error.
-    [[nodiscard]] engine::ObjectRecord read_object(const std::string& id) const;
+    /// With `with_arrays` false, only the index fields and the stage timings (no surface,
+    /// sphere or coefficient arrays): cheap enough to do for every object of a large store.
+    [[nodiscard]] engine::ObjectRecord read_object(const std::string& id,
+                                                   bool with_arrays = true) const;
 
 private:
     struct Impl;
