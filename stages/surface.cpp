@@ -220,7 +220,8 @@ engine::Surface build_surface(const engine::VoxelMask& mask, const SurfaceOption
         throw engine::TopologyError(
             "not genus 0 under 6-connectivity: background voxels meet only at a corner at " +
             std::to_string(inconsistent) + " lattice point(s), first at corner " + where +
-            ": each is a tunnel through the object (not under --connectivity 26)");
+            ": a tunnel through the object, or a background pocket pinched at a corner (neither "
+            "under --connectivity 26)");
     }
 
     // Where two object voxels meet only along an edge and neither end of the edge was split, the
