@@ -28,8 +28,8 @@ struct ConfigArgs {
 void add_config_options(CLI::App* cmd, ConfigArgs& a) {
     cmd->add_option("--config", a.config_file, "TOML config file (default: built-in defaults, "
                                                "as in configs/default.toml)");
-    cmd->add_option("--set", a.sets, "Override a config key, e.g. --set sh.degree=30")
-        ->take_all();
+    cmd->add_option("--set", a.sets, "Override a config key (repeatable), e.g. --set sh.degree=30")
+        ->allow_extra_args(false);
     cmd->add_option("--threads", a.threads, "Worker threads (0 = all cores)");
     cmd->add_option("--connectivity", a.connectivity,
                     "Object connectivity: 6 (default, background 26) or 26 (SPHARM-PDM)")
