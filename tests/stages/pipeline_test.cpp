@@ -1,0 +1,93 @@
+#include "stages/pipeline.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "engine/errors.h"
+#include "engine/phantoms.h"
+#include "io/image_io.h"
+#include "stages/sh_fit.h"
+#include "tests/helpers.h"
+
+using namespace voxsphere;
+
+TEST(PipelineTest, phantoms_have_complete_records) {
+    const engine::Config config;
+    for (const auto& phantom : engine::demo_phantoms()) {
+        SCOPED_TRACE(phantom.id);
+        engine::ObjectRecord r;
+        stages::run_pipeline(phantom.image, 0, config, r);
+        EXPECT_TRUE(r.failed_stage.empty());
+        EXPECT_EQ(r.method, "harmonic");
+        const auto nv = static_cast<size_t>(r.surface.vertex_count());
+        EXPECT_EQ(r.sphere.size(), 3 * nv);
+        EXPECT_EQ(r.theta.size(), nv);
+        EXPECT_EQ(r.sh_degree, 20);
+        EXPECT_EQ(r.coefficients.size(), 3u * stages::sh_count(20));
+        ASSERT_EQ(r.reconstruction.size(), 3u);
+        EXPECT_TRUE(r.latitude_report.converged);
+        EXPECT_TRUE(r.longitude_report.converged);
+        for (const char* stage : {"extract", "surface", "topology", "poles", "latitude",
+                                  "longitude", "metrics", "sh_fit", "reconstruction"})
+            EXPECT_TRUE(std::any_of(r.timings.begin(), r.timings.end(),
+                                    [&](const auto& t) { return t.stage == stage; }))
+                << stage;
+        for (size_t i = 0; i < nv; ++i) {
+            const double* u = &r.sphere[3 * i];
+            ASSERT_NEAR(u[0] * u[0] + u[1] * u[1] + u[2] * u[2], 1.0, 1e-12);
+        }
+        EXPECT_DOUBLE_EQ(r.extract.voxel_volume,
+                         static_cast<double>(std::count(phantom.image.labels.begin(),
+                                                        phantom.image.labels.end(), 1)));
+    }
+}
+
+TEST(PipelineTest, harmonic_map_of_compact_phantoms_is_bijective) {
+    const engine::Config config;
+    for (const char* id : {"ellipsoid", "cube_concavity"}) {
+        SCOPED_TRACE(id);
+        engine::ObjectRecord r;
+        stages::run_pipeline(engine::demo_phantom(id).image, 0, config, r);
+        EXPECT_EQ(r.metrics.flips, 0);
+        EXPECT_NEAR(r.metrics.spherical_area_sum, 4 * M_PI, 1e-9);
+        // Reconstruction at degree 20 follows the surface to within about a voxel
+        // (measured 0.47 and 1.05 voxels RMS with the harmonic map).
+        EXPECT_LT(r.reconstruction.back().rms_voxels, 1.5);
+        EXPECT_LT(std::abs(r.reconstruction.back().volume_rel_error), 0.05);
+    }
+}
+
+TEST(PipelineTest, elongated_phantom_clusters_and_says_so) {
+    // Paper II: the harmonic map packs the protrusions into clusters; the metrics must show it.
+    engine::ObjectRecord r;
+    stages::run_pipeline(engine::demo_phantom("protrusions").image, 0, engine::Config{}, r);
+    EXPECT_LT(r.metrics.area_ratio_min, 1e-8);
+    EXPECT_GT(r.metrics.area_distortion, 2.0);
+}
+
+TEST(PipelineTest, failures_name_their_stage) {
+    engine::Config config;
+    auto torus = engine::make_binary_image({9, 9, 5}, [](auto x, auto y, auto z) {
+        return z == 2 && x >= 2 && x <= 6 && y >= 2 && y <= 6 && !(x == 4 && y == 4);
+    });
+    engine::ObjectRecord r;
+    EXPECT_THROW(stages::run_pipeline(torus, 0, config, r), engine::TopologyError);
+    EXPECT_EQ(r.failed_stage, "topology");
+    engine::ObjectRecord e;
+    EXPECT_THROW(stages::run_pipeline(torus, 9, config, e), engine::InvalidInput);
+    EXPECT_EQ(e.failed_stage, "extract");
+}
+
+TEST(PipelineTest, real_spharm_pdm_blob) {
+    const auto nrrd = voxsphere::testing::shared_data("spharm-pdm-testing/InputImageTestForGen.nrrd");
+    if (nrrd.empty()) GTEST_SKIP() << "../shared/data absent";
+    engine::ObjectRecord r;
+    stages::run_pipeline(io::read_label_image(nrrd), 0, engine::Config{}, r);
+    EXPECT_EQ(r.surface.vertex_count(), 12296);
+    EXPECT_EQ(r.metrics.flips, 0);
+    EXPECT_NEAR(r.metrics.spherical_area_sum, 4 * M_PI, 1e-9);
+    std::printf("[ blob     ] D_A %.3f, r_min %.3g, D_L %.3f, rms(L20) %.3f voxels\n",
+                r.metrics.area_distortion, r.metrics.area_ratio_min, r.metrics.length_distortion,
+                r.reconstruction.back().rms_voxels);
+}
