@@ -5,6 +5,8 @@
 #include <filesystem>
 #include <initializer_list>
 #include <string>
+#include <system_error>
+#include <unistd.h>
 
 #include "engine/image.h"
 #include "engine/phantoms.h"
@@ -32,6 +34,25 @@ engine::VoxelMask mask_from(std::array<int64_t, 3> size, Inside inside) {
             for (int64_t x = 0; x < size[0]; ++x)
                 if (inside(x, y, z)) m.data[m.frame.linear(x, y, z)] = 1;
     return m;
+}
+
+/// This process's scratch folder for one test program (`<tmp>/voxsphere_<name>_<pid>`),
+/// created on first use and removed when the program exits.
+inline std::filesystem::path scratch_dir(const std::string& name) {
+    struct Owned {
+        std::filesystem::path path;
+        ~Owned() {
+            std::error_code ec;
+            std::filesystem::remove_all(path, ec);
+        }
+    };
+    static const Owned dir{[&] {
+        auto d = std::filesystem::temp_directory_path() /
+                 ("voxsphere_" + name + "_" + std::to_string(::getpid()));
+        std::filesystem::create_directories(d);
+        return d;
+    }()};
+    return dir.path;
 }
 
 /// Path into ../shared/data, or empty when the folder is absent (tests then GTEST_SKIP()).

@@ -1,6 +1,8 @@
 #include "io/image_io.h"
 
 #include <gtest/gtest.h>
+
+#include "tests/helpers.h"
 #include <unistd.h>
 #include <zlib.h>
 
@@ -33,23 +35,7 @@ namespace {
 
 const fs::path kData = VOXSPHERE_SHARED_DATA;
 
-fs::path temp_dir() {
-    static const fs::path dir = [] {
-        fs::path d = fs::temp_directory_path() /
-                     ("voxsphere_image_io_test_" + std::to_string(::getpid()));
-        fs::create_directories(d);
-        return d;
-    }();
-    return dir;
-}
-
-struct TempCleanup : ::testing::Environment {
-    void TearDown() override {
-        std::error_code ec;
-        fs::remove_all(temp_dir(), ec);
-    }
-};
-const auto* const kCleanup = ::testing::AddGlobalTestEnvironment(new TempCleanup);
+fs::path temp_dir() { return voxsphere::testing::scratch_dir("image_io_test"); }
 
 // Rotation Rz(30°)·Rx(20°), row-major.
 std::array<double, 9> rotated_direction() {

@@ -1,6 +1,8 @@
 #include "io/mesh_io.h"
 
 #include <gtest/gtest.h>
+
+#include "tests/helpers.h"
 #include <unistd.h>
 
 #include <cmath>
@@ -24,23 +26,7 @@ using voxsphere::io::write_mesh;
 
 namespace {
 
-fs::path temp_dir() {
-    static const fs::path dir = [] {
-        fs::path d = fs::temp_directory_path() /
-                     ("voxsphere_mesh_io_test_" + std::to_string(::getpid()));
-        fs::create_directories(d);
-        return d;
-    }();
-    return dir;
-}
-
-struct TempCleanup : ::testing::Environment {
-    void TearDown() override {
-        std::error_code ec;
-        fs::remove_all(temp_dir(), ec);
-    }
-};
-const auto* const kCleanup = ::testing::AddGlobalTestEnvironment(new TempCleanup);
+fs::path temp_dir() { return voxsphere::testing::scratch_dir("mesh_io_test"); }
 
 // Octahedron with coordinates that need all 17 digits (random perturbations, tiny values).
 MeshData octahedron(uint32_t seed) {

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <random>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -90,6 +91,17 @@ SquaresError nested_squares_error(int32_t n, const HarmonicOptions& options) {
     return e;
 }
 
+// The two direct solvers, which must both meet the accuracy of a backward-stable solve.
+constexpr LinearSolver kDirectSolvers[] = {LinearSolver::cholesky, LinearSolver::cholmod};
+constexpr LinearSolver kAllSolvers[] = {LinearSolver::cholesky, LinearSolver::cholmod,
+                                        LinearSolver::cg};
+
+HarmonicOptions options_for(LinearSolver solver) {
+    HarmonicOptions o;
+    o.solver = solver;
+    return o;
+}
+
 // The corners' x (and y) values have mixed signs, and the tiny inner values exist only because
 // the four corners cancel. Any backward-stable solver leaves a rounding error of ~1e-16·|x_1| in
 // the symmetric mode of square 1, and that mode decays only linearly inwards (x_{k±1} − 2x_k
@@ -97,17 +109,20 @@ SquaresError nested_squares_error(int32_t n, const HarmonicOptions& options) {
 // componentwise condition number there is ~1e20. What a direct solve does give is an absolute
 // error at the rounding level (≤ 1.1e-16 overall, 1e-17 inside, measured) and hence 1e-9 relative
 // accuracy down to x_k ≈ 1e-7; CG to a relative residual of 1e-12 is ~4 orders worse (5e-14).
-TEST(HarmonicTest, nested_squares_cholesky_matches_closed_form) {
-    const SquaresError e10 = nested_squares_error(10, {});
-    for (int32_t k = 0; k < 10; ++k) EXPECT_LE(e10.relative[k], 1e-9) << "n = 10, k = " << k;
-    const SquaresError e40 = nested_squares_error(40, {});
-    for (int32_t k = 0; k < 40; ++k) {
-        if (closed_form(40, k) >= 1e-7) {
-            EXPECT_LE(e40.relative[k], 1e-9) << "n = 40, k = " << k;
+TEST(HarmonicTest, nested_squares_direct_solvers_match_closed_form) {
+    for (const LinearSolver solver : kDirectSolvers) {
+        SCOPED_TRACE(to_string(solver));
+        const SquaresError e10 = nested_squares_error(10, options_for(solver));
+        for (int32_t k = 0; k < 10; ++k) EXPECT_LE(e10.relative[k], 1e-9) << "n = 10, k = " << k;
+        const SquaresError e40 = nested_squares_error(40, options_for(solver));
+        for (int32_t k = 0; k < 40; ++k) {
+            if (closed_form(40, k) >= 1e-7) {
+                EXPECT_LE(e40.relative[k], 1e-9) << "n = 40, k = " << k;
+            }
         }
+        EXPECT_LE(e40.absolute, 4e-16);
+        EXPECT_LE(e40.inner_absolute, 1e-16);
     }
-    EXPECT_LE(e40.absolute, 4e-16);
-    EXPECT_LE(e40.inner_absolute, 1e-16);
     // The innermost values really are tiny: x_39 ≈ 1e-22 for n = 40.
     EXPECT_LT(closed_form(40, 39), 1e-21);
     EXPECT_GT(closed_form(40, 39), 1e-23);
@@ -119,12 +134,15 @@ TEST(HarmonicTest, nested_squares_cg_is_much_less_accurate) {
     HarmonicOptions cg;
     cg.solver = LinearSolver::cg;
     cg.tolerance = 1e-12;
-    const SquaresError direct = nested_squares_error(40, {});
     const SquaresError iterative = nested_squares_error(40, cg);
-    // x_20 ≈ 2.7e-12: cholesky keeps ~5 digits, CG at most 2.
-    EXPECT_LE(direct.relative[20], 1e-4);
+    // x_20 ≈ 2.7e-12: the direct solvers keep ~5 digits, CG at most 2.
+    for (const LinearSolver solver : kDirectSolvers) {
+        SCOPED_TRACE(to_string(solver));
+        const SquaresError direct = nested_squares_error(40, options_for(solver));
+        EXPECT_LE(direct.relative[20], 1e-4);
+        EXPECT_LE(direct.inner_absolute, 1e-16);
+    }
     EXPECT_GT(iterative.relative[20], 1e-3);
-    EXPECT_LE(direct.inner_absolute, 1e-16);
     EXPECT_GT(iterative.inner_absolute, 1e-15);
     EXPECT_GT(iterative.relative[39], 1.0);  // no correct digit in the innermost square
 }
@@ -133,8 +151,12 @@ TEST(HarmonicTest, nested_squares_cg_is_much_less_accurate) {
 // every inner v_k also has two neighbours fixed at 0 (they stand for the two square neighbours
 // of a corner, whose x values ±x_k cancel). Same recurrence, same closed form, but b ≥ 0 and an
 // M-matrix: the direct solve has no cancellation and is componentwise accurate down to 1e-22.
-TEST(HarmonicTest, grounded_chain_cholesky_is_componentwise_accurate) {
-    for (const int32_t n : {10, 40}) {
+TEST(HarmonicTest, grounded_chain_direct_solvers_are_componentwise_accurate) {
+    for (const auto& [solver, n] : {std::pair{LinearSolver::cholesky, 10},
+                                    std::pair{LinearSolver::cholesky, 40},
+                                    std::pair{LinearSolver::cholmod, 10},
+                                    std::pair{LinearSolver::cholmod, 40}}) {
+        SCOPED_TRACE(to_string(solver));
         // Vertices: 0..n chain, n+1 and n+2 the two grounds.
         std::vector<std::pair<int32_t, int32_t>> edges;
         for (int32_t k = 0; k < n; ++k) edges.emplace_back(k, k + 1);
@@ -145,7 +167,7 @@ TEST(HarmonicTest, grounded_chain_cholesky_is_componentwise_accurate) {
         const auto g = graph_from_edges(n + 3, edges);
         const std::vector<int32_t> fixed{0, n, n + 1, n + 2};
         const std::vector<double> values{1.0, 0.0, 0.0, 0.0};
-        const auto f = solve_harmonic(g, fixed, values, {});
+        const auto f = solve_harmonic(g, fixed, values, options_for(solver));
         for (int32_t k = 0; k < n; ++k) {
             EXPECT_LE(std::abs(f[k] - closed_form(n, k)) / closed_form(n, k), 1e-12)
                 << "n = " << n << ", k = " << k;
@@ -160,6 +182,14 @@ TEST(HarmonicTest, report_is_filled) {
     EXPECT_EQ(report.solver, "cholesky");
     EXPECT_EQ(report.iterations, 1);
     EXPECT_TRUE(report.converged);
+    EXPECT_LE(report.residual, 1e-14);
+
+    report = {};
+    (void)solve_harmonic(s.graph, s.fixed, s.x0, options_for(LinearSolver::cholmod), &report);
+    EXPECT_EQ(report.solver, "cholmod");
+    EXPECT_EQ(report.iterations, 1);
+    EXPECT_TRUE(report.converged);
+    EXPECT_GT(report.residual, 0.0);  // computed after the solve, not left at a default
     EXPECT_LE(report.residual, 1e-14);
 
     HarmonicOptions cg;
@@ -194,7 +224,7 @@ TEST(HarmonicTest, constant_boundary_gives_constant) {
         std::sort(fixed.begin(), fixed.end());
         fixed.erase(std::unique(fixed.begin(), fixed.end()), fixed.end());
         const std::vector<double> values(fixed.size(), 3.25);
-        for (const auto solver : {LinearSolver::cholesky, LinearSolver::cg}) {
+        for (const auto solver : kAllSolvers) {
             HarmonicOptions options;
             options.solver = solver;
             const auto f = solve_harmonic(g, fixed, values, options);
@@ -225,7 +255,7 @@ TEST(HarmonicTest, linear_function_on_grid_is_reproduced) {
             }
         }
     }
-    for (const auto solver : {LinearSolver::cholesky, LinearSolver::cg}) {
+    for (const auto solver : kAllSolvers) {
         HarmonicOptions options;
         options.solver = solver;
         const auto f = solve_harmonic(g, fixed, values, options);
@@ -242,11 +272,22 @@ TEST(HarmonicTest, removed_vertices_and_rhs) {
     const std::vector<double> values{0.0};
     const std::vector<uint8_t> removed{0, 0, 0, 0, 1};
     const std::vector<double> rhs{0, 0, 0, 1, 0};
-    const auto f = solve_laplace_system(g, fixed, values, removed, rhs, {});
-    EXPECT_NEAR(f[1], 1.0, 1e-14);
-    EXPECT_NEAR(f[2], 2.0, 1e-14);
-    EXPECT_NEAR(f[3], 3.0, 1e-14);
-    EXPECT_EQ(f[4], 0.0);
+    for (const LinearSolver solver : kDirectSolvers) {
+        SCOPED_TRACE(to_string(solver));
+        const auto f = solve_laplace_system(g, fixed, values, removed, rhs, options_for(solver));
+        EXPECT_NEAR(f[1], 1.0, 1e-14);
+        EXPECT_NEAR(f[2], 2.0, 1e-14);
+        EXPECT_NEAR(f[3], 3.0, 1e-14);
+        EXPECT_EQ(f[4], 0.0);
+    }
+}
+
+TEST(HarmonicTest, solver_names_round_trip) {
+    for (const auto solver : kAllSolvers)
+        EXPECT_EQ(linear_solver_from_string(to_string(solver)), solver);
+    EXPECT_EQ(std::string(to_string(LinearSolver::cholmod)), "cholmod");
+    EXPECT_FALSE(linear_solver_from_string("ldlt").has_value());
+    EXPECT_FALSE(linear_solver_from_string("").has_value());
 }
 
 TEST(HarmonicTest, invalid_input_throws) {
