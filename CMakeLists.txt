@@ -50,6 +50,10 @@ target_link_libraries(voxsphere_engine PUBLIC voxsphere_warnings TBB::tbb tomlpl
 file(GLOB VOXSPHERE_STAGES_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/stages/*.cpp)
 add_library(voxsphere_stages STATIC ${VOXSPHERE_STAGES_SOURCES})
 target_link_libraries(voxsphere_stages PUBLIC voxsphere_engine Eigen3::Eigen TBB::tbb)
+# CHOLMOD (SuiteSparse) for the supernodal Cholesky of the harmonic systems (stages/harmonic.cpp).
+find_library(CHOLMOD_LIBRARY cholmod REQUIRED)
+target_include_directories(voxsphere_stages PUBLIC /usr/include/suitesparse)
+target_link_libraries(voxsphere_stages PUBLIC ${CHOLMOD_LIBRARY})
 
 # --- io: images (ITK, only in io/*.cpp), HDF5 store, meshes -----------------------------------
 file(GLOB VOXSPHERE_IO_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/io/*.cpp)

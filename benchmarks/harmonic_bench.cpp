@@ -1,9 +1,12 @@
-// Latitude and longitude solves (thesis §2.2.2) with both linear solvers, on geodesic spheres of
-// about 10k, 50k and 100k vertices (10·f² + 2 vertices for frequency f). The spheres are too
-// regular to show clustering, but fine for timing. Also the direct LDLT vs LLT factorization of
-// the latitude system, which decided the default.
+// Latitude and longitude solves (thesis §2.2.2) with the three linear solvers, on geodesic
+// spheres of about 10k, 50k, 100k and 400k vertices (10·f² + 2 vertices for frequency f). The
+// spheres are too regular to show clustering, but fine for timing. Also the direct factorizations
+// of the latitude system alone: Eigen LDLT, Eigen LLT, CHOLMOD supernodal LLT.
+// CPU time is the process's (all threads: TBB assembly, any BLAS threads), so CPU/wall > 1 shows
+// parallelism. Run e.g. --benchmark_filter='/(32|71|100)/[02]' for the two direct solvers.
 #include <benchmark/benchmark.h>
 
+#include <Eigen/CholmodSupport>
 #include <Eigen/SparseCholesky>
 #include <Eigen/SparseCore>
 #include <map>
@@ -38,9 +41,12 @@ const Case& get_case(int32_t frequency) {
     return *c;
 }
 
+// Second benchmark argument: 0 cholesky (Eigen LDLT), 1 cg, 2 cholmod.
 stages::HarmonicOptions options_for(int64_t solver) {
     stages::HarmonicOptions o;
-    o.solver = solver == 0 ? stages::LinearSolver::cholesky : stages::LinearSolver::cg;
+    o.solver = solver == 0   ? stages::LinearSolver::cholesky
+               : solver == 1 ? stages::LinearSolver::cg
+                             : stages::LinearSolver::cholmod;
     return o;
 }
 
@@ -72,7 +78,8 @@ void BM_longitude(benchmark::State& state) {
     state.SetLabel(r.report.solver);
 }
 
-// The reduced latitude Laplacian, factorized by LDLT (range(1) = 0) or LLT (1), AMD ordering.
+// The reduced latitude Laplacian, factorized by Eigen's LDLT (range(1) = 0) or LLT (1), both
+// AMD ordering, or CHOLMOD's supernodal LLT (2).
 void BM_factorization(benchmark::State& state) {
     const Case& c = get_case(static_cast<int32_t>(state.range(0)));
     const auto& g = c.graph;
@@ -96,20 +103,30 @@ void BM_factorization(benchmark::State& state) {
             Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> s(a);
             Eigen::VectorXd x = s.solve(b);
             benchmark::DoNotOptimize(x.data());
-        } else {
+        } else if (state.range(1) == 1) {
             Eigen::SimplicialLLT<Eigen::SparseMatrix<double>> s(a);
+            Eigen::VectorXd x = s.solve(b);
+            benchmark::DoNotOptimize(x.data());
+        } else {
+            // Same settings as stages/harmonic.cpp: AMD ordering only.
+            Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>> s;
+            s.cholmod().nmethods = 1;
+            s.cholmod().method[0].ordering = CHOLMOD_AMD;
+            s.compute(a);
             Eigen::VectorXd x = s.solve(b);
             benchmark::DoNotOptimize(x.data());
         }
     }
-    state.SetLabel(state.range(1) == 0 ? "ldlt" : "llt");
+    state.SetLabel(state.range(1) == 0 ? "ldlt" : state.range(1) == 1 ? "llt" : "cholmod");
 }
 
-// Frequencies 32, 71, 100: 10'242, 50'412, 100'002 vertices. Second argument: 0 cholesky, 1 cg.
+// Frequencies 32, 71, 100, 200: 10'242, 50'412, 100'002, 400'002 vertices. Second argument:
+// 0 cholesky, 1 cg, 2 cholmod (in BM_factorization: 0 ldlt, 1 llt, 2 cholmod).
 void sizes(benchmark::internal::Benchmark* b) {
-    for (const int64_t f : {32, 71, 100})
-        for (const int64_t s : {0, 1}) b->Args({f, s});
+    for (const int64_t f : {32, 71, 100, 200})
+        for (const int64_t s : {0, 1, 2}) b->Args({f, s});
     b->Unit(benchmark::kMillisecond)->Repetitions(5)->ReportAggregatesOnly(true);
+    b->MeasureProcessCPUTime()->UseRealTime();
 }
 
 BENCHMARK(BM_latitude)->Apply(sizes);

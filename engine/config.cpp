@@ -168,8 +168,9 @@ void validate(const Config& c) {
     }
     if (c.param.graph != "triangles" && c.param.graph != "quads")
         bad("param.graph", "must be triangles or quads");
-    if (c.param.solver != "cholesky" && c.param.solver != "cg")
-        bad("param.solver", "must be cholesky or cg");
+    if (c.param.solver != "auto" && c.param.solver != "cholesky" && c.param.solver != "cholmod" &&
+        c.param.solver != "cg")
+        bad("param.solver", "must be auto, cholesky, cholmod or cg");
     if (!(c.param.tolerance > 0.0 && c.param.tolerance < 1.0))
         bad("param.tolerance", "must be in (0, 1)");
     if (c.param.max_iterations <= 0) bad("param.max_iterations", "must be positive");

@@ -25,7 +25,9 @@ struct Config {
     struct Param {
         std::string method = "auto";        ///< auto | harmonic (more in later issues)
         std::string graph = "triangles";    ///< neighbours of the harmonic map: triangles | quads
-        std::string solver = "cholesky";    ///< cholesky | cg
+        /// auto (cholesky below 200k vertices, cholmod above: measured crossover) | cholesky
+        /// (Eigen sparse LDLT) | cholmod (CHOLMOD supernodal LLT) | cg
+        std::string solver = "auto";
         double tolerance = 1e-12;           ///< CG relative residual
         int32_t max_iterations = 20000;     ///< CG iterations
     } param;

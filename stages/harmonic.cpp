@@ -3,6 +3,7 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <Eigen/CholmodSupport>
 #include <Eigen/IterativeLinearSolvers>
 #include <Eigen/OrderingMethods>
 #include <Eigen/SparseCholesky>
@@ -90,9 +91,16 @@ void run_cg(Cg& cg, const SparseMatrix& a, const Vector& b, const HarmonicOption
 const char* to_string(LinearSolver solver) {
     switch (solver) {
         case LinearSolver::cholesky: return "cholesky";
+        case LinearSolver::cholmod: return "cholmod";
         case LinearSolver::cg: return "cg";
     }
     return "unknown";
+}
+
+std::optional<LinearSolver> linear_solver_from_string(std::string_view name) {
+    for (const auto s : {LinearSolver::cholesky, LinearSolver::cholmod, LinearSolver::cg})
+        if (name == to_string(s)) return s;
+    return std::nullopt;
 }
 
 std::vector<double> solve_laplace_system(const engine::Adjacency& graph,
@@ -222,6 +230,20 @@ std::vector<double> solve_laplace_system(const engine::Adjacency& graph,
         x = ldlt.solve(b);
         local.iterations = 1;
         local.converged = ldlt.info() == Eigen::Success;
+    } else if (options.solver == LinearSolver::cholmod) {
+        // Supernodal LLT: dense BLAS kernels on the supernodes of the same kind of factor.
+        Eigen::CholmodSupernodalLLT<SparseMatrix, Eigen::Lower> llt;
+        llt.cholmod().print = 0;  // failures become NumericalError below, not stdout noise
+        // AMD only: CHOLMOD's default also tries METIS when AMD's fill is high (≥ ~300k rows
+        // here), which costs more analysis time (2 s at 400k) than it saves in the one solve.
+        llt.cholmod().nmethods = 1;
+        llt.cholmod().method[0].ordering = CHOLMOD_AMD;
+        llt.compute(a);
+        if (llt.info() != Eigen::Success)
+            throw engine::NumericalError("harmonic: CHOLMOD supernodal factorization failed");
+        x = llt.solve(b);
+        local.iterations = 1;
+        local.converged = llt.info() == Eigen::Success;
     } else {
         Eigen::ConjugateGradient<SparseMatrix, Eigen::Lower | Eigen::Upper,
                                  Eigen::IncompleteCholesky<double, Eigen::Lower,

@@ -1,8 +1,10 @@
 #pragma once
 /// Discrete harmonic functions on graphs with Dirichlet values (thesis §2.2.2, Paper II Fig. 3.4).
 #include <cstdint>
+#include <optional>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "engine/mesh.h"
@@ -10,7 +12,9 @@
 
 namespace voxsphere::stages {
 
-enum class LinearSolver { cholesky, cg };
+/// cholesky: Eigen's SimplicialLDLT with AMD ordering; cholmod: CHOLMOD's supernodal LLT
+/// (SuiteSparse, its own AMD/METIS ordering choice); cg: CG with incomplete Cholesky.
+enum class LinearSolver { cholesky, cholmod, cg };
 
 struct HarmonicOptions {
     LinearSolver solver = LinearSolver::cholesky;
@@ -47,7 +51,11 @@ struct HarmonicOptions {
                                                        const HarmonicOptions& options,
                                                        engine::SolveReport* report = nullptr);
 
-/// Name of a solver as written into SolveReport::solver ("cholesky", "cg").
+/// Name of a solver as written into SolveReport::solver ("cholesky", "cholmod", "cg").
 [[nodiscard]] const char* to_string(LinearSolver solver);
+
+/// Inverse of to_string: "cholesky", "cholmod" or "cg" (the values of param.solver);
+/// std::nullopt for any other name.
+[[nodiscard]] std::optional<LinearSolver> linear_solver_from_string(std::string_view name);
 
 }  // namespace voxsphere::stages

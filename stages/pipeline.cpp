@@ -31,9 +31,16 @@ void timed(engine::ObjectRecord& record, const char* stage, F&& f) {
         {stage, seconds, record.array_bytes(), engine::peak_rss_bytes()});
 }
 
-HarmonicOptions harmonic_options(const engine::Config& config) {
+// Measured (README, benchmarks/harmonic_bench): Eigen's LDLT is faster up to ~100k vertices,
+// CHOLMOD's supernodal LLT from ~200k on (2.7× at 400k).
+constexpr int32_t kCholmodFromVertices = 200'000;
+
+HarmonicOptions harmonic_options(const engine::Config& config, int32_t vertices) {
     HarmonicOptions o;
-    o.solver = config.param.solver == "cg" ? LinearSolver::cg : LinearSolver::cholesky;
+    if (config.param.solver == "auto")
+        o.solver = vertices >= kCholmodFromVertices ? LinearSolver::cholmod : LinearSolver::cholesky;
+    else
+        o.solver = linear_solver_from_string(config.param.solver).value_or(LinearSolver::cholesky);
     o.tolerance = config.param.tolerance;
     o.max_iterations = config.param.max_iterations;
     return o;
@@ -78,7 +85,7 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
         record.north = poles.north;
         record.south = poles.south;
     });
-    const HarmonicOptions solve = harmonic_options(config);
+    const HarmonicOptions solve = harmonic_options(config, surface.vertex_count());
     timed(record, "latitude", [&] {
         auto lat = solve_latitude(graph, record.north, record.south, solve);
         record.theta = std::move(lat.theta);

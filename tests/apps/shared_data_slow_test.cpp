@@ -102,8 +102,9 @@ TEST(SharedDataSlowTest, every_object_has_a_result_or_a_reason) {
             } else {
                 EXPECT_EQ(j["status"], "done");
                 EXPECT_TRUE(g0) << "an object that is not genus 0 under (6,26) was accepted";
-                if (j["flips"] == 0)  // a bijective map covers the sphere once
+                if (j["flips"] == 0) {  // a bijective map covers the sphere once
                     EXPECT_NEAR(j["spherical_area_sum"].get<double>(), 4 * M_PI, 1e-6);
+                }
                 ++genus0;
             }
         }

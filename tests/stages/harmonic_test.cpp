@@ -16,7 +16,8 @@
 namespace voxsphere::stages {
 namespace {
 
-engine::Adjacency graph_from_edges(int32_t n, const std::vector<std::pair<int32_t, int32_t>>& edges) {
+engine::Adjacency graph_from_edges(int32_t n,
+                                   const std::vector<std::pair<int32_t, int32_t>>& edges) {
     std::vector<std::vector<int32_t>> lists(static_cast<size_t>(n));
     for (const auto& [a, b] : edges) {
         lists[a].push_back(b);
