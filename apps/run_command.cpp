@@ -29,7 +29,9 @@ public:
         while (pending_.empty()) {
             if (file_ >= files_.size()) return std::nullopt;
             load(files_[file_++]);
-            progress_.set_total(emitted_ + static_cast<int64_t>(pending_.size()),
+            // Until every file is read, each unread file counts as one object (a lower bound).
+            progress_.set_total(emitted_ + static_cast<int64_t>(pending_.size()) +
+                                    static_cast<int64_t>(files_.size() - file_),
                                 file_ >= files_.size());
         }
         engine::ObjectTask task = std::move(pending_.front());
