@@ -25,40 +25,35 @@ std::vector<std::array<int, 3>> neighbourhood(int32_t connectivity) {
     return offsets;
 }
 
-}  // namespace
-
-Components connected_components(const engine::ImageFrame& frame, const std::vector<uint8_t>& mask,
-                                int32_t connectivity, uint8_t value) {
+// Flood fill from `start` over voxels whose value is `from`, setting them to `to`; returns the
+// number of voxels changed. In place on the mask (marks instead of a component map: the int32
+// map per voxel would cost more than the mask itself).
+int64_t flood(const engine::ImageFrame& frame, std::vector<uint8_t>& mask, int64_t start,
+              uint8_t from, uint8_t to, const std::vector<std::array<int, 3>>& offsets,
+              std::vector<int64_t>& stack) {
     const auto& s = frame.size;
-    const auto offsets = neighbourhood(connectivity);
-    Components out;
-    out.id.assign(mask.size(), -1);
-    std::vector<int64_t> stack;
-    for (int64_t start = 0; start < static_cast<int64_t>(mask.size()); ++start) {
-        if (mask[start] != value || out.id[start] >= 0) continue;
-        const auto comp = static_cast<int32_t>(out.sizes.size());
-        int64_t size = 0;
-        stack.push_back(start);
-        out.id[start] = comp;
-        while (!stack.empty()) {
-            const int64_t v = stack.back();
-            stack.pop_back();
-            ++size;
-            const int64_t x = v % s[0], y = (v / s[0]) % s[1], z = v / (s[0] * s[1]);
-            for (const auto& o : offsets) {
-                const int64_t nx = x + o[0], ny = y + o[1], nz = z + o[2];
-                if (nx < 0 || ny < 0 || nz < 0 || nx >= s[0] || ny >= s[1] || nz >= s[2]) continue;
-                const int64_t w = frame.linear(nx, ny, nz);
-                if (mask[w] == value && out.id[w] < 0) {
-                    out.id[w] = comp;
-                    stack.push_back(w);
-                }
+    int64_t count = 0;
+    mask[start] = to;
+    stack.assign(1, start);
+    while (!stack.empty()) {
+        const int64_t v = stack.back();
+        stack.pop_back();
+        ++count;
+        const int64_t x = v % s[0], y = (v / s[0]) % s[1], z = v / (s[0] * s[1]);
+        for (const auto& o : offsets) {
+            const int64_t nx = x + o[0], ny = y + o[1], nz = z + o[2];
+            if (nx < 0 || ny < 0 || nz < 0 || nx >= s[0] || ny >= s[1] || nz >= s[2]) continue;
+            const int64_t w = frame.linear(nx, ny, nz);
+            if (mask[w] == from) {
+                mask[w] = to;
+                stack.push_back(w);
             }
         }
-        out.sizes.push_back(size);
     }
-    return out;
+    return count;
 }
+
+}  // namespace
 
 std::vector<LabelBox> label_boxes(const engine::LabelImage& image) {
     std::map<int64_t, LabelBox> boxes;
@@ -136,29 +131,39 @@ ExtractResult extract_object(const engine::LabelImage& image, int64_t label,
                 if (selected(image.labels[f.linear(x, y, z)]))
                     mask.data[mask.frame.linear(x - lo[0] + 1, y - lo[1] + 1, z - lo[2] + 1)] = 1;
 
-    const auto comps = connected_components(mask.frame, mask.data, options.connectivity);
-    rep.components = static_cast<int64_t>(comps.sizes.size());
-    if (options.largest_component && comps.sizes.size() > 1) {
-        const auto best = static_cast<int32_t>(
-            std::max_element(comps.sizes.begin(), comps.sizes.end()) - comps.sizes.begin());
-        for (size_t i = 0; i < mask.data.size(); ++i) {
-            if (mask.data[i] != 0 && comps.id[i] != best) {
-                mask.data[i] = 0;
-                ++rep.removed_voxels;
-            }
+    // Object components: mark each 1 → 2 while measuring it; the largest (first of equal size)
+    // is re-marked 2 → 3 and kept, every other voxel still at 2 is removed.
+    constexpr uint8_t kSeen = 2, kKeep = 3, kOutside = 4, kCavity = 5;
+    auto& data = mask.data;
+    std::vector<int64_t> stack;
+    const auto object_offsets = neighbourhood(options.connectivity);
+    int64_t best_start = -1, best_size = 0;
+    for (int64_t v = 0; v < static_cast<int64_t>(data.size()); ++v) {
+        if (data[v] != 1) continue;
+        const int64_t size = flood(mask.frame, data, v, 1, kSeen, object_offsets, stack);
+        ++rep.components;
+        if (size > best_size) best_size = size, best_start = v;
+    }
+    if (options.largest_component)
+        flood(mask.frame, data, best_start, kSeen, kKeep, object_offsets, stack);
+    for (auto& d : data) {
+        if (d == kSeen && options.largest_component) {
+            d = 0;
+            ++rep.removed_voxels;
+        } else if (d == kSeen || d == kKeep) {
+            d = 1;
         }
     }
     if (options.fill_cavities) {
-        const int32_t background_connectivity = options.connectivity == 6 ? 26 : 6;
-        const auto bg = connected_components(mask.frame, mask.data, background_connectivity, 0);
-        // The margin makes voxel 0 background, and it touches the border: component 0 is outside.
-        for (size_t i = 0; i < mask.data.size(); ++i) {
-            if (mask.data[i] == 0 && bg.id[i] != 0) {
-                mask.data[i] = 1;
-                ++rep.filled_voxels;
-            }
+        // The margin makes voxel 0 background and on the border: its component is the outside.
+        const auto background_offsets = neighbourhood(options.connectivity == 6 ? 26 : 6);
+        flood(mask.frame, data, 0, 0, kOutside, background_offsets, stack);
+        for (int64_t v = 0; v < static_cast<int64_t>(data.size()); ++v) {
+            if (data[v] != 0) continue;
+            rep.filled_voxels += flood(mask.frame, data, v, 0, kCavity, background_offsets, stack);
+            ++rep.cavities;
         }
-        rep.cavities = static_cast<int64_t>(bg.sizes.size()) - 1;
+        for (auto& d : data) d = d == kOutside ? 0 : 1;
     }
     rep.object_voxels = rep.input_voxels - rep.removed_voxels + rep.filled_voxels;
     rep.voxel_volume = static_cast<double>(rep.object_voxels) * f.spacing[0] * f.spacing[1] *

@@ -44,14 +44,4 @@ struct LabelBox {
                                            const LabelBox* box = nullptr);
 
 
-/// Components of `mask` (values != 0) under `connectivity` (6, 18 or 26): component id per
-/// voxel (−1 for background) and the component sizes. Used by extract and by the tests.
-struct Components {
-    std::vector<int32_t> id;     ///< #voxels
-    std::vector<int64_t> sizes;  ///< per component, in order of first voxel
-};
-[[nodiscard]] Components connected_components(const engine::ImageFrame& frame,
-                                              const std::vector<uint8_t>& mask,
-                                              int32_t connectivity, uint8_t value = 1);
-
 }  // namespace voxsphere::stages
