@@ -1,5 +1,6 @@
 #include <algorithm>
 #include <cstdio>
+#include <deque>
 #include <filesystem>
 #include <memory>
 #include <set>
@@ -35,7 +36,7 @@ public:
                                 file_ >= files_.size());
         }
         engine::ObjectTask task = std::move(pending_.front());
-        pending_.erase(pending_.begin());
+        pending_.pop_front();
         ++emitted_;
         return task;
     }
@@ -114,7 +115,7 @@ private:
     Progress& progress_;
     size_t file_ = 0;
     int64_t emitted_ = 0;
-    std::vector<engine::ObjectTask> pending_;
+    std::deque<engine::ObjectTask> pending_;
     std::set<std::string> ids_;
 };
 
