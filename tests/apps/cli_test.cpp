@@ -10,6 +10,8 @@
 #include <string>
 #include <sys/wait.h>
 
+#include "engine/phantoms.h"
+#include "io/image_io.h"
 #include "tests/helpers.h"
 
 namespace fs = std::filesystem;
@@ -155,4 +157,52 @@ TEST(CliTest, real_hippocampus_end_to_end) {
     const auto& j = rows.begin()->second;
     EXPECT_EQ(j["status"], "done") << j.dump();
     EXPECT_GT(j["vertices"].get<int64_t>(), 100);
+}
+
+TEST(CliTest, label_maps_binary_labels_and_manifests) {
+    const auto dir = temp_dir("labels");
+    // A label map with three boxes: labels 2, 3 and 7.
+    auto image = voxsphere::engine::make_binary_image({30, 12, 12}, [](auto x, auto y, auto z) {
+        return y >= 2 && y < 10 && z >= 2 && z < 10 && ((x >= 2 && x < 8) || (x >= 11 && x < 17) ||
+                                                        (x >= 20 && x < 28));
+    });
+    for (int64_t x = 0; x < 30; ++x)
+        for (int64_t z = 0; z < 12; ++z)
+            for (int64_t y = 0; y < 12; ++y) {
+                auto& v = image.labels[image.frame.linear(x, y, z)];
+                if (v != 0) v = x < 10 ? 2 : x < 19 ? 3 : 7;
+            }
+    const auto path = (dir / "atlas.nii.gz").string();
+    voxsphere::io::write_label_image(image, path);
+
+    auto ids = [&](const std::string& args) {
+        const auto store = (dir / "s.h5").string();
+        const auto r = run("run --quiet --overwrite " + args + " --out " + store);
+        EXPECT_TRUE(r.code == 0 || r.code == 3) << r.out;
+        std::vector<std::string> out;
+        for (const auto& [id, j] : inspect(store)) out.push_back(id + ":" + j["status"].get<std::string>());
+        return out;
+    };
+    EXPECT_EQ(ids(path), (std::vector<std::string>{"atlas_label2:done", "atlas_label3:done",
+                                                   "atlas_label7:done"}));
+    EXPECT_EQ(ids(path + " --labels 3,9"),
+              (std::vector<std::string>{"atlas_label3:done", "atlas_label9:failed"}));
+    // --binary: all non-zero voxels are one object; here three boxes, the largest kept.
+    EXPECT_EQ(ids(path + " --binary"), (std::vector<std::string>{"atlas:done"}));
+    // A manifest: relative paths, a label with an id, a label without, metadata ignored.
+    {
+        std::ofstream m(dir / "m.csv");
+        m << "path,label,id,site\natlas.nii.gz,7,case7,A\natlas.nii.gz,2,,B\n";
+    }
+    EXPECT_EQ(ids((dir / "m.csv").string()),
+              (std::vector<std::string>{"atlas_label2:done", "case7:done"}));
+    // Duplicate ids in one run: the second object fails with the reason.
+    {
+        std::ofstream m(dir / "dup.csv");
+        m << "path,label,id\natlas.nii.gz,7,x\natlas.nii.gz,2,x\n";
+    }
+    const auto store = (dir / "dup.h5").string();
+    const auto r = run("run --quiet " + (dir / "dup.csv").string() + " --out " + store);
+    EXPECT_EQ(r.code, 1) << r.out;  // the store refuses a second record with the same id
+    EXPECT_NE(r.out.find("duplicate"), std::string::npos) << r.out;
 }
