@@ -11,6 +11,15 @@ target_compile_definitions(voxsphere_test_helpers INTERFACE
 # Tests whose file name contains "_slow_" (or that set the label themselves) get the label
 # "slow"; `ctest -LE slow` is the quick suite.
 file(GLOB_RECURSE VOXSPHERE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
+# Under sanitizers: suppressions for false positives and leaks inside TBB, ITK's NRRD library and
+# HDF5 (tests/sanitizers/*.supp say which and why).
+set(VOXSPHERE_TEST_ENV "")
+if(VOXSPHERE_SANITIZE)
+  set(VOXSPHERE_TEST_ENV
+    "UBSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/sanitizers/ubsan.supp:print_stacktrace=1:halt_on_error=1"
+    "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/sanitizers/lsan.supp")
+endif()
+
 foreach(src ${VOXSPHERE_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
@@ -20,8 +29,10 @@ foreach(src ${VOXSPHERE_TEST_SOURCES})
     add_dependencies(${name} voxsphere)  # runs the executable
   endif()
   if(name MATCHES "_slow_")
-    gtest_discover_tests(${name} PROPERTIES LABELS slow TIMEOUT 1800 DISCOVERY_TIMEOUT 60)
+    gtest_discover_tests(${name} PROPERTIES LABELS slow TIMEOUT 1800
+      ENVIRONMENT "${VOXSPHERE_TEST_ENV}" DISCOVERY_TIMEOUT 60)
   else()
-    gtest_discover_tests(${name} PROPERTIES TIMEOUT 600 DISCOVERY_TIMEOUT 60)
+    gtest_discover_tests(${name} PROPERTIES TIMEOUT 600 ENVIRONMENT "${VOXSPHERE_TEST_ENV}"
+      DISCOVERY_TIMEOUT 60)
   endif()
 endforeach()
