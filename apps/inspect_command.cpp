@@ -75,10 +75,8 @@ std::string fmt(double v, const char* f = "%.3g") {
     return buf;
 }
 
-}  // namespace
 
-void print_metrics_table(const std::string& path) {
-    io::StoreReader store(path);
+void print_table(const io::StoreReader& store) {
     std::printf("%-24s %-7s %-9s %8s %8s %6s %8s %9s %9s %8s %10s %8s\n", "id", "status",
                 "method", "vertices", "triangles", "flips", "D_A", "r_min", "r_max", "D_L",
                 "rms_vox", "seconds");
@@ -102,6 +100,10 @@ void print_metrics_table(const std::string& path) {
                 "reconstruction RMS in voxels at the highest error degree)\n");
 }
 
+}  // namespace
+
+void print_metrics_table(const std::string& path) { print_table(io::StoreReader(path)); }
+
 int inspect_command(const std::string& path, const std::string& id, bool json) {
     try {
         io::StoreReader store(path);
@@ -109,7 +111,7 @@ int inspect_command(const std::string& path, const std::string& id, bool json) {
             std::printf("store %s: format %d, voxsphere %s, %zu objects\n", path.c_str(),
                         store.format_version(), store.software_version().c_str(),
                         store.index().size());
-            print_metrics_table(path);
+            print_table(store);
             return kExitOk;
         }
         bool found = false;
