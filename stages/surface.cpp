@@ -361,11 +361,10 @@ engine::Surface build_surface(const engine::VoxelMask& mask, const SurfaceOption
             // reverses each face), which keeps the first entry an edge neighbour.
             if (mirrored) std::reverse(faces_here.begin(), faces_here.end());
         } else {
-            // The two faces of the sheet, ordered so that the first one's previous corner is the
-            // second one's next corner.
+            // The two faces of the sheet: they share both of the midpoint's edges, so either
+            // order is the same cycle around it.
             faces_here = midpoint_fans[v - nv0];
         }
-        const size_t begin = ring.neighbors.size();
         for (int32_t face : faces_here) {
             const int n = polygon(face, poly);
             int pos = 0;
@@ -373,23 +372,6 @@ engine::Surface build_surface(const engine::VoxelMask& mask, const SurfaceOption
             for (int k = 1; k + 1 < n; ++k) {
                 ring.neighbors.push_back(poly[(pos + k) % n]);
                 surface.ring_edge.push_back(k == 1 ? 1 : 0);
-            }
-        }
-        if (v >= nv0 && ring.neighbors.size() - begin >= 2) {
-            // Fix the order of the midpoint's two faces: the ring must continue where it left.
-            const auto first_len = static_cast<size_t>(polygon(faces_here[0], poly) - 2);
-            const int32_t second_start = ring.neighbors[begin + first_len];
-            const int n0 = polygon(faces_here[0], poly);
-            int pos = 0;
-            while (poly[pos] != v) ++pos;
-            const int32_t prev = poly[(pos + n0 - 1) % n0];
-            if (prev != second_start) {
-                std::rotate(ring.neighbors.begin() + static_cast<std::ptrdiff_t>(begin),
-                            ring.neighbors.begin() + static_cast<std::ptrdiff_t>(begin + first_len),
-                            ring.neighbors.end());
-                std::rotate(surface.ring_edge.begin() + static_cast<std::ptrdiff_t>(begin),
-                            surface.ring_edge.begin() + static_cast<std::ptrdiff_t>(begin + first_len),
-                            surface.ring_edge.end());
             }
         }
         ring.offsets.push_back(static_cast<int32_t>(ring.neighbors.size()));
