@@ -12,7 +12,8 @@ namespace {
 nlohmann::json number(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
 
 /// The --json fields of DESIGN §5: identity, status, counts and every §6 metric by name.
-nlohmann::json row_json(const io::IndexRow& r, const engine::ObjectRecord* full) {
+nlohmann::json row_json(const io::IndexRow& r,
+                        const std::vector<engine::StageTiming>& timings) {
     nlohmann::json j;
     j["id"] = r.id;
     j["source"] = r.source;
@@ -41,29 +42,27 @@ nlohmann::json row_json(const io::IndexRow& r, const engine::ObjectRecord* full)
     j["cavities"] = e.cavities;
     j["filled_voxels"] = e.filled_voxels;
     j["seconds"] = number(r.total_seconds);
-    if (full != nullptr) {
-        j["north"] = full->north;
-        j["south"] = full->south;
-        j["split_vertices"] = full->surface.split_vertices;
-        j["midpoint_vertices"] = full->surface.midpoint_vertices;
-        for (const auto& rec : full->reconstruction) {
-            const std::string d = std::to_string(rec.degree);
-            j["reconstruction_rms_L" + d] = number(rec.rms);
-            j["reconstruction_max_L" + d] = number(rec.max);
-            j["reconstruction_rms_voxels_L" + d] = number(rec.rms_voxels);
-            j["reconstruction_max_voxels_L" + d] = number(rec.max_voxels);
-            j["volume_rel_error_L" + d] = number(rec.volume_rel_error);
-        }
-        nlohmann::json timings = nlohmann::json::object();
-        for (const auto& t : full->timings) timings[t.stage] = t.seconds;
-        j["stage_seconds"] = timings;
-        j["peak_rss_bytes"] = full->timings.empty() ? 0 : full->timings.back().peak_rss_bytes;
-        for (const auto* rep : {&full->latitude_report, &full->longitude_report}) {
-            const std::string name = rep == &full->latitude_report ? "latitude" : "longitude";
-            j[name + "_solver"] = rep->solver;
-            j[name + "_iterations"] = rep->iterations;
-            j[name + "_residual"] = number(rep->residual);
-        }
+    j["north"] = r.north;
+    j["south"] = r.south;
+    j["split_vertices"] = r.split_vertices;
+    j["midpoint_vertices"] = r.midpoint_vertices;
+    for (const auto& rec : r.reconstruction) {
+        const std::string d = std::to_string(rec.degree);
+        j["reconstruction_rms_L" + d] = number(rec.rms);
+        j["reconstruction_max_L" + d] = number(rec.max);
+        j["reconstruction_rms_voxels_L" + d] = number(rec.rms_voxels);
+        j["reconstruction_max_voxels_L" + d] = number(rec.max_voxels);
+        j["volume_rel_error_L" + d] = number(rec.volume_rel_error);
+    }
+    nlohmann::json stage_seconds = nlohmann::json::object();
+    for (const auto& t : timings) stage_seconds[t.stage] = t.seconds;
+    j["stage_seconds"] = stage_seconds;
+    j["peak_rss_bytes"] = timings.empty() ? 0 : timings.back().peak_rss_bytes;
+    for (const auto* rep : {&r.latitude_report, &r.longitude_report}) {
+        const std::string name = rep == &r.latitude_report ? "latitude" : "longitude";
+        j[name + "_solver"] = rep->solver;
+        j[name + "_iterations"] = rep->iterations;
+        j[name + "_residual"] = number(rep->residual);
     }
     return j;
 }
@@ -118,8 +117,8 @@ int inspect_command(const std::string& path, const std::string& id, bool json) {
         for (const auto& r : store.index()) {
             if (!id.empty() && r.id != id) continue;
             found = true;
-            const engine::ObjectRecord full = store.read_object(r.id, /*with_arrays=*/false);
-            const auto j = row_json(r, &full);
+            // Everything but the stage timings is in the index row.
+            const auto j = row_json(r, store.read_object(r.id, /*with_arrays=*/false).timings);
             std::printf("%s\n", json ? j.dump().c_str() : j.dump(2).c_str());
         }
         if (!found) {
