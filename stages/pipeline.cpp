@@ -46,6 +46,13 @@ HarmonicOptions harmonic_options(const engine::Config& config, int32_t vertices)
     return o;
 }
 
+void require_converged(const engine::SolveReport& report, const char* what) {
+    if (!report.converged)
+        throw engine::NumericalError(std::string(what) + " solve did not converge (" +
+                                     report.solver + ", residual " +
+                                     std::to_string(report.residual) + ")");
+}
+
 }  // namespace
 
 void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::Config& config,
@@ -90,19 +97,13 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
         auto lat = solve_latitude(graph, record.north, record.south, solve);
         record.theta = std::move(lat.theta);
         record.latitude_report = lat.report;
-        if (!lat.report.converged)
-            throw engine::NumericalError("latitude solve did not converge (" +
-                                         lat.report.solver + ", residual " +
-                                         std::to_string(lat.report.residual) + ")");
+        require_converged(lat.report, "latitude");
     });
     timed(record, "longitude", [&] {
         auto lon = solve_longitude(graph, record.theta, record.north, record.south, solve);
         record.phi = std::move(lon.phi);
         record.longitude_report = lon.report;
-        if (!lon.report.converged)
-            throw engine::NumericalError("longitude solve did not converge (" +
-                                         lon.report.solver + ", residual " +
-                                         std::to_string(lon.report.residual) + ")");
+        require_converged(lon.report, "longitude");
         record.sphere = spherical_to_cartesian(record.theta, record.phi);
     });
     timed(record, "metrics", [&] {
