@@ -54,6 +54,9 @@ target_link_libraries(voxsphere_stages PUBLIC voxsphere_engine Eigen3::Eigen TBB
 find_library(CHOLMOD_LIBRARY cholmod REQUIRED)
 target_include_directories(voxsphere_stages PUBLIC /usr/include/suitesparse)
 target_link_libraries(voxsphere_stages PUBLIC ${CHOLMOD_LIBRARY})
+# Ceres' GradientProblemSolver: L-BFGS with a Wolfe line search (stages/optimize.cpp).
+find_package(Ceres REQUIRED)
+target_link_libraries(voxsphere_stages PRIVATE Ceres::ceres)
 
 # --- io: images (ITK, only in io/*.cpp), HDF5 store, meshes -----------------------------------
 file(GLOB VOXSPHERE_IO_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/io/*.cpp)

@@ -35,6 +35,21 @@ std::vector<Field> fields(Config& c) {
         {"param.solver", &c.param.solver},
         {"param.tolerance", &c.param.tolerance},
         {"param.max_iterations", &c.param.max_iterations},
+        {"optimize.enabled", &c.optimize.enabled},
+        {"optimize.objective", &c.optimize.objective},
+        {"optimize.area_weight", &c.optimize.area_weight},
+        {"optimize.length_weight", &c.optimize.length_weight},
+        {"optimize.variables", &c.optimize.variables},
+        {"optimize.solver", &c.optimize.solver},
+        {"optimize.preconditioner", &c.optimize.preconditioner},
+        {"optimize.flip_margin", &c.optimize.flip_margin},
+        {"optimize.constraint_weight", &c.optimize.constraint_weight},
+        {"optimize.lbfgs_rank", &c.optimize.lbfgs_rank},
+        {"optimize.max_iterations", &c.optimize.max_iterations},
+        {"optimize.relative_decrease", &c.optimize.relative_decrease},
+        {"optimize.gradient_tolerance", &c.optimize.gradient_tolerance},
+        {"optimize.time_budget", &c.optimize.time_budget},
+        {"optimize.target_area_distortion", &c.optimize.target_area_distortion},
         {"sh.degree", &c.sh.degree},
         {"sh.error_degrees", &c.sh.error_degrees},
         {"run.threads", &c.run.threads},
@@ -174,6 +189,25 @@ void validate(const Config& c) {
     if (!(c.param.tolerance > 0.0 && c.param.tolerance < 1.0))
         bad("param.tolerance", "must be in (0, 1)");
     if (c.param.max_iterations <= 0) bad("param.max_iterations", "must be positive");
+    const auto& o = c.optimize;
+    if (o.objective != "area" && o.objective != "isometric" && o.objective != "combined")
+        bad("optimize.objective", "must be area, isometric or combined");
+    if (o.variables != "tangent" && o.variables != "spherical")
+        bad("optimize.variables", "must be tangent or spherical");
+    if (o.solver != "lbfgs" && o.solver != "ceres") bad("optimize.solver", "must be lbfgs or ceres");
+    if (!(o.area_weight >= 0.0) || !(o.length_weight >= 0.0) ||
+        (o.objective == "combined" && !(o.area_weight + o.length_weight > 0.0)))
+        bad("optimize.area_weight", "weights must be >= 0 and not both 0");
+    if (!(o.flip_margin > 0.0 && o.flip_margin < 1.0)) bad("optimize.flip_margin", "must be in (0, 1)");
+    if (!(o.constraint_weight > 0.0)) bad("optimize.constraint_weight", "must be positive");
+    if (o.lbfgs_rank < 1 || o.lbfgs_rank > 100) bad("optimize.lbfgs_rank", "must be in [1, 100]");
+    if (o.max_iterations < 0) bad("optimize.max_iterations", "must be >= 0");
+    if (!(o.relative_decrease >= 0.0 && o.relative_decrease < 1.0))
+        bad("optimize.relative_decrease", "must be in [0, 1)");
+    if (!(o.gradient_tolerance >= 0.0)) bad("optimize.gradient_tolerance", "must be >= 0");
+    if (!(o.time_budget > 0.0)) bad("optimize.time_budget", "must be positive");
+    if (!(o.target_area_distortion >= 0.0))
+        bad("optimize.target_area_distortion", "must be >= 0");
     if (c.sh.degree < 0 || c.sh.degree > 100) bad("sh.degree", "must be in [0, 100]");
     for (int64_t d : c.sh.error_degrees)
         if (d < 0 || d > c.sh.degree)

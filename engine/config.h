@@ -31,6 +31,24 @@ struct Config {
         double tolerance = 1e-12;           ///< CG relative residual
         int32_t max_iterations = 20000;     ///< CG iterations
     } param;
+    /// Optimization of the sphere map (stages/optimize.h; thesis §2.2.3, §3.2, §3.4).
+    struct Optimize {
+        bool enabled = true;
+        std::string objective = "combined";  ///< area | isometric | combined
+        double area_weight = 1.0;            ///< combined: weight of the area term
+        double length_weight = 0.25;         ///< combined: weight of the isometric term
+        std::string variables = "tangent";   ///< tangent (unit vectors) | spherical (θ, φ)
+        std::string solver = "lbfgs";        ///< lbfgs (ours, flip-free steps) | ceres
+        bool preconditioner = true;          ///< Laplacian-preconditioned L-BFGS
+        double flip_margin = 0.1;            ///< κ of the orientation constraint
+        double constraint_weight = 10.0;     ///< μ of the orientation constraint
+        int32_t lbfgs_rank = 8;
+        int32_t max_iterations = 2000;
+        double relative_decrease = 1e-7;     ///< stop when an iteration gains less (relative)
+        double gradient_tolerance = 0.0;     ///< stop at this max |gradient| (0 = off)
+        double time_budget = 120.0;          ///< seconds per object
+        double target_area_distortion = 0.0; ///< stop once D_A ≤ this (0 = off)
+    } optimize;
     struct Sh {
         int32_t degree = 20;                ///< fitted degree N
         std::vector<int64_t> error_degrees{5, 10, 20};  ///< reconstruction errors reported

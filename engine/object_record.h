@@ -65,6 +65,23 @@ struct SolveReport {
     bool converged = false;
 };
 
+/// What the optimization of the sphere map did (stages/optimize.h).
+struct OptimizeReport {
+    bool ran = false;
+    std::string objective;            ///< area | isometric | combined
+    std::string variables;            ///< tangent | spherical
+    std::string solver;               ///< lbfgs | ceres
+    std::string termination;          ///< why each phase stopped
+    int32_t iterations = 0;           ///< both phases
+    int32_t untangle_iterations = 0;  ///< phase 1 (0 when the start had no flips)
+    int64_t evaluations = 0;          ///< objective + gradient evaluations
+    double objective_before = kNaN;
+    double objective_after = kNaN;
+    MapMetrics before;                ///< the starting map
+    MapMetrics after;                 ///< the result
+    double seconds = 0.0;
+};
+
 /// One object: identity, status, and every array the pipeline produced.
 struct ObjectRecord {
     // identity (DESIGN §5)
@@ -88,7 +105,8 @@ struct ObjectRecord {
     std::vector<double> phi;          ///< #V longitude
     SolveReport latitude_report;
     SolveReport longitude_report;
-    MapMetrics metrics;
+    MapMetrics metrics;               ///< of the final map
+    OptimizeReport optimize;          ///< before/after figures when the map was optimized
 
     // spherical harmonics: (degree+1)² rows × 3 columns (x, y, z), row index l² + l + m
     int32_t sh_degree = -1;

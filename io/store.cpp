@@ -208,7 +208,11 @@ const Schema& schema() {
         {VS_COL("id", id), VS_COL("source", source), VS_COL("status", status),
          VS_COL("reason", reason), VS_COL("failed_stage", failed_stage),
          VS_COL("method", method), VS_COL("latitude_solver", latitude_report.solver),
-         VS_COL("longitude_solver", longitude_report.solver)},
+         VS_COL("longitude_solver", longitude_report.solver),
+         VS_COL("optimize_objective", optimize.objective),
+         VS_COL("optimize_variables", optimize.variables),
+         VS_COL("optimize_solver", optimize.solver),
+         VS_COL("optimize_termination", optimize.termination)},
         {VS_COL("label", label), VS_COL("vertices", vertices), VS_COL("triangles", triangles),
          VS_COL("vertex_offset", vertex_offset), VS_COL("triangle_offset", triangle_offset),
          VS_COL("coefficient_offset", coefficient_offset),
@@ -231,10 +235,14 @@ const Schema& schema() {
          VS_COL("extract_cavities", extract.cavities),
          VS_COL("extract_filled_voxels", extract.filled_voxels),
          VS_COL("extract_object_voxels", extract.object_voxels),
+         VS_COL("optimize_evaluations", optimize.evaluations),
+         VS_COL("initial_flips", optimize.before.flips),
          VS_ARR("image_size", 3, frame.size)},
         {VS_COL("sh_degree", sh_degree), VS_COL("north", north), VS_COL("south", south),
          VS_COL("latitude_iterations", latitude_report.iterations),
-         VS_COL("longitude_iterations", longitude_report.iterations)},
+         VS_COL("longitude_iterations", longitude_report.iterations),
+         VS_COL("optimize_iterations", optimize.iterations),
+         VS_COL("optimize_untangle_iterations", optimize.untangle_iterations)},
         {VS_COL("area_distortion", metrics.area_distortion),
          VS_COL("area_ratio_min", metrics.area_ratio_min),
          VS_COL("area_ratio_max", metrics.area_ratio_max),
@@ -245,10 +253,18 @@ const Schema& schema() {
          VS_COL("voxel_volume", extract.voxel_volume), VS_COL("total_seconds", total_seconds),
          VS_COL("latitude_residual", latitude_report.residual),
          VS_COL("longitude_residual", longitude_report.residual),
+         VS_COL("optimize_objective_before", optimize.objective_before),
+         VS_COL("optimize_objective_after", optimize.objective_after),
+         VS_COL("optimize_seconds", optimize.seconds),
+         VS_COL("initial_area_distortion", optimize.before.area_distortion),
+         VS_COL("initial_area_ratio_min", optimize.before.area_ratio_min),
+         VS_COL("initial_area_ratio_max", optimize.before.area_ratio_max),
+         VS_COL("initial_length_distortion", optimize.before.length_distortion),
          VS_ARR("spacing", 3, frame.spacing), VS_ARR("origin", 3, frame.origin),
          VS_ARR("direction", 9, frame.direction)},
         {VS_COL("latitude_converged", latitude_report.converged),
-         VS_COL("longitude_converged", longitude_report.converged)},
+         VS_COL("longitude_converged", longitude_report.converged),
+         VS_COL("optimized", optimize.ran)},
     };
     return s;
 }
@@ -708,6 +724,7 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     row.south = rec.south;
     row.latitude_report = rec.latitude_report;
     row.longitude_report = rec.longitude_report;
+    row.optimize = rec.optimize;
     row.frame = rec.frame;
     for (const auto& t : rec.timings) row.total_seconds += t.seconds;
 
@@ -892,6 +909,11 @@ StoreReader::StoreReader(const std::string& path) : impl_(std::make_unique<Impl>
                               " is newer than this voxsphere (" +
                               std::to_string(kStoreFormatVersion) + ")");
     }
+    if (s.version < kStoreFormatVersion) {
+        throw engine::IoError(path + ": store format version " + std::to_string(s.version) +
+                              " is older than this voxsphere reads (" +
+                              std::to_string(kStoreFormatVersion) + "); run again to rewrite it");
+    }
     if (has_attr(root, "config")) s.config = read_string_attr(s.ctx, root, "config");
     if (has_attr(root, "software_version")) {
         s.software = read_string_attr(s.ctx, root, "software_version");
@@ -987,6 +1009,8 @@ engine::ObjectRecord StoreReader::read_object(const std::string& id, bool with_a
     rec.south = r.south;
     rec.latitude_report = r.latitude_report;
     rec.longitude_report = r.longitude_report;
+    rec.optimize = r.optimize;
+    if (rec.optimize.ran) rec.optimize.after = r.metrics;  // the final map's metrics
     rec.metrics = r.metrics;
     rec.sh_degree = r.sh_degree;
     rec.reconstruction = r.reconstruction;

@@ -10,7 +10,7 @@
 
 namespace voxsphere::io {
 
-inline constexpr int32_t kStoreFormatVersion = 1;
+inline constexpr int32_t kStoreFormatVersion = 2;  ///< 2: optimization columns
 
 /// One row of the object index table.
 struct IndexRow {
@@ -42,6 +42,7 @@ struct IndexRow {
     int64_t midpoint_vertices = 0;
     int32_t north = -1, south = -1;
     engine::SolveReport latitude_report, longitude_report;
+    engine::OptimizeReport optimize;
     engine::ImageFrame frame;
     /// Rows recon_offset .. recon_offset + recon_count of /reconstruction (loaded with the index).
     std::vector<engine::ReconstructionError> reconstruction;

@@ -11,6 +11,7 @@
 #include "stages/latitude.h"
 #include "stages/longitude.h"
 #include "stages/metrics.h"
+#include "stages/optimize.h"
 #include "stages/poles.h"
 #include "stages/sh_fit.h"
 #include "stages/surface.h"
@@ -44,6 +45,39 @@ HarmonicOptions harmonic_options(const engine::Config& config, int32_t vertices)
     o.tolerance = config.param.tolerance;
     o.max_iterations = config.param.max_iterations;
     return o;
+}
+
+OptimizeOptions optimize_options(const engine::Config::Optimize& c) {
+    OptimizeOptions o;
+    objective_from_string(c.objective, o.objective);  // validated by engine::validate
+    variables_from_string(c.variables, o.variables);
+    solver_from_string(c.solver, o.solver);
+    o.area_weight = c.area_weight;
+    o.length_weight = c.length_weight;
+    o.preconditioner = c.preconditioner;
+    o.flip_margin = c.flip_margin;
+    o.constraint_weight = c.constraint_weight;
+    o.lbfgs_rank = c.lbfgs_rank;
+    o.max_iterations = c.max_iterations;
+    o.relative_decrease = c.relative_decrease;
+    o.gradient_tolerance = c.gradient_tolerance;
+    o.time_budget = c.time_budget;
+    o.target_area_distortion = c.target_area_distortion;
+    return o;
+}
+
+/// theta/phi of the record follow the final map (θ = arccos z, φ = atan2(y, x) in [0, 2π)).
+void spherical_from_cartesian(engine::ObjectRecord& record) {
+    const size_t n = record.sphere.size() / 3;
+    record.theta.resize(n);
+    record.phi.resize(n);
+    for (size_t i = 0; i < n; ++i) {
+        const double* u = &record.sphere[3 * i];
+        record.theta[i] = std::acos(std::clamp(u[2], -1.0, 1.0));
+        double phi = std::atan2(u[1], u[0]);
+        if (phi < 0.0) phi += 2.0 * M_PI;
+        record.phi[i] = phi;
+    }
 }
 
 void require_converged(const engine::SolveReport& report, const char* what) {
@@ -106,8 +140,21 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
         require_converged(lon.report, "longitude");
         record.sphere = spherical_to_cartesian(record.theta, record.phi);
     });
+    if (config.optimize.enabled) {
+        timed(record, "optimize", [&] {
+            record.optimize = optimize_map(surface.vertices, surface.triangles, record.sphere,
+                                           optimize_options(config.optimize));
+            spherical_from_cartesian(record);
+        });
+    }
     timed(record, "metrics", [&] {
         record.metrics = compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
+        // A map with a flipped triangle is not a bijection: never a success.
+        if (record.metrics.flips > 0)
+            throw engine::NumericalError(
+                "sphere map has " + std::to_string(record.metrics.flips) + " flipped triangles" +
+                (record.optimize.ran ? " after optimization (" + record.optimize.termination + ")"
+                                     : " (optimization off)"));
     });
     timed(record, "sh_fit", [&] {
         // A fit needs at least (N+1)² points: small objects get a lower degree.

@@ -101,6 +101,19 @@ ObjectRecord done_record(const std::string& id, int32_t nv, int32_t degree, uint
     r.latitude_report = {"cg", 123, 1.5e-11, true};
     r.longitude_report = {"bicgstab", 456, 2.5e-3, false};
     r.metrics = {0, 12.566370614359172, 0.123, 0.25, 4.5, 0.01, 0.21, 1234.5};
+    r.optimize.ran = true;
+    r.optimize.objective = "combined";
+    r.optimize.variables = "tangent";
+    r.optimize.solver = "lbfgs";
+    r.optimize.termination = "untangle: untangled; optimize: relative decrease below tolerance";
+    r.optimize.iterations = 77 + static_cast<int32_t>(seed);
+    r.optimize.untangle_iterations = 5;
+    r.optimize.evaluations = 91;
+    r.optimize.objective_before = 38.5;
+    r.optimize.objective_after = 0.0062;
+    r.optimize.before = {12, 12.5, 1.31, 6.2e-3, 291.0, 0.4, 0.635, 1234.5};
+    r.optimize.after = r.metrics;
+    r.optimize.seconds = 0.52;
     r.sh_degree = degree;
     r.coefficients = random_vector<double>(rng, 3 * size_t((degree + 1) * (degree + 1)), -5.0,
                                            5.0);
@@ -192,6 +205,25 @@ void expect_same(const ObjectRecord& a, const ObjectRecord& b) {
     expect_bits(a.metrics.area_ratio_outside, b.metrics.area_ratio_outside, w + "r out");
     expect_bits(a.metrics.length_distortion, b.metrics.length_distortion, w + "D_L");
     expect_bits(a.metrics.surface_area, b.metrics.surface_area, w + "area");
+    EXPECT_EQ(a.optimize.ran, b.optimize.ran) << w;
+    EXPECT_EQ(a.optimize.objective, b.optimize.objective) << w;
+    EXPECT_EQ(a.optimize.variables, b.optimize.variables) << w;
+    EXPECT_EQ(a.optimize.solver, b.optimize.solver) << w;
+    EXPECT_EQ(a.optimize.termination, b.optimize.termination) << w;
+    EXPECT_EQ(a.optimize.iterations, b.optimize.iterations) << w;
+    EXPECT_EQ(a.optimize.untangle_iterations, b.optimize.untangle_iterations) << w;
+    EXPECT_EQ(a.optimize.evaluations, b.optimize.evaluations) << w;
+    expect_bits(a.optimize.objective_before, b.optimize.objective_before, w + "f before");
+    expect_bits(a.optimize.objective_after, b.optimize.objective_after, w + "f after");
+    expect_bits(a.optimize.seconds, b.optimize.seconds, w + "opt seconds");
+    EXPECT_EQ(a.optimize.before.flips, b.optimize.before.flips) << w;
+    expect_bits(a.optimize.before.area_distortion, b.optimize.before.area_distortion, w + "D_A0");
+    expect_bits(a.optimize.before.area_ratio_min, b.optimize.before.area_ratio_min, w + "rmin0");
+    expect_bits(a.optimize.before.area_ratio_max, b.optimize.before.area_ratio_max, w + "rmax0");
+    expect_bits(a.optimize.before.length_distortion, b.optimize.before.length_distortion,
+                w + "D_L0");
+    if (a.optimize.ran)
+        expect_bits(a.optimize.after.area_distortion, b.optimize.after.area_distortion, w + "D_A1");
     EXPECT_EQ(a.sh_degree, b.sh_degree) << w;
     expect_bits(a.coefficients, b.coefficients, w + "coefficients");
     ASSERT_EQ(a.reconstruction.size(), b.reconstruction.size()) << w;
@@ -326,22 +358,30 @@ TEST(StoreTest, refuses_hdf5_without_format) {
               path + ": not a voxsphere store (no format attribute)");
 }
 
-TEST(StoreTest, refuses_newer_format_version) {
+void set_format_version(const std::string& path, int32_t v) {
+    const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(f, 0);
+    const hid_t a = H5Aopen(f, "format_version", H5P_DEFAULT);
+    ASSERT_GE(a, 0);
+    ASSERT_GE(H5Awrite(a, H5T_NATIVE_INT32, &v), 0);
+    H5Aclose(a);
+    H5Fclose(f);
+}
+
+TEST(StoreTest, refuses_newer_and_older_format_versions) {
     const std::string path = (temp_dir("newer") / "newer.h5").string();
     {
         StoreWriter w(path, kConfig, false);
         w.append(done_record("a", 50, 3, 3));
     }
-    const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
-    ASSERT_GE(f, 0);
-    const hid_t a = H5Aopen(f, "format_version", H5P_DEFAULT);
-    ASSERT_GE(a, 0);
-    const int32_t v = 99;
-    ASSERT_GE(H5Awrite(a, H5T_NATIVE_INT32, &v), 0);
-    H5Aclose(a);
-    H5Fclose(f);
+    const std::string current = std::to_string(kStoreFormatVersion);
+    set_format_version(path, 99);
     EXPECT_EQ(io_error_of([&] { StoreReader r(path); }),
-              path + ": store format version 99 is newer than this voxsphere (1)");
+              path + ": store format version 99 is newer than this voxsphere (" + current + ")");
+    set_format_version(path, 1);
+    EXPECT_EQ(io_error_of([&] { StoreReader r(path); }),
+              path + ": store format version 1 is older than this voxsphere reads (" + current +
+                  "); run again to rewrite it");
 }
 
 TEST(StoreTest, partial_index_row_is_ignored) {

@@ -1,0 +1,977 @@
+#include "stages/optimize.h"
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <numbers>
+
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
+#include <ceres/first_order_function.h>
+#include <ceres/gradient_problem.h>
+#include <ceres/gradient_problem_solver.h>
+#include <ceres/iteration_callback.h>
+#include <ceres/manifold.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+
+#include "engine/errors.h"
+#include "stages/metrics.h"
+
+namespace voxsphere::stages {
+
+namespace {
+
+constexpr double kFourPi = 4.0 * std::numbers::pi;
+constexpr size_t kGrain = 2048;   // elements per task
+constexpr size_t kSumBlock = 4096;  // fixed summation blocks: the sum is thread-count independent
+
+using Vec3 = std::array<double, 3>;
+
+inline Vec3 load(const double* p) { return {p[0], p[1], p[2]}; }
+inline double dot(const Vec3& a, const Vec3& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+inline Vec3 cross(const Vec3& a, const Vec3& b) {
+    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+}
+inline void store(double* p, double s, const Vec3& a, double t, const Vec3& b) {
+    for (int k = 0; k < 3; ++k) p[k] = s * a[k] + t * b[k];
+}
+
+template <class F>
+void parallel_range(size_t n, F&& f) {
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, n, kGrain),
+                      [&](const tbb::blocked_range<size_t>& r) {
+                          for (size_t i = r.begin(); i != r.end(); ++i) f(i);
+                      });
+}
+
+double deterministic_sum(const std::vector<double>& v) {
+    return tbb::parallel_deterministic_reduce(
+        tbb::blocked_range<size_t>(0, v.size(), kSumBlock), 0.0,
+        [&](const tbb::blocked_range<size_t>& r, double s) {
+            for (size_t i = r.begin(); i != r.end(); ++i) s += v[i];
+            return s;
+        },
+        [](double a, double b) { return a + b; });
+}
+
+/// CSR of vertex → slots (element·arity + position) for elements of `arity` vertices.
+void incidence(std::span<const int32_t> elements, int arity, int32_t vertices,
+               std::vector<int32_t>& start, std::vector<int32_t>& slots) {
+    start.assign(static_cast<size_t>(vertices) + 1, 0);
+    for (int32_t v : elements) ++start[static_cast<size_t>(v) + 1];
+    for (size_t i = 1; i < start.size(); ++i) start[i] += start[i - 1];
+    slots.resize(elements.size());
+    std::vector<int32_t> fill(start.begin(), start.end() - 1);
+    for (size_t s = 0; s < elements.size(); ++s)
+        slots[static_cast<size_t>(fill[static_cast<size_t>(elements[s])]++)] =
+            static_cast<int32_t>(s);
+    (void)arity;
+}
+
+}  // namespace
+
+const char* to_string(Objective objective) {
+    switch (objective) {
+        case Objective::area: return "area";
+        case Objective::isometric: return "isometric";
+        case Objective::combined: return "combined";
+    }
+    return "?";
+}
+
+const char* to_string(Variables variables) {
+    return variables == Variables::tangent ? "tangent" : "spherical";
+}
+
+bool objective_from_string(const std::string& name, Objective& out) {
+    for (Objective o : {Objective::area, Objective::isometric, Objective::combined})
+        if (name == to_string(o)) return out = o, true;
+    return false;
+}
+
+bool variables_from_string(const std::string& name, Variables& out) {
+    for (Variables v : {Variables::tangent, Variables::spherical})
+        if (name == to_string(v)) return out = v, true;
+    return false;
+}
+
+// ---- energy ---------------------------------------------------------------------------------
+
+MapEnergy::MapEnergy(std::span<const double> vertices, std::span<const int32_t> triangles,
+                     const OptimizeOptions& options)
+    : triangles_(triangles), vertex_count_(static_cast<int32_t>(vertices.size() / 3)) {
+    if (vertices.size() % 3 != 0 || triangles.size() % 3 != 0 || triangles.empty())
+        throw engine::InvalidInput("optimize: vertex and triangle arrays must be non-empty #×3");
+    for (int32_t v : triangles)
+        if (v < 0 || v >= vertex_count_)
+            throw engine::InvalidInput("optimize: triangle index " + std::to_string(v) +
+                                       " out of range");
+    const size_t faces = triangles.size() / 3;
+    const double f = static_cast<double>(faces);
+    switch (options.objective) {
+        case Objective::area: area_weight_ = 1.0; break;
+        case Objective::isometric: length_weight_ = 1.0; break;
+        case Objective::combined:
+            area_weight_ = options.area_weight;
+            length_weight_ = options.length_weight;
+            break;
+    }
+    constraint_weight_ = options.constraint_weight;
+    margin_ = options.flip_margin;
+
+    // T_t = 4π·A_t/A from the physical surface (anisotropic spacing gives unequal A_t).
+    target_area_.resize(faces);
+    double total = 0.0;
+    for (size_t t = 0; t < faces; ++t) {
+        const Vec3 a = load(&vertices[3 * static_cast<size_t>(triangles[3 * t])]);
+        const Vec3 b = load(&vertices[3 * static_cast<size_t>(triangles[3 * t + 1])]);
+        const Vec3 c = load(&vertices[3 * static_cast<size_t>(triangles[3 * t + 2])]);
+        const Vec3 n = cross({b[0] - a[0], b[1] - a[1], b[2] - a[2]},
+                             {c[0] - a[0], c[1] - a[1], c[2] - a[2]});
+        target_area_[t] = 0.5 * std::sqrt(dot(n, n));
+        total += target_area_[t];
+    }
+    if (!(total > 0.0)) throw engine::InvalidInput("optimize: the surface has zero area");
+    const double mean = kFourPi / f;
+    inv_mean_target_ = 1.0 / mean;
+    for (double& a : target_area_) a = std::max(kFourPi * a / total, 1e-6 * mean);
+    tri_value_.resize(faces);
+    tri_grad_.resize(faces * 9);
+    tri_flip_.resize(faces);
+    incidence(triangles, 3, vertex_count_, tri_start_, tri_slots_);
+
+    if (length_weight_ > 0.0) {
+        std::vector<std::pair<int32_t, int32_t>> e;
+        e.reserve(triangles.size());
+        for (size_t t = 0; t < faces; ++t)
+            for (int k = 0; k < 3; ++k) {
+                const int32_t i = triangles[3 * t + static_cast<size_t>(k)];
+                const int32_t j = triangles[3 * t + static_cast<size_t>((k + 1) % 3)];
+                e.emplace_back(std::min(i, j), std::max(i, j));
+            }
+        std::sort(e.begin(), e.end());
+        e.erase(std::unique(e.begin(), e.end()), e.end());
+        edges_.resize(2 * e.size());
+        target_length_.resize(e.size());
+        const double scale = std::sqrt(kFourPi / total);
+        double norm = 0.0;
+        for (size_t k = 0; k < e.size(); ++k) {
+            edges_[2 * k] = e[k].first;
+            edges_[2 * k + 1] = e[k].second;
+            const Vec3 a = load(&vertices[3 * static_cast<size_t>(e[k].first)]);
+            const Vec3 b = load(&vertices[3 * static_cast<size_t>(e[k].second)]);
+            const Vec3 d{a[0] - b[0], a[1] - b[1], a[2] - b[2]};
+            target_length_[k] = std::sqrt(dot(d, d)) * scale;
+            norm += target_length_[k] * target_length_[k];
+        }
+        length_norm_ = norm;
+        edge_value_.resize(e.size());
+        edge_grad_.resize(e.size() * 6);
+        incidence(edges_, 2, vertex_count_, edge_start_, edge_slots_);
+    }
+    u_.resize(static_cast<size_t>(vertex_count_) * 3);
+    norm_.resize(static_cast<size_t>(vertex_count_));
+}
+
+double MapEnergy::evaluate(std::span<const double> x, double* gradient, int64_t* flips) const {
+    if (x.size() != u_.size())
+        throw engine::InvalidInput("optimize: map has " + std::to_string(x.size() / 3) +
+                                   " points for " + std::to_string(vertex_count_) + " vertices");
+    parallel_range(norm_.size(), [&](size_t i) {
+        const double n = std::sqrt(x[3 * i] * x[3 * i] + x[3 * i + 1] * x[3 * i + 1] +
+                                   x[3 * i + 2] * x[3 * i + 2]);
+        norm_[i] = n;
+        for (int k = 0; k < 3; ++k) u_[3 * i + static_cast<size_t>(k)] = x[3 * i + static_cast<size_t>(k)] / n;
+    });
+    const double inv_f = 1.0 / static_cast<double>(tri_value_.size());
+    const double wa = area_weight_ * inv_f, wc = constraint_weight_ * inv_f;
+    const double it = inv_mean_target_;
+    parallel_range(tri_value_.size(), [&](size_t t) {
+        const Vec3 a = load(&u_[3 * static_cast<size_t>(triangles_[3 * t])]);
+        const Vec3 b = load(&u_[3 * static_cast<size_t>(triangles_[3 * t + 1])]);
+        const Vec3 c = load(&u_[3 * static_cast<size_t>(triangles_[3 * t + 2])]);
+        const Vec3 bc = cross(b, c);
+        const double det = dot(a, bc);
+        const double den = 1.0 + dot(a, b) + dot(b, c) + dot(c, a);
+        const double target = target_area_[t];
+        double value = 0.0, d_det = 0.0, d_den = 0.0;
+        if (wa > 0.0) {
+            const double e = 2.0 * std::atan2(det, den);  // signed spherical area
+            const double dev = (e - target) * it;
+            value += wa * dev * dev;
+            const double d_e = 2.0 * wa * dev * it;
+            const double q = 2.0 / (den * den + det * det);
+            d_det += d_e * q * den;
+            d_den -= d_e * q * det;
+        }
+        const double s = det / (2.0 * target);
+        if (s < margin_) {
+            value += wc * (margin_ - s) * (margin_ - s);
+            d_det -= wc * (margin_ - s) / target;
+        }
+        tri_value_[t] = value;
+        tri_flip_[t] = det <= 0.0;
+        if (gradient != nullptr) {
+            double* g = &tri_grad_[9 * t];
+            store(g, d_det, bc, d_den, {b[0] + c[0], b[1] + c[1], b[2] + c[2]});
+            store(g + 3, d_det, cross(c, a), d_den, {c[0] + a[0], c[1] + a[1], c[2] + a[2]});
+            store(g + 6, d_det, cross(a, b), d_den, {a[0] + b[0], a[1] + b[1], a[2] + b[2]});
+        }
+    });
+    double value = deterministic_sum(tri_value_);
+    if (flips != nullptr) {
+        int64_t n = 0;
+        for (int8_t f : tri_flip_) n += f;
+        *flips = n;
+    }
+    if (length_weight_ > 0.0) {
+        const double wl = length_weight_ / length_norm_;
+        parallel_range(edge_value_.size(), [&](size_t e) {
+            const Vec3 a = load(&u_[3 * static_cast<size_t>(edges_[2 * e])]);
+            const Vec3 b = load(&u_[3 * static_cast<size_t>(edges_[2 * e + 1])]);
+            const Vec3 w = cross(a, b);
+            const double s = std::sqrt(dot(w, w)), c = dot(a, b);
+            const double len = std::atan2(s, c);  // geodesic length, robust at 0 and π
+            const double dev = len - target_length_[e];
+            edge_value_[e] = wl * dev * dev;
+            if (gradient != nullptr) {
+                double* g = &edge_grad_[6 * e];
+                if (s > 1e-300) {
+                    // ∂λ/∂a = (c·∂s/∂a − s·b)/(s² + c²), ∂s/∂a = (b × w)/s; likewise for b.
+                    const double k = 2.0 * wl * dev / (s * s + c * c);
+                    store(g, k * c / s, cross(b, w), -k * s, b);
+                    store(g + 3, k * c / s, cross(w, a), -k * s, a);
+                } else {
+                    std::fill(g, g + 6, 0.0);  // coincident points: no direction to move apart
+                }
+            }
+        });
+        value += deterministic_sum(edge_value_);
+    }
+    if (gradient != nullptr) {
+        const bool with_edges = length_weight_ > 0.0;
+        parallel_range(norm_.size(), [&](size_t i) {
+            Vec3 g{0.0, 0.0, 0.0};
+            for (int32_t k = tri_start_[i]; k < tri_start_[i + 1]; ++k) {
+                const double* p = &tri_grad_[3 * static_cast<size_t>(tri_slots_[static_cast<size_t>(k)])];
+                for (int d = 0; d < 3; ++d) g[static_cast<size_t>(d)] += p[d];
+            }
+            if (with_edges)
+                for (int32_t k = edge_start_[i]; k < edge_start_[i + 1]; ++k) {
+                    const double* p =
+                        &edge_grad_[3 * static_cast<size_t>(edge_slots_[static_cast<size_t>(k)])];
+                    for (int d = 0; d < 3; ++d) g[static_cast<size_t>(d)] += p[d];
+                }
+            // d/dx F(x/‖x‖) = (I − u uᵀ) ∂F/∂u / ‖x‖
+            const Vec3 u = load(&u_[3 * i]);
+            const double r = dot(g, u);
+            for (int d = 0; d < 3; ++d)
+                gradient[3 * i + static_cast<size_t>(d)] =
+                    (g[static_cast<size_t>(d)] - r * u[static_cast<size_t>(d)]) / norm_[i];
+        });
+    }
+    return value;
+}
+
+int64_t MapEnergy::count_flips(std::span<const double> x) const {
+    return tbb::parallel_deterministic_reduce(
+        tbb::blocked_range<size_t>(0, tri_value_.size(), kSumBlock), int64_t{0},
+        [&](const tbb::blocked_range<size_t>& r, int64_t n) {
+            for (size_t t = r.begin(); t != r.end(); ++t) {
+                const Vec3 a = load(&x[3 * static_cast<size_t>(triangles_[3 * t])]);
+                const Vec3 b = load(&x[3 * static_cast<size_t>(triangles_[3 * t + 1])]);
+                const Vec3 c = load(&x[3 * static_cast<size_t>(triangles_[3 * t + 2])]);
+                n += dot(a, cross(b, c)) <= 0.0;
+            }
+            return n;
+        },
+        [](int64_t a, int64_t b) { return a + b; });
+}
+
+double MapEnergy::area_distortion(std::span<const double> x) const {
+    parallel_range(tri_value_.size(), [&](size_t t) {
+        const auto at = [&](int k) {
+            const double* p = &x[3 * static_cast<size_t>(triangles_[3 * t + static_cast<size_t>(k)])];
+            const double n = std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
+            return Vec3{p[0] / n, p[1] / n, p[2] / n};
+        };
+        const Vec3 a = at(0), b = at(1), c = at(2);
+        const double det = dot(a, cross(b, c));
+        const double e = 2.0 * std::atan2(det, 1.0 + dot(a, b) + dot(b, c) + dot(c, a));
+        tri_value_[t] = det > 0.0 ? target_area_[t] / kFourPi * std::abs(std::log(e / target_area_[t]))
+                                  : std::numeric_limits<double>::infinity();
+    });
+    return deterministic_sum(tri_value_);
+}
+
+namespace {
+
+/// First t ∈ (0, cap] with p(t) = c0 + c1·t + c2·t² + c3·t³ ≤ 0, for p(0) = c0 > 0; cap if none.
+/// p is monotone between its critical points, so a sign change is found exactly, then bisected.
+double first_root(double c0, double c1, double c2, double c3, double cap) {
+    const auto p = [&](double t) { return ((c3 * t + c2) * t + c1) * t + c0; };
+    double knots[2];
+    int n = 0;
+    const double qa = 3.0 * c3, qb = 2.0 * c2, qc = c1;
+    if (std::abs(qa) > 1e-300) {
+        const double disc = qb * qb - 4.0 * qa * qc;
+        if (disc >= 0.0) {
+            const double r = std::sqrt(disc);
+            const double q = -0.5 * (qb + (qb >= 0.0 ? r : -r));  // stable quadratic roots
+            knots[n++] = q / qa;
+            if (q != 0.0) knots[n++] = qc / q;
+        }
+    } else if (std::abs(qb) > 1e-300) {
+        knots[n++] = -qc / qb;
+    }
+    if (n == 2 && knots[0] > knots[1]) std::swap(knots[0], knots[1]);
+    double lo = 0.0;
+    const auto bracket = [&](double hi) {
+        for (int k = 0; k < 80 && hi - lo > 1e-15 * hi; ++k) {
+            const double mid = 0.5 * (lo + hi);
+            (p(mid) > 0.0 ? lo : hi) = mid;
+        }
+        return lo;
+    };
+    for (int k = 0; k < n; ++k) {
+        if (knots[k] <= lo || knots[k] >= cap) continue;
+        if (p(knots[k]) <= 0.0) return bracket(knots[k]);
+        lo = knots[k];
+    }
+    return p(cap) <= 0.0 ? bracket(cap) : cap;
+}
+
+inline double det3(const Vec3& a, const Vec3& b, const Vec3& c) { return dot(a, cross(b, c)); }
+
+}  // namespace
+
+double MapEnergy::max_feasible_step(std::span<const double> x, std::span<const double> d,
+                                    double cap) const {
+    return tbb::parallel_deterministic_reduce(
+        tbb::blocked_range<size_t>(0, tri_value_.size(), kSumBlock), cap,
+        [&](const tbb::blocked_range<size_t>& r, double best) {
+            for (size_t t = r.begin(); t != r.end(); ++t) {
+                const size_t ia = 3 * static_cast<size_t>(triangles_[3 * t]);
+                const size_t ib = 3 * static_cast<size_t>(triangles_[3 * t + 1]);
+                const size_t ic = 3 * static_cast<size_t>(triangles_[3 * t + 2]);
+                const Vec3 a = load(&x[ia]), b = load(&x[ib]), c = load(&x[ic]);
+                const Vec3 da = load(&d[ia]), db = load(&d[ib]), dc = load(&d[ic]);
+                const double c0 = det3(a, b, c);
+                if (c0 <= 0.0) return 0.0;  // already flipped: no feasible step
+                const double c1 = det3(da, b, c) + det3(a, db, c) + det3(a, b, dc);
+                const double c2 = det3(da, db, c) + det3(da, b, dc) + det3(a, db, dc);
+                const double c3 = det3(da, db, dc);
+                best = std::min(best, first_root(c0, c1, c2, c3, best));
+            }
+            return best;
+        },
+        [](double a, double b) { return std::min(a, b); });
+}
+
+int64_t MapEnergy::freeze_blocking(std::span<const double> x, std::span<double> d,
+                                   double step) const {
+    parallel_range(tri_value_.size(), [&](size_t t) {
+        const size_t ia = 3 * static_cast<size_t>(triangles_[3 * t]);
+        const size_t ib = 3 * static_cast<size_t>(triangles_[3 * t + 1]);
+        const size_t ic = 3 * static_cast<size_t>(triangles_[3 * t + 2]);
+        const Vec3 a = load(&x[ia]), b = load(&x[ib]), c = load(&x[ic]);
+        const Vec3 da = load(&d[ia]), db = load(&d[ib]), dc = load(&d[ic]);
+        const double c0 = det3(a, b, c);
+        const double c1 = det3(da, b, c) + det3(a, db, c) + det3(a, b, dc);
+        const double c2 = det3(da, db, c) + det3(da, b, dc) + det3(a, db, dc);
+        const double c3 = det3(da, db, dc);
+        tri_flip_[t] = c0 <= 0.0 || first_root(c0, c1, c2, c3, step) < step;
+    });
+    int64_t frozen = 0;
+    for (size_t t = 0; t < tri_value_.size(); ++t) {
+        if (!tri_flip_[t]) continue;
+        for (size_t k = 0; k < 3; ++k) {
+            double* v = &d[3 * static_cast<size_t>(triangles_[3 * t + k])];
+            frozen += v[0] != 0.0 || v[1] != 0.0 || v[2] != 0.0;
+            v[0] = v[1] = v[2] = 0.0;
+        }
+    }
+    return frozen;
+}
+
+const char* to_string(Solver solver) { return solver == Solver::lbfgs ? "lbfgs" : "ceres"; }
+
+bool solver_from_string(const std::string& name, Solver& out) {
+    for (Solver v : {Solver::lbfgs, Solver::ceres})
+        if (name == to_string(v)) return out = v, true;
+    return false;
+}
+
+// ---- variables ------------------------------------------------------------------------------
+
+namespace {
+
+/// The optimization variables p and their relation to the map: evaluation, retraction
+/// p ⊕ t·d, tangent projection and the flip-free step bound.
+class Space {
+public:
+    Space(const MapEnergy& energy, Variables variables)
+        : energy_(energy), variables_(variables),
+          n_(static_cast<size_t>(energy.vertex_count())), x_(3 * n_), g3_(3 * n_) {}
+
+    [[nodiscard]] size_t size() const {
+        return variables_ == Variables::tangent ? 3 * n_ : 2 * n_;
+    }
+
+    /// F(p) and its gradient (tangent for unit vectors); flips of the map.
+    double evaluate(std::span<const double> p, double* gradient, int64_t& flips) {
+        if (variables_ == Variables::tangent) return energy_.evaluate(p, gradient, &flips);
+        to_unit(p, x_.data());
+        const double f = energy_.evaluate(x_, gradient != nullptr ? g3_.data() : nullptr, &flips);
+        if (gradient != nullptr) {
+            parallel_range(n_, [&](size_t i) {
+                const double st = std::sin(p[2 * i]), ct = std::cos(p[2 * i]);
+                const double sp = std::sin(p[2 * i + 1]), cp = std::cos(p[2 * i + 1]);
+                const double* g = &g3_[3 * i];
+                gradient[2 * i] = g[0] * ct * cp + g[1] * ct * sp - g[2] * st;
+                gradient[2 * i + 1] = -g[0] * st * sp + g[1] * st * cp;
+            });
+        }
+        return f;
+    }
+
+    /// out = p ⊕ t·d: a step and re-projection (unit vectors) or a plain step (θ, φ).
+    void retract(std::span<const double> p, std::span<const double> d, double t,
+                 std::vector<double>& out) const {
+        out.resize(p.size());
+        if (variables_ == Variables::tangent) {
+            parallel_range(n_, [&](size_t i) {
+                double y[3], nn = 0.0;
+                for (size_t k = 0; k < 3; ++k) {
+                    y[k] = p[3 * i + k] + t * d[3 * i + k];
+                    nn += y[k] * y[k];
+                }
+                const double inv = 1.0 / std::sqrt(nn);
+                for (size_t k = 0; k < 3; ++k) out[3 * i + k] = y[k] * inv;
+            });
+        } else {
+            parallel_range(p.size(), [&](size_t k) { out[k] = p[k] + t * d[k]; });
+        }
+    }
+
+    /// Removes the radial part of v (unit vectors); nothing for (θ, φ).
+    void project(std::span<const double> p, std::span<double> v) const {
+        if (variables_ != Variables::tangent) return;
+        parallel_range(n_, [&](size_t i) {
+            const double r = p[3 * i] * v[3 * i] + p[3 * i + 1] * v[3 * i + 1] +
+                             p[3 * i + 2] * v[3 * i + 2];
+            for (size_t k = 0; k < 3; ++k) v[3 * i + k] -= r * p[3 * i + k];
+        });
+    }
+
+    /// Largest flip-free step ≤ cap along d (exact for unit vectors; for (θ, φ) the path is not
+    /// linear in R³, so the line search's flip test alone decides).
+    double max_step(std::span<const double> p, std::span<const double> d, double cap) const {
+        return variables_ == Variables::tangent ? energy_.max_feasible_step(p, d, cap) : cap;
+    }
+
+    /// Zeroes d at the vertices of triangles that flip before `step` (unit vectors only).
+    int64_t freeze_blocking(std::span<const double> p, std::span<double> d, double step) const {
+        return variables_ == Variables::tangent ? energy_.freeze_blocking(p, d, step) : 0;
+    }
+
+    /// The map's unit vectors for p.
+    std::span<const double> positions(std::span<const double> p) {
+        if (variables_ == Variables::tangent) return p;
+        to_unit(p, x_.data());
+        return x_;
+    }
+
+    void to_unit(std::span<const double> p, double* x) const {
+        parallel_range(n_, [&](size_t i) {
+            const double st = std::sin(p[2 * i]);
+            x[3 * i] = st * std::cos(p[2 * i + 1]);
+            x[3 * i + 1] = st * std::sin(p[2 * i + 1]);
+            x[3 * i + 2] = std::cos(p[2 * i]);
+        });
+    }
+
+    const MapEnergy& energy() const { return energy_; }
+
+private:
+    const MapEnergy& energy_;
+    Variables variables_;
+    size_t n_;
+    std::vector<double> x_, g3_;
+};
+
+double pdot(std::span<const double> a, std::span<const double> b) {
+    return tbb::parallel_deterministic_reduce(
+        tbb::blocked_range<size_t>(0, a.size(), kSumBlock), 0.0,
+        [&](const tbb::blocked_range<size_t>& r, double s) {
+            for (size_t i = r.begin(); i != r.end(); ++i) s += a[i] * b[i];
+            return s;
+        },
+        [](double x, double y) { return x + y; });
+}
+
+void paxpy(double alpha, std::span<const double> x, std::span<double> y) {
+    parallel_range(x.size(), [&](size_t i) { y[i] += alpha * x[i]; });
+}
+
+double max_abs(std::span<const double> v) {
+    return tbb::parallel_deterministic_reduce(
+        tbb::blocked_range<size_t>(0, v.size(), kSumBlock), 0.0,
+        [&](const tbb::blocked_range<size_t>& r, double m) {
+            for (size_t i = r.begin(); i != r.end(); ++i) m = std::max(m, std::abs(v[i]));
+            return m;
+        },
+        [](double x, double y) { return std::max(x, y); });
+}
+
+/// H0 = γ·M⁻¹ for L-BFGS with M = L + ε·I, L the graph Laplacian of the triangles applied to
+/// each coordinate (a Sobolev / quadratic-proxy preconditioner: the area and length energies
+/// are second-order in the vertex positions like L, so M⁻¹ removes the growth of their
+/// condition number with the vertex count that makes plain L-BFGS need O(V) iterations).
+class LaplacianPreconditioner {
+public:
+    LaplacianPreconditioner(std::span<const int32_t> triangles, int32_t vertices) : n_(vertices) {
+        std::vector<Eigen::Triplet<double>> t;
+        t.reserve(triangles.size() * 2 + static_cast<size_t>(vertices));
+        for (size_t f = 0; f < triangles.size() / 3; ++f)
+            for (size_t k = 0; k < 3; ++k) {
+                const int32_t i = triangles[3 * f + k], j = triangles[3 * f + (k + 1) % 3];
+                // each edge is seen from its two triangles: weight ½ per side
+                t.emplace_back(i, j, -0.5);
+                t.emplace_back(j, i, -0.5);
+                t.emplace_back(i, i, 0.5);
+                t.emplace_back(j, j, 0.5);
+            }
+        const double eps = 4.0 * std::numbers::pi / vertices;
+        for (int32_t i = 0; i < vertices; ++i) t.emplace_back(i, i, eps);
+        m_.resize(vertices, vertices);
+        m_.setFromTriplets(t.begin(), t.end());
+        ldlt_.compute(m_);
+        if (ldlt_.info() != Eigen::Success)
+            throw engine::NumericalError("optimize: preconditioner factorization failed");
+        col_.resize(vertices);
+    }
+    /// v ← M⁻¹ v per coordinate (v is #V×3).
+    void solve(std::span<double> v) {
+        for (size_t k = 0; k < 3; ++k) {
+            for (size_t i = 0; i < static_cast<size_t>(n_); ++i) col_[static_cast<Eigen::Index>(i)] = v[3 * i + k];
+            col_ = ldlt_.solve(col_);
+            for (size_t i = 0; i < static_cast<size_t>(n_); ++i) v[3 * i + k] = col_[static_cast<Eigen::Index>(i)];
+        }
+    }
+    /// sᵀ M s.
+    double energy(std::span<const double> v) {
+        double e = 0.0;
+        for (size_t k = 0; k < 3; ++k) {
+            for (size_t i = 0; i < static_cast<size_t>(n_); ++i) col_[static_cast<Eigen::Index>(i)] = v[3 * i + k];
+            e += col_.dot(m_ * col_);
+        }
+        return e;
+    }
+
+private:
+    int32_t n_;
+    Eigen::SparseMatrix<double> m_;
+    Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt_;
+    Eigen::VectorXd col_;
+};
+
+struct PhaseResult {
+    int32_t iterations = 0;
+    int64_t evaluations = 0;
+    std::string message;
+};
+
+struct PhaseLimits {
+    bool untangle = false;  ///< stop at the first flip-free iterate; no feasibility test
+    int32_t max_iterations = 0;
+    double seconds = 0.0;
+};
+
+/// L-BFGS (two-loop recursion, Nocedal & Wright Alg. 7.4) with backtracking Armijo steps. In the
+/// flip-free phase the first trial step is 0.8 × the first flip along the direction and a trial
+/// with any flipped triangle is rejected, so every accepted iterate stays a bijection.
+PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o,
+                  const PhaseLimits& limits, LaplacianPreconditioner* pre) {
+    const auto start = std::chrono::steady_clock::now();
+    const size_t n = space.size();
+    const auto m = static_cast<size_t>(std::max(1, o.lbfgs_rank));
+    std::vector<std::vector<double>> s_hist(m, std::vector<double>(n)), y_hist(m, std::vector<double>(n));
+    std::vector<double> rho(m), alpha(m);
+    size_t stored = 0, head = 0;  // ring buffer
+    std::vector<double> g(n), d(n), trial, g_trial(n);
+    PhaseResult r;
+    int64_t flips = 0;
+    double f = space.evaluate(p, g.data(), flips);
+    ++r.evaluations;
+    if (limits.untangle && flips == 0) return r.message = "untangled: no flipped triangle", r;
+    constexpr double kArmijo = 1e-4;
+    for (;;) {
+        if (r.iterations >= limits.max_iterations) return r.message = "maximum iterations", r;
+        if (std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() >=
+            limits.seconds)
+            return r.message = "time budget", r;
+        if (max_abs(g) <= o.gradient_tolerance) return r.message = "gradient tolerance", r;
+        if (!limits.untangle && o.target_area_distortion > 0.0 && r.iterations % 10 == 0 &&
+            space.energy().area_distortion(space.positions(p)) <= o.target_area_distortion)
+            return r.message = "target area distortion reached", r;
+
+        // d = −H·g
+        for (size_t k = 0; k < n; ++k) d[k] = -g[k];
+        for (size_t j = 0; j < stored; ++j) {
+            const size_t i = (head + m - 1 - j) % m;
+            alpha[i] = rho[i] * pdot(s_hist[i], d);
+            paxpy(-alpha[i], y_hist[i], d);
+        }
+        if (pre != nullptr) {
+            pre->solve(d);
+            if (stored > 0) {
+                const size_t last = (head + m - 1) % m;
+                const double gamma = pre->energy(s_hist[last]) * rho[last];
+                for (double& v : d) v *= gamma;
+            }
+        } else if (stored > 0) {
+            const size_t last = (head + m - 1) % m;
+            const double gamma = 1.0 / (rho[last] * pdot(y_hist[last], y_hist[last]));
+            for (double& v : d) v *= gamma;
+        }
+        for (size_t j = stored; j-- > 0;) {
+            const size_t i = (head + m - 1 - j) % m;
+            const double beta = rho[i] * pdot(y_hist[i], d);
+            paxpy(alpha[i] - beta, s_hist[i], d);
+        }
+        space.project(p, d);
+        double slope = pdot(g, d);
+        if (!(slope < 0.0)) {  // not a descent direction: restart from steepest descent
+            stored = 0;
+            for (size_t k = 0; k < n; ++k) d[k] = -g[k];
+            if (pre != nullptr) {
+                pre->solve(d);
+                space.project(p, d);
+            }
+            slope = pdot(g, d);
+        }
+        // First step: 1 for a quasi-Newton direction; a small rotation for steepest descent.
+        double t = stored > 0 ? 1.0 : std::min(1.0, 1e-2 / std::max(max_abs(d), 1e-300));
+        if (!limits.untangle) {
+            // Vertices of triangles that would flip within a small fraction of the step are
+            // held still for this step (active constraints); the rest moves.
+            const double wanted = t;
+            for (int pass = 0; pass < 4; ++pass) {
+                const double room = space.max_step(p, d, t / 0.8);
+                t = std::min(t, 0.8 * room);
+                if (t >= 0.1 * wanted || !space.freeze_blocking(p, d, 0.1 * wanted / 0.8)) break;
+                slope = pdot(g, d);
+                if (!(slope < 0.0)) break;
+                t = wanted;
+            }
+            if (!(slope < 0.0)) {
+                stored = 0;
+                for (size_t k = 0; k < n; ++k) d[k] = -g[k];
+                slope = pdot(g, d);
+                t = std::min(1e-2 / std::max(max_abs(d), 1e-300), 0.8 * space.max_step(p, d, 1.0));
+            }
+        }
+        bool accepted = false;
+        double f_trial = f;
+        for (int k = 0; k < 40 && t > 0.0; ++k) {
+            space.retract(p, d, t, trial);
+            int64_t trial_flips = 0;
+            f_trial = space.evaluate(trial, g_trial.data(), trial_flips);
+            ++r.evaluations;
+            if (std::isfinite(f_trial) && (limits.untangle || trial_flips == 0) &&
+                f_trial <= f + kArmijo * t * slope) {
+                accepted = true;
+                flips = trial_flips;
+                break;
+            }
+            // Quadratic interpolation of f along d, kept within [0.1 t, 0.5 t].
+            double next = 0.5 * t;
+            if (std::isfinite(f_trial)) {
+                const double denom = 2.0 * (f_trial - f - slope * t);
+                if (denom > 0.0) next = std::clamp(-slope * t * t / denom, 0.1 * t, 0.5 * t);
+            }
+            t = next;
+        }
+        if (!accepted) {
+            if (stored > 0) {  // retry once from steepest descent
+                stored = 0;
+                continue;
+            }
+            return r.message = "line search found no decrease", r;
+        }
+        ++r.iterations;
+        // s = p_new − p (tangent at p_new), y = g_new − g.
+        std::vector<double>& s = s_hist[head];
+        std::vector<double>& y = y_hist[head];
+        for (size_t k = 0; k < n; ++k) {
+            s[k] = trial[k] - p[k];
+            y[k] = g_trial[k] - g[k];
+        }
+        space.project(trial, s);
+        const double sy = pdot(s, y);
+        if (sy > 1e-12 * std::sqrt(pdot(s, s) * pdot(y, y))) {
+            rho[head] = 1.0 / sy;
+            head = (head + 1) % m;
+            stored = std::min(stored + 1, m);
+        }
+        const double decrease = f - f_trial;
+        p.swap(trial);
+        g.swap(g_trial);
+        f = f_trial;
+        if (limits.untangle && flips == 0) return r.message = "untangled: no flipped triangle", r;
+        if (decrease < o.relative_decrease * std::abs(f + decrease))
+            return r.message = "relative decrease below tolerance", r;
+    }
+}
+
+// ---- Ceres (for comparison) -----------------------------------------------------------------
+
+class CeresFunction final : public ceres::FirstOrderFunction {
+public:
+    CeresFunction(Space& space, bool feasible_only, int64_t& evaluations)
+        : space_(space), feasible_only_(feasible_only), evaluations_(evaluations) {}
+    bool Evaluate(const double* p, double* cost, double* gradient) const override {
+        int64_t flips = 0;
+        *cost = space_.evaluate({p, space_.size()}, gradient, flips);
+        ++evaluations_;
+        if (feasible_only_ && flips > 0) return false;  // the line search contracts
+        return std::isfinite(*cost);
+    }
+    int NumParameters() const override { return static_cast<int>(space_.size()); }
+
+private:
+    Space& space_;
+    bool feasible_only_;
+    int64_t& evaluations_;
+};
+
+/// #V unit spheres in R^{3V}, tangent vectors in ambient coordinates (tangent size = ambient
+/// size, radial components dropped); Plus = step and re-projection.
+class UnitSpheres final : public ceres::Manifold {
+public:
+    explicit UnitSpheres(const Space& space) : space_(space) {}
+    int AmbientSize() const override { return static_cast<int>(space_.size()); }
+    int TangentSize() const override { return static_cast<int>(space_.size()); }
+    bool Plus(const double* x, const double* delta, double* out) const override {
+        std::vector<double> o;
+        space_.retract({x, space_.size()}, {delta, space_.size()}, 1.0, o);
+        std::copy(o.begin(), o.end(), out);
+        return std::all_of(o.begin(), o.end(), [](double v) { return std::isfinite(v); });
+    }
+    // The dense (3V)² Jacobians are never needed by the gradient solver.
+    bool PlusJacobian(const double*, double*) const override { return false; }
+    bool MinusJacobian(const double*, double*) const override { return false; }
+    bool RightMultiplyByPlusJacobian(const double* x, int rows, const double* ambient,
+                                     double* tangent) const override {
+        const size_t w = space_.size();
+        for (size_t r = 0; r < static_cast<size_t>(rows); ++r) {
+            std::copy(ambient + r * w, ambient + (r + 1) * w, tangent + r * w);
+            space_.project({x, w}, {tangent + r * w, w});
+        }
+        return true;
+    }
+    bool Minus(const double* y, const double* x, double* out) const override {
+        const size_t w = space_.size();
+        for (size_t k = 0; k < w; ++k) out[k] = y[k] - x[k];
+        space_.project({x, w}, {out, w});
+        return true;
+    }
+
+private:
+    const Space& space_;
+};
+
+class CeresMonitor final : public ceres::IterationCallback {
+public:
+    CeresMonitor(Space& space, const std::vector<double>& p, bool untangle, double target)
+        : space_(space), p_(p), untangle_(untangle), target_(target) {}
+    ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
+        if (s.iteration == 0) return ceres::SOLVER_CONTINUE;
+        if (untangle_ && space_.energy().count_flips(space_.positions(p_)) == 0) {
+            message = "untangled: no flipped triangle";
+            return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+        }
+        if (!untangle_ && target_ > 0.0 && s.iteration % 10 == 0 &&
+            space_.energy().area_distortion(space_.positions(p_)) <= target_) {
+            message = "target area distortion reached";
+            return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+        }
+        return ceres::SOLVER_CONTINUE;
+    }
+    std::string message;
+
+private:
+    Space& space_;
+    const std::vector<double>& p_;
+    bool untangle_;
+    double target_;
+};
+
+PhaseResult ceres_lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o,
+                        const PhaseLimits& limits, bool unit_vectors) {
+    PhaseResult r;
+    ceres::GradientProblem problem =
+        unit_vectors
+            ? ceres::GradientProblem(new CeresFunction(space, !limits.untangle, r.evaluations),
+                                     new UnitSpheres(space))
+            : ceres::GradientProblem(new CeresFunction(space, !limits.untangle, r.evaluations));
+    CeresMonitor monitor(space, p, limits.untangle, o.target_area_distortion);
+    ceres::GradientProblemSolver::Options co;
+    co.line_search_direction_type = ceres::LBFGS;
+    co.line_search_type = ceres::WOLFE;
+    co.max_lbfgs_rank = o.lbfgs_rank;
+    co.use_approximate_eigenvalue_bfgs_scaling = true;
+    co.max_num_iterations = limits.max_iterations;
+    co.max_solver_time_in_seconds = limits.seconds;
+    co.function_tolerance = o.relative_decrease;
+    co.gradient_tolerance = o.gradient_tolerance;
+    co.parameter_tolerance = 1e-15;  // stop on the objective, not on small steps
+    co.logging_type = ceres::SILENT;
+    co.update_state_every_iteration = true;
+    co.callbacks.push_back(&monitor);
+    ceres::GradientProblemSolver::Summary summary;
+    ceres::Solve(co, problem, p.data(), &summary);
+    r.iterations = static_cast<int32_t>(std::max<size_t>(summary.iterations.size(), 1) - 1);
+    r.message = "ceres: " + (monitor.message.empty() ? summary.message : monitor.message);
+    return r;
+}
+
+// ---- spherical coordinates: pole placement --------------------------------------------------
+
+using Matrix3 = std::array<double, 9>;  // row-major
+
+/// Rotation R with R·c = ẑ for the unit vector c.
+Matrix3 rotation_to_z(const Vec3& c) {
+    const Vec3 helper = std::abs(c[0]) < 0.9 ? Vec3{1.0, 0.0, 0.0} : Vec3{0.0, 1.0, 0.0};
+    Vec3 e1 = cross(helper, c);
+    const double n1 = std::sqrt(dot(e1, e1));
+    for (double& v : e1) v /= n1;
+    const Vec3 e2 = cross(c, e1);
+    return {e1[0], e1[1], e1[2], e2[0], e2[1], e2[2], c[0], c[1], c[2]};
+}
+
+void rotate(std::vector<double>& u, const Matrix3& r, bool transpose) {
+    parallel_range(u.size() / 3, [&](size_t i) {
+        const Vec3 p = load(&u[3 * i]);
+        for (size_t k = 0; k < 3; ++k)
+            u[3 * i + k] = transpose ? r[k] * p[0] + r[3 + k] * p[1] + r[6 + k] * p[2]
+                                     : r[3 * k] * p[0] + r[3 * k + 1] * p[1] + r[3 * k + 2] * p[2];
+    });
+}
+
+/// The (θ, φ) poles go where no vertex is near: among the centroids c of the 32 largest
+/// spherical triangles, the one whose ±c are farthest from every vertex.
+Vec3 spherical_axis(std::span<const double> u, std::span<const int32_t> triangles) {
+    const std::vector<double> area = spherical_areas(u, triangles);
+    std::vector<size_t> order(area.size());
+    for (size_t t = 0; t < order.size(); ++t) order[t] = t;
+    const size_t k = std::min<size_t>(32, order.size());
+    std::partial_sort(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(k), order.end(),
+                      [&](size_t a, size_t b) { return area[a] > area[b]; });
+    Vec3 best{0.0, 0.0, 1.0};
+    double best_gap = -1.0;
+    for (size_t j = 0; j < k; ++j) {
+        const size_t t = order[j];
+        Vec3 c{0.0, 0.0, 0.0};
+        for (size_t v = 0; v < 3; ++v)
+            for (size_t q = 0; q < 3; ++q)
+                c[q] += u[3 * static_cast<size_t>(triangles[3 * t + v]) + q];
+        const double norm = std::sqrt(dot(c, c));
+        if (!(norm > 0.0)) continue;
+        for (double& v : c) v /= norm;
+        double max_abs_cos = 0.0;  // the vertex nearest to c or −c
+        for (size_t i = 0; i < u.size() / 3; ++i)
+            max_abs_cos = std::max(max_abs_cos, std::abs(dot(c, load(&u[3 * i]))));
+        if (1.0 - max_abs_cos > best_gap) best_gap = 1.0 - max_abs_cos, best = c;
+    }
+    return best;
+}
+
+}  // namespace
+
+OptimizeReport optimize_map(std::span<const double> vertices, std::span<const int32_t> triangles,
+                            std::vector<double>& sphere, const OptimizeOptions& options) {
+    if (sphere.size() != vertices.size())
+        throw engine::InvalidInput("optimize: " + std::to_string(sphere.size() / 3) +
+                                   " map points for " + std::to_string(vertices.size() / 3) +
+                                   " vertices");
+    const auto start = std::chrono::steady_clock::now();
+    const auto elapsed = [&] {
+        return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    };
+    OptimizeReport report;
+    report.ran = true;
+    report.objective = to_string(options.objective);
+    report.variables = to_string(options.variables);
+    report.solver = to_string(options.solver);
+    report.before = compute_map_metrics(vertices, triangles, sphere);
+
+    const MapEnergy energy(vertices, triangles, options);
+    Space space(energy, options.variables);
+    // Factored once for both phases (unit vectors only: M acts on R³ coordinates).
+    std::unique_ptr<LaplacianPreconditioner> pre;
+    if (options.preconditioner && options.variables == Variables::tangent &&
+        options.solver == Solver::lbfgs)
+        pre = std::make_unique<LaplacianPreconditioner>(triangles, energy.vertex_count());
+
+    std::vector<double> p;
+    Matrix3 rotation{};
+    if (options.variables == Variables::tangent) {
+        p = sphere;
+    } else {
+        rotation = rotation_to_z(spherical_axis(sphere, triangles));
+        std::vector<double> u = sphere;
+        rotate(u, rotation, false);
+        p.resize(u.size() / 3 * 2);
+        for (size_t i = 0; i < u.size() / 3; ++i) {
+            p[2 * i] = std::acos(std::clamp(u[3 * i + 2], -1.0, 1.0));
+            p[2 * i + 1] = std::atan2(u[3 * i + 1], u[3 * i]);
+        }
+    }
+    int64_t flips = 0;
+    report.objective_before = space.evaluate(p, nullptr, flips);
+
+    const auto run_phase = [&](bool untangle) {
+        PhaseLimits limits;
+        limits.untangle = untangle;
+        limits.max_iterations = options.max_iterations - report.iterations;
+        limits.seconds = options.time_budget - elapsed();
+        if (limits.max_iterations <= 0 || limits.seconds <= 0.0) return;
+        const PhaseResult r =
+            options.solver == Solver::lbfgs
+                ? lbfgs(space, p, options, limits, pre.get())
+                : ceres_lbfgs(space, p, options, limits, options.variables == Variables::tangent);
+        report.iterations += r.iterations;
+        report.evaluations += r.evaluations;
+        if (untangle) report.untangle_iterations = r.iterations;
+        report.termination += std::string(report.termination.empty() ? "" : "; ") +
+                              (untangle ? "untangle: " : "optimize: ") + r.message;
+    };
+    if (flips > 0) {
+        run_phase(true);
+        flips = energy.count_flips(space.positions(p));
+    }
+    if (flips == 0) run_phase(false);
+    if (report.termination.empty()) report.termination = "no iteration budget";
+
+    // Back to unit vectors in the original frame.
+    const auto u = space.positions(p);
+    for (size_t i = 0; i < sphere.size() / 3; ++i) {
+        const double n = std::sqrt(u[3 * i] * u[3 * i] + u[3 * i + 1] * u[3 * i + 1] +
+                                   u[3 * i + 2] * u[3 * i + 2]);
+        for (size_t k = 0; k < 3; ++k) sphere[3 * i + k] = u[3 * i + k] / n;
+    }
+    if (options.variables == Variables::spherical) rotate(sphere, rotation, true);
+    int64_t unused = 0;
+    report.objective_after = space.evaluate(p, nullptr, unused);
+    report.after = compute_map_metrics(vertices, triangles, sphere);
+    report.seconds = elapsed();
+    return report;
+}
+
+}  // namespace voxsphere::stages

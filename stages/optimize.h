@@ -1,0 +1,124 @@
+#pragma once
+/// Optimization of a sphere map (thesis §2.2.3, §3.2 Paper II, §3.4 Paper IV): move the vertices on
+/// the sphere to minimize area and/or length distortion while every triangle keeps (or regains)
+/// its orientation. L-BFGS with a Wolfe line search (Ceres' GradientProblemSolver).
+///
+/// Energy, for a map u (unit vectors) of a surface with triangle areas A_t (total A) and edges
+/// of length ℓ_e, with T_t = 4π·A_t/A, T̄ = 4π/F and ℓ'_e = ℓ_e·sqrt(4π/A):
+///   area       F_A = (1/F) Σ_t ((E_t − T_t)/T̄)²          (Paper II: least squares on E_t)
+///   isometric  F_L = Σ_e (λ_e − ℓ'_e)² / Σ_e ℓ'_e²       (Paper IV: λ_e geodesic edge length)
+///   constraint F_C = (μ/F) Σ_t max(0, κ − D_t/(2T_t))²    (D_t = det[u_a,u_b,u_c])
+/// E_t is the *signed* Van Oosterom–Strackee area 2·atan2(D_t, 1 + a·b + b·c + c·a), so a flipped
+/// triangle has a negative area that the area term itself pushes back up; the constraint term
+/// adds a pull wherever D_t/(2T_t) (≈ r_t for small triangles) falls below the margin κ — on a
+/// flipped triangle D_t < 0, so it pulls until the orientation is right, which Brechbühler's
+/// angle inequalities cannot do (thesis §2.2.3). The constants 1/F, T̄ and Σℓ'² only scale the
+/// terms to O(1); the minimizers are those of Σ(E_t − T_t)² and Σ(λ_e − ℓ'_e)².
+///
+/// Two phases: *untangle* (start has flips: minimize without a feasibility test until no triangle
+/// is flipped) and *optimize* (flip-free start: every trial point with a flipped triangle is
+/// reported to the line search as infeasible, so no accepted step creates a flip).
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "engine/object_record.h"
+
+namespace voxsphere::stages {
+
+enum class Objective { area, isometric, combined };
+/// Optimization variables: unit vectors moved along tangent steps and re-projected (no
+/// singularity), or spherical coordinates (θ, φ) as in the thesis (singular at the poles; the
+/// map is rotated first so the poles of (θ, φ) sit inside the two largest triangles).
+enum class Variables { tangent, spherical };
+/// `lbfgs`: ours, with a line search that starts below the first flip along the direction
+/// (exact cubic root per triangle) and backtracks (Armijo). `ceres`: Ceres' L-BFGS with a Wolfe
+/// line search, infeasible trial points reported as failed evaluations — kept for comparison:
+/// it stalls on flip-free starts (README, benchmarks/optimize_bench).
+enum class Solver { lbfgs, ceres };
+
+struct OptimizeOptions {
+    Objective objective = Objective::area;
+    double area_weight = 1.0;       ///< weight of F_A in `combined`
+    double length_weight = 0.25;    ///< weight of F_L in `combined`
+    Variables variables = Variables::tangent;
+    Solver solver = Solver::lbfgs;
+    /// L-BFGS initial inverse Hessian γ·(L + εI)⁻¹ with the graph Laplacian L (ours, unit
+    /// vectors): iterations stop growing with the vertex count (README figures).
+    bool preconditioner = true;
+    double flip_margin = 0.1;       ///< κ
+    double constraint_weight = 10.0;  ///< μ
+    int32_t lbfgs_rank = 8;         ///< L-BFGS memory (pairs)
+    int32_t max_iterations = 3000;  ///< over both phases
+    double relative_decrease = 1e-9;  ///< stop when (f_old − f_new) < this · f_old
+    double gradient_tolerance = 0.0;  ///< stop when max |projected gradient| ≤ this (0 = off)
+    double time_budget = 120.0;       ///< seconds over both phases
+    double target_area_distortion = 0.0;  ///< stop once D_A ≤ this (0 = off; checked every 10 it.)
+};
+
+[[nodiscard]] const char* to_string(Objective objective);
+[[nodiscard]] const char* to_string(Variables variables);
+/// \throws ConfigError-free: returns false for unknown names.
+bool objective_from_string(const std::string& name, Objective& out);
+bool variables_from_string(const std::string& name, Variables& out);
+[[nodiscard]] const char* to_string(Solver solver);
+bool solver_from_string(const std::string& name, Solver& out);
+
+/// The energy above as a function of #V×3 positions x_i ≠ 0, evaluated at u_i = x_i/‖x_i‖ (so the
+/// gradient is tangent: (I − u_i u_iᵀ)·∂F/∂u_i / ‖x_i‖). Parallel over triangles and edges with
+/// TBB; each element writes its own gradient slots and the vertices gather them, and the sum runs
+/// in fixed blocks, so results do not depend on the thread count. Not re-entrant (scratch buffers).
+class MapEnergy {
+public:
+    MapEnergy(std::span<const double> vertices, std::span<const int32_t> triangles,
+              const OptimizeOptions& options);
+
+    /// F(x); fills `gradient` (#V×3) when non-null and `flips` (det ≤ 0) when non-null.
+    double evaluate(std::span<const double> x, double* gradient, int64_t* flips) const;
+
+    /// Triangles with det[u_a,u_b,u_c] ≤ 0 (no energy).
+    [[nodiscard]] int64_t count_flips(std::span<const double> x) const;
+
+    /// Largest t ≤ cap such that the path x + s·d (per vertex, s ∈ [0, t)) flips no triangle of
+    /// the flip-free map x: the first positive root of the cubic det(a + t·da, b + t·db,
+    /// c + t·dc) over all triangles (re-projection onto the sphere does not change det's sign).
+    [[nodiscard]] double max_feasible_step(std::span<const double> x, std::span<const double> d,
+                                           double cap) const;
+
+    /// Sets d to zero at the vertices of every triangle that flips before `step` along d;
+    /// returns the number of vertices whose direction was cleared.
+    int64_t freeze_blocking(std::span<const double> x, std::span<double> d, double step) const;
+
+    /// D_A = Σ (A_t/A)|ln r_t| of the map (DESIGN §6); +∞ when a triangle is flipped.
+    [[nodiscard]] double area_distortion(std::span<const double> x) const;
+
+    [[nodiscard]] int32_t vertex_count() const { return vertex_count_; }
+    [[nodiscard]] int64_t triangle_count() const {
+        return static_cast<int64_t>(triangles_.size() / 3);
+    }
+
+private:
+    std::span<const int32_t> triangles_;
+    int32_t vertex_count_ = 0;
+    double area_weight_ = 0.0, length_weight_ = 0.0, constraint_weight_ = 0.0, margin_ = 0.0;
+    double inv_mean_target_ = 0.0, length_norm_ = 0.0;
+    std::vector<double> target_area_;    ///< T_t
+    std::vector<int32_t> edges_;         ///< #E×2 unique edges (only with a length term)
+    std::vector<double> target_length_;  ///< ℓ'_e
+    // vertex → (triangle·3 + corner) and vertex → (edge·2 + end), CSR
+    std::vector<int32_t> tri_start_, tri_slots_, edge_start_, edge_slots_;
+    // scratch
+    mutable std::vector<double> u_, norm_, tri_value_, tri_grad_, edge_value_, edge_grad_;
+    mutable std::vector<int8_t> tri_flip_;
+};
+
+using engine::OptimizeReport;
+
+/// Optimizes `sphere` (#V×3 unit vectors, a map of the closed genus-0 `triangles`) in place.
+/// Never throws for a map that stays tangled: the report says so (after.flips > 0).
+/// \throws InvalidInput for mismatched sizes.
+OptimizeReport optimize_map(std::span<const double> vertices, std::span<const int32_t> triangles,
+                            std::vector<double>& sphere, const OptimizeOptions& options);
+
+}  // namespace voxsphere::stages
