@@ -34,6 +34,22 @@ nlohmann::json row_json(const io::IndexRow& r,
     j["area_ratio_outside"] = number(m.area_ratio_outside);
     j["length_distortion"] = number(m.length_distortion);
     j["surface_area"] = number(m.surface_area);
+    const auto& o = r.optimize;
+    j["optimized"] = o.ran;
+    if (o.ran) {
+        j["optimize_objective"] = o.objective;
+        j["optimize_variables"] = o.variables;
+        j["optimize_solver"] = o.solver;
+        j["optimize_termination"] = o.termination;
+        j["optimize_iterations"] = o.iterations;
+        j["optimize_untangle_iterations"] = o.untangle_iterations;
+        j["optimize_seconds"] = number(o.seconds);
+        j["initial_flips"] = o.before.flips;
+        j["initial_area_distortion"] = number(o.before.area_distortion);
+        j["initial_area_ratio_min"] = number(o.before.area_ratio_min);
+        j["initial_area_ratio_max"] = number(o.before.area_ratio_max);
+        j["initial_length_distortion"] = number(o.before.length_distortion);
+    }
     const auto& e = r.extract;
     j["voxels"] = e.object_voxels;
     j["voxel_volume"] = number(e.voxel_volume);

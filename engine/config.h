@@ -36,15 +36,15 @@ struct Config {
         bool enabled = true;
         std::string objective = "combined";  ///< area | isometric | combined
         double area_weight = 1.0;            ///< combined: weight of the area term
-        double length_weight = 0.25;         ///< combined: weight of the isometric term
+        double length_weight = 0.1;          ///< combined: weight of the isometric term
         std::string variables = "tangent";   ///< tangent (unit vectors) | spherical (θ, φ)
         std::string solver = "lbfgs";        ///< lbfgs (ours, flip-free steps) | ceres
         bool preconditioner = true;          ///< Laplacian-preconditioned L-BFGS
         double flip_margin = 0.1;            ///< κ of the orientation constraint
         double constraint_weight = 10.0;     ///< μ of the orientation constraint
         int32_t lbfgs_rank = 8;
-        int32_t max_iterations = 2000;
-        double relative_decrease = 1e-7;     ///< stop when an iteration gains less (relative)
+        int32_t max_iterations = 1000;
+        double relative_decrease = 1e-6;     ///< stop when an iteration gains less (relative)
         double gradient_tolerance = 0.0;     ///< stop at this max |gradient| (0 = off)
         double time_budget = 120.0;          ///< seconds per object
         double target_area_distortion = 0.0; ///< stop once D_A ≤ this (0 = off)

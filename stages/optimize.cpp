@@ -122,6 +122,8 @@ MapEnergy::MapEnergy(std::span<const double> vertices, std::span<const int32_t> 
     }
     constraint_weight_ = options.constraint_weight;
     margin_ = options.flip_margin;
+    barrier_weight_ = options.barrier_weight;
+    barrier_margin_ = options.barrier_margin;
 
     // T_t = 4π·A_t/A from the physical surface (anisotropic spacing gives unequal A_t).
     target_area_.resize(faces);
@@ -189,6 +191,7 @@ double MapEnergy::evaluate(std::span<const double> x, double* gradient, int64_t*
     });
     const double inv_f = 1.0 / static_cast<double>(tri_value_.size());
     const double wa = area_weight_ * inv_f, wc = constraint_weight_ * inv_f;
+    const double wb = barrier_weight_ * inv_f;
     const double it = inv_mean_target_;
     parallel_range(tri_value_.size(), [&](size_t t) {
         const Vec3 a = load(&u_[3 * static_cast<size_t>(triangles_[3 * t])]);
@@ -212,6 +215,12 @@ double MapEnergy::evaluate(std::span<const double> x, double* gradient, int64_t*
         if (s < margin_) {
             value += wc * (margin_ - s) * (margin_ - s);
             d_det -= wc * (margin_ - s) / target;
+        }
+        if (barrier_ && s > 0.0 && s < barrier_margin_) {
+            // Flip-free phase: β·ln²(s/κ_b) → ∞ as the triangle degenerates (see header).
+            const double l = std::log(s / barrier_margin_);
+            value += wb * l * l;
+            d_det += wb * l / (s * target);
         }
         tri_value_[t] = value;
         tri_flip_[t] = det <= 0.0;
@@ -416,7 +425,12 @@ class Space {
 public:
     Space(const MapEnergy& energy, Variables variables)
         : energy_(energy), variables_(variables),
-          n_(static_cast<size_t>(energy.vertex_count())), x_(3 * n_), g3_(3 * n_) {}
+          n_(static_cast<size_t>(energy.vertex_count())) {
+        if (variables == Variables::spherical) {  // unit-vector scratch for (θ, φ) only
+            x_.resize(3 * n_);
+            g3_.resize(3 * n_);
+        }
+    }
 
     [[nodiscard]] size_t size() const {
         return variables_ == Variables::tangent ? 3 * n_ : 2 * n_;
@@ -553,31 +567,27 @@ public:
         ldlt_.compute(m_);
         if (ldlt_.info() != Eigen::Success)
             throw engine::NumericalError("optimize: preconditioner factorization failed");
-        col_.resize(vertices);
     }
-    /// v ← M⁻¹ v per coordinate (v is #V×3).
+    /// v ← M⁻¹ v per coordinate (v is #V×3, row-major: the three columns in one pass).
     void solve(std::span<double> v) {
-        for (size_t k = 0; k < 3; ++k) {
-            for (size_t i = 0; i < static_cast<size_t>(n_); ++i) col_[static_cast<Eigen::Index>(i)] = v[3 * i + k];
-            col_ = ldlt_.solve(col_);
-            for (size_t i = 0; i < static_cast<size_t>(n_); ++i) v[3 * i + k] = col_[static_cast<Eigen::Index>(i)];
-        }
+        Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>> x(v.data(), n_, 3);
+        rhs_ = x;
+        x = ldlt_.solve(rhs_);
     }
     /// sᵀ M s.
     double energy(std::span<const double> v) {
-        double e = 0.0;
-        for (size_t k = 0; k < 3; ++k) {
-            for (size_t i = 0; i < static_cast<size_t>(n_); ++i) col_[static_cast<Eigen::Index>(i)] = v[3 * i + k];
-            e += col_.dot(m_ * col_);
-        }
-        return e;
+        Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>> x(v.data(), n_,
+                                                                                     3);
+        rhs_ = x;
+        return (rhs_.transpose() * (m_ * rhs_)).trace();
     }
+    [[nodiscard]] int64_t factor_nonzeros() const { return ldlt_.matrixL().nestedExpression().nonZeros(); }
 
 private:
     int32_t n_;
     Eigen::SparseMatrix<double> m_;
     Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt_;
-    Eigen::VectorXd col_;
+    Eigen::Matrix<double, Eigen::Dynamic, 3> rhs_;  // column-major: contiguous columns
 };
 
 struct PhaseResult {
@@ -610,6 +620,8 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
     ++r.evaluations;
     if (limits.untangle && flips == 0) return r.message = "untangled: no flipped triangle", r;
     constexpr double kArmijo = 1e-4;
+    constexpr int kPatience = 5;
+    int small_steps = 0;
     for (;;) {
         if (r.iterations >= limits.max_iterations) return r.message = "maximum iterations", r;
         if (std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() >=
@@ -724,8 +736,10 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
         g.swap(g_trial);
         f = f_trial;
         if (limits.untangle && flips == 0) return r.message = "untangled: no flipped triangle", r;
-        if (decrease < o.relative_decrease * std::abs(f + decrease))
-            return r.message = "relative decrease below tolerance", r;
+        // A step cut short by a nearly flipping triangle can gain little once; stop only when
+        // the decrease stays below the tolerance for several iterations in a row.
+        small_steps = decrease < o.relative_decrease * std::abs(f + decrease) ? small_steps + 1 : 0;
+        if (small_steps >= kPatience) return r.message = "relative decrease below tolerance", r;
     }
 }
 
@@ -911,7 +925,7 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
     report.solver = to_string(options.solver);
     report.before = compute_map_metrics(vertices, triangles, sphere);
 
-    const MapEnergy energy(vertices, triangles, options);
+    MapEnergy energy(vertices, triangles, options);
     Space space(energy, options.variables);
     // Factored once for both phases (unit vectors only: M acts on R³ coordinates).
     std::unique_ptr<LaplacianPreconditioner> pre;
@@ -939,6 +953,7 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
     const auto run_phase = [&](bool untangle) {
         PhaseLimits limits;
         limits.untangle = untangle;
+        energy.set_barrier(!untangle && options.barrier_weight > 0.0);
         limits.max_iterations = options.max_iterations - report.iterations;
         limits.seconds = options.time_budget - elapsed();
         if (limits.max_iterations <= 0 || limits.seconds <= 0.0) return;

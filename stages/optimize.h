@@ -8,12 +8,18 @@
 ///   area       F_A = (1/F) Σ_t ((E_t − T_t)/T̄)²          (Paper II: least squares on E_t)
 ///   isometric  F_L = Σ_e (λ_e − ℓ'_e)² / Σ_e ℓ'_e²       (Paper IV: λ_e geodesic edge length)
 ///   constraint F_C = (μ/F) Σ_t max(0, κ − D_t/(2T_t))²    (D_t = det[u_a,u_b,u_c])
+///   barrier    F_B = (β/F) Σ_t ln²(s_t/κ_b) for 0 < s_t = D_t/(2T_t) < κ_b  (flip-free phase)
 /// E_t is the *signed* Van Oosterom–Strackee area 2·atan2(D_t, 1 + a·b + b·c + c·a), so a flipped
 /// triangle has a negative area that the area term itself pushes back up; the constraint term
 /// adds a pull wherever D_t/(2T_t) (≈ r_t for small triangles) falls below the margin κ — on a
 /// flipped triangle D_t < 0, so it pulls until the orientation is right, which Brechbühler's
 /// angle inequalities cannot do (thesis §2.2.3). The constants 1/F, T̄ and Σℓ'² only scale the
 /// terms to O(1); the minimizers are those of Σ(E_t − T_t)² and Σ(λ_e − ℓ'_e)².
+///
+/// The barrier is what lets the flip-free phase move far: without it the line search's flip bound
+/// lets triangles degenerate geometrically and the steps shrink to nothing (a 100k-vertex
+/// ellipsoid: D_A 0.08 after 133 iterations without, 0.024 after 50 with; README). It is off
+/// while untangling, where flipped triangles must cross s = 0.
 ///
 /// Two phases: *untangle* (start has flips: minimize without a feasibility test until no triangle
 /// is flipped) and *optimize* (flip-free start: every trial point with a flipped triangle is
@@ -41,7 +47,7 @@ enum class Solver { lbfgs, ceres };
 struct OptimizeOptions {
     Objective objective = Objective::area;
     double area_weight = 1.0;       ///< weight of F_A in `combined`
-    double length_weight = 0.25;    ///< weight of F_L in `combined`
+    double length_weight = 0.1;     ///< weight of F_L in `combined`
     Variables variables = Variables::tangent;
     Solver solver = Solver::lbfgs;
     /// L-BFGS initial inverse Hessian γ·(L + εI)⁻¹ with the graph Laplacian L (ours, unit
@@ -49,6 +55,8 @@ struct OptimizeOptions {
     bool preconditioner = true;
     double flip_margin = 0.1;       ///< κ
     double constraint_weight = 10.0;  ///< μ
+    double barrier_margin = 0.01;     ///< κ_b
+    double barrier_weight = 0.01;     ///< β (0 = no barrier)
     int32_t lbfgs_rank = 8;         ///< L-BFGS memory (pairs)
     int32_t max_iterations = 3000;  ///< over both phases
     double relative_decrease = 1e-9;  ///< stop when (f_old − f_new) < this · f_old
@@ -77,6 +85,9 @@ public:
     /// F(x); fills `gradient` (#V×3) when non-null and `flips` (det ≤ 0) when non-null.
     double evaluate(std::span<const double> x, double* gradient, int64_t* flips) const;
 
+    /// The barrier term on (flip-free phase) or off (untangling).
+    void set_barrier(bool on) { barrier_ = on; }
+
     /// Triangles with det[u_a,u_b,u_c] ≤ 0 (no energy).
     [[nodiscard]] int64_t count_flips(std::span<const double> x) const;
 
@@ -101,6 +112,8 @@ public:
 private:
     std::span<const int32_t> triangles_;
     int32_t vertex_count_ = 0;
+    bool barrier_ = false;
+    double barrier_weight_ = 0.0, barrier_margin_ = 0.0;
     double area_weight_ = 0.0, length_weight_ = 0.0, constraint_weight_ = 0.0, margin_ = 0.0;
     double inv_mean_target_ = 0.0, length_norm_ = 0.0;
     std::vector<double> target_area_;    ///< T_t

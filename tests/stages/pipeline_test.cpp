@@ -59,11 +59,16 @@ TEST(PipelineTest, harmonic_map_of_compact_phantoms_is_bijective) {
 }
 
 TEST(PipelineTest, elongated_phantom_clusters_and_says_so) {
-    // Paper II: the harmonic map packs the protrusions into clusters; the metrics must show it.
+    // Paper II: the harmonic map packs the protrusions into clusters; the metrics must show it,
+    // and the optimizer (with its barrier) must open the clusters without a flip.
     engine::ObjectRecord r;
     stages::run_pipeline(engine::demo_phantom("protrusions").image, 0, engine::Config{}, r);
-    EXPECT_LT(r.metrics.area_ratio_min, 1e-8);
-    EXPECT_GT(r.metrics.area_distortion, 2.0);
+    EXPECT_LT(r.optimize.before.area_ratio_min, 1e-8);
+    EXPECT_GT(r.optimize.before.area_distortion, 2.0);
+    EXPECT_EQ(r.metrics.flips, 0);
+    // measured: D_A 4.77 → 0.29, min r 5.6e-15 → 0.30
+    EXPECT_LT(r.metrics.area_distortion, 0.5);
+    EXPECT_GT(r.metrics.area_ratio_min, 0.1);
 }
 
 TEST(PipelineTest, failures_name_their_stage) {

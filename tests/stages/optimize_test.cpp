@@ -1,0 +1,297 @@
+#include "stages/optimize.h"
+
+#include <gtest/gtest.h>
+#include <tbb/global_control.h>
+#include <tbb/task_arena.h>
+
+#include <cmath>
+#include <random>
+
+#include "engine/config.h"
+#include "engine/errors.h"
+#include "engine/phantoms.h"
+#include "stages/metrics.h"
+#include "stages/pipeline.h"
+#include "stages/sh_fit.h"
+#include "tests/test_meshes.h"
+
+using namespace voxsphere;
+using stages::MapEnergy;
+using stages::Objective;
+using stages::OptimizeOptions;
+
+namespace {
+
+void normalize(std::vector<double>& u) {
+    for (size_t i = 0; i < u.size() / 3; ++i) {
+        const double n = std::hypot(u[3 * i], u[3 * i + 1], u[3 * i + 2]);
+        for (size_t k = 0; k < 3; ++k) u[3 * i + k] /= n;
+    }
+}
+
+/// An icosphere surface stretched to an ellipsoid (unequal A_t and ℓ_e) and a flip-free map:
+/// the unit icosphere with every vertex moved by up to `jitter` of an edge length.
+struct Fixture {
+    test::TriMesh mesh;
+    std::vector<double> map;
+};
+
+Fixture fixture(int level, double jitter, uint64_t seed) {
+    Fixture f;
+    f.mesh = test::icosphere(level);
+    f.map = f.mesh.vertices;
+    std::mt19937_64 rng(seed);
+    std::uniform_real_distribution<double> d(-1.0, 1.0);
+    const double edge = 1.1 / (1 << level);
+    for (double& v : f.map) v += jitter * edge * d(rng);
+    normalize(f.map);
+    for (size_t i = 0; i < f.mesh.vertices.size() / 3; ++i) {
+        f.mesh.vertices[3 * i] *= 3.0;
+        f.mesh.vertices[3 * i + 1] *= 1.5;
+    }
+    return f;
+}
+
+/// max_k |g_k − (F(x + h e_k) − F(x − h e_k))/2h| / ‖g‖_∞ over all coordinates.
+double gradient_error(const MapEnergy& energy, std::vector<double> x) {
+    std::vector<double> g(x.size());
+    (void)energy.evaluate(x, g.data(), nullptr);
+    double gmax = 0.0, err = 0.0;
+    for (double v : g) gmax = std::max(gmax, std::abs(v));
+    const double h = 1e-6;
+    for (size_t k = 0; k < x.size(); ++k) {
+        const double x0 = x[k];
+        x[k] = x0 + h;
+        const double fp = energy.evaluate(x, nullptr, nullptr);
+        x[k] = x0 - h;
+        const double fm = energy.evaluate(x, nullptr, nullptr);
+        x[k] = x0;
+        err = std::max(err, std::abs(g[k] - (fp - fm) / (2 * h)));
+    }
+    return err / gmax;
+}
+
+OptimizeOptions with(Objective objective) {
+    OptimizeOptions o;
+    o.objective = objective;
+    o.length_weight = 0.7;
+    return o;
+}
+
+}  // namespace
+
+TEST(OptimizeTest, gradient_matches_finite_differences) {
+    for (Objective obj : {Objective::area, Objective::isometric, Objective::combined}) {
+        SCOPED_TRACE(stages::to_string(obj));
+        for (uint64_t seed : {1u, 2u}) {
+            auto f = fixture(2, 0.3, seed);
+            const MapEnergy energy(f.mesh.vertices, f.mesh.triangles, with(obj));
+            // Off the sphere too: F is evaluated at x/‖x‖.
+            for (size_t i = 0; i < f.map.size(); i += 5) f.map[i] *= 1.3;
+            EXPECT_LT(gradient_error(energy, f.map), 1e-6);
+        }
+    }
+}
+
+TEST(OptimizeTest, gradient_matches_near_the_poles_and_with_active_constraints) {
+    // The map squeezed towards ±z (every point within ~0.05 rad of a pole for the top and bottom
+    // caps): no singularity for unit-vector variables. The squeezed triangles fall below the
+    // margin κ (s < 0.1) and a few moved vertices flip some, so the constraint term is exercised.
+    for (Objective obj : {Objective::area, Objective::combined}) {
+        SCOPED_TRACE(stages::to_string(obj));
+        auto f = fixture(2, 0.0, 3);
+        for (size_t i = 0; i < f.map.size() / 3; ++i) {
+            f.map[3 * i] *= 0.05;
+            f.map[3 * i + 1] *= 0.05;
+        }
+        for (size_t i = 0; i < 12; ++i) f.map[3 * i + 1] += 0.3;  // fold a few triangles
+        normalize(f.map);
+        const MapEnergy energy(f.mesh.vertices, f.mesh.triangles, with(obj));
+        int64_t flips = 0;
+        (void)energy.evaluate(f.map, nullptr, &flips);
+        EXPECT_GT(flips, 0);
+        EXPECT_LT(gradient_error(energy, f.map), 1e-6);
+    }
+}
+
+TEST(OptimizeTest, max_feasible_step_is_the_first_flip) {
+    // One triangle of an octahedron: c moves towards the edge ab, crossing it at t = 1 (the
+    // straight path leaves the sphere; re-projection does not change the sign of det).
+    const auto m = test::octahedron();
+    std::vector<double> u = m.vertices;
+    const MapEnergy energy(m.vertices, m.triangles, OptimizeOptions{});
+    std::vector<double> d(u.size(), 0.0);
+    const int32_t a = m.triangles[0], b = m.triangles[1], c = m.triangles[2];
+    for (size_t k = 0; k < 3; ++k)
+        d[3 * size_t(c) + k] = 0.5 * (u[3 * size_t(a) + k] + u[3 * size_t(b) + k]) -
+                               u[3 * size_t(c) + k];
+    EXPECT_NEAR(energy.max_feasible_step(u, d, 10.0), 1.0, 1e-12);
+    EXPECT_DOUBLE_EQ(energy.max_feasible_step(u, d, 0.5), 0.5);  // capped: no flip before
+}
+
+TEST(OptimizeTest, flipped_triangles_are_brought_back) {
+    // The harmonic map of the cube with a concavity, then vertices pushed across a neighbour
+    // until ≥ 5 % of the triangles are flipped.
+    engine::Config config;
+    config.optimize.enabled = false;
+    config.sh.degree = 1;
+    config.sh.error_degrees = {1};
+    engine::ObjectRecord r;
+    stages::run_pipeline(engine::demo_phantom("cube_concavity").image, 0, config, r);
+    const auto& tri = r.surface.triangles;
+    const auto graph_neighbour = [&](size_t v) {
+        for (size_t t = 0; t < tri.size(); ++t)
+            if (size_t(tri[t]) == v) return size_t(tri[t / 3 * 3 + (t + 1) % 3]);
+        return v;
+    };
+    std::vector<double> map = r.sphere;
+    std::mt19937_64 rng(7);
+    std::uniform_int_distribution<size_t> pick(0, map.size() / 3 - 1);
+    const auto flipped = [&] {
+        return stages::compute_map_metrics(r.surface.vertices, tri, map).flips;
+    };
+    const int64_t want = static_cast<int64_t>(0.05 * double(tri.size() / 3));
+    while (flipped() < want) {
+        for (int k = 0; k < 50; ++k) {
+            const size_t v = pick(rng), w = graph_neighbour(v);
+            for (size_t c = 0; c < 3; ++c)  // reflect v through its neighbour w
+                map[3 * v + c] = 2.0 * map[3 * w + c] - map[3 * v + c];
+        }
+        normalize(map);
+    }
+    const int64_t start_flips = flipped();
+    ASSERT_GE(start_flips, want);
+    OptimizeOptions o;
+    o.objective = Objective::combined;
+    const auto report = stages::optimize_map(r.surface.vertices, tri, map, o);
+    EXPECT_EQ(report.before.flips, start_flips);
+    EXPECT_GT(report.untangle_iterations, 0);
+    EXPECT_EQ(report.after.flips, 0) << report.termination;
+    EXPECT_EQ(flipped(), 0);
+    EXPECT_NEAR(report.after.spherical_area_sum, 4 * M_PI, 1e-9);
+    EXPECT_LT(report.after.area_distortion, 0.1);
+}
+
+TEST(OptimizeTest, compact_phantoms_meet_the_design_bounds) {
+    // DESIGN §6/§7: 0 flips, D_A ≤ 0.05, min r ≥ 0.3, max r ≤ 3 after the default optimization.
+    const engine::Config config;
+    for (const char* id : {"ellipsoid", "cube_concavity"}) {
+        SCOPED_TRACE(id);
+        engine::ObjectRecord r;
+        stages::run_pipeline(engine::demo_phantom(id).image, 0, config, r);
+        ASSERT_TRUE(r.failed_stage.empty());
+        const auto& m = r.metrics;
+        EXPECT_TRUE(r.optimize.ran);
+        EXPECT_GT(r.optimize.before.area_distortion, 0.8);  // the harmonic map (measured 0.86, 1.31)
+        EXPECT_EQ(m.flips, 0);
+        EXPECT_LE(m.area_distortion, 0.05);
+        EXPECT_GE(m.area_ratio_min, 0.3);
+        EXPECT_LE(m.area_ratio_max, 3.0);
+        EXPECT_LT(m.length_distortion, r.optimize.before.length_distortion);
+        EXPECT_NEAR(m.spherical_area_sum, 4 * M_PI, 1e-9);
+        EXPECT_LT(r.optimize.objective_after, r.optimize.objective_before);
+        // theta/phi follow the optimized map
+        for (size_t i = 0; i < r.theta.size(); i += 97)
+            EXPECT_NEAR(std::cos(r.theta[i]), r.sphere[3 * i + 2], 1e-12);
+    }
+}
+
+TEST(OptimizeTest, optimized_cube_reconstructs_three_times_better) {
+    // Thesis Fig. 2.4 vs 2.6: the degree-20 fit of the optimized map is far closer to the surface.
+    engine::Config harmonic;
+    harmonic.optimize.enabled = false;
+    const engine::Config optimized;
+    engine::ObjectRecord a, b;
+    const auto image = engine::demo_phantom("cube_concavity").image;
+    stages::run_pipeline(image, 0, harmonic, a);
+    stages::run_pipeline(image, 0, optimized, b);
+    ASSERT_EQ(a.reconstruction.back().degree, 20);
+    ASSERT_EQ(b.reconstruction.back().degree, 20);
+    const double ra = a.reconstruction.back().rms, rb = b.reconstruction.back().rms;
+    EXPECT_GE(ra / rb, 3.0) << "harmonic " << ra << ", optimized " << rb;  // measured 4.1×
+}
+
+TEST(OptimizeTest, results_do_not_depend_on_the_thread_count) {
+    auto f = fixture(3, 0.3, 11);
+    const auto solve = [&](int threads) {
+        std::vector<double> map = f.map;
+        tbb::task_arena arena(threads);
+        arena.execute([&] {
+            OptimizeOptions o;
+            o.objective = Objective::combined;
+            o.max_iterations = 60;
+            (void)stages::optimize_map(f.mesh.vertices, f.mesh.triangles, map, o);
+        });
+        return map;
+    };
+    const auto one = solve(1), two = solve(2);
+    ASSERT_EQ(one.size(), two.size());
+    for (size_t i = 0; i < one.size(); ++i) ASSERT_EQ(one[i], two[i]) << i;
+}
+
+TEST(OptimizeTest, every_variant_keeps_a_flip_free_map_flip_free) {
+    // Spherical coordinates, unpreconditioned L-BFGS, Ceres and the pure isometric objective
+    // must all end flip-free from a flip-free start and not increase the objective.
+    const auto image = engine::demo_phantom("ellipsoid").image;
+    engine::Config config;
+    config.optimize.enabled = false;
+    config.sh.degree = 1;
+    config.sh.error_degrees = {1};
+    engine::ObjectRecord r;
+    stages::run_pipeline(image, 0, config, r);
+    struct Variant {
+        const char* name;
+        OptimizeOptions o;
+    };
+    std::vector<Variant> variants;
+    OptimizeOptions base;
+    base.max_iterations = 300;
+    variants.push_back({"spherical", base});
+    variants.back().o.variables = stages::Variables::spherical;
+    variants.push_back({"no preconditioner", base});
+    variants.back().o.preconditioner = false;
+    variants.push_back({"ceres", base});
+    variants.back().o.solver = stages::Solver::ceres;
+    variants.push_back({"isometric", base});
+    variants.back().o.objective = Objective::isometric;
+    for (const auto& v : variants) {
+        SCOPED_TRACE(v.name);
+        std::vector<double> map = r.sphere;
+        const auto rep = stages::optimize_map(r.surface.vertices, r.surface.triangles, map, v.o);
+        EXPECT_EQ(rep.before.flips, 0);
+        EXPECT_EQ(rep.after.flips, 0) << rep.termination;
+        EXPECT_LE(rep.objective_after, rep.objective_before);
+        EXPECT_GT(rep.iterations, 0);
+        if (v.o.objective == Objective::area)
+            EXPECT_LT(rep.after.area_distortion, 0.5 * rep.before.area_distortion);
+    }
+}
+
+TEST(OptimizeTest, stopping_rules) {
+    auto f = fixture(3, 0.3, 5);
+    OptimizeOptions o;
+    o.max_iterations = 7;
+    std::vector<double> map = f.map;
+    auto rep = stages::optimize_map(f.mesh.vertices, f.mesh.triangles, map, o);
+    EXPECT_EQ(rep.iterations, 7);
+    EXPECT_NE(rep.termination.find("maximum iterations"), std::string::npos);
+    o.max_iterations = 5000;
+    o.target_area_distortion = 0.2;
+    map = f.map;
+    rep = stages::optimize_map(f.mesh.vertices, f.mesh.triangles, map, o);
+    EXPECT_NE(rep.termination.find("target area distortion"), std::string::npos);
+    EXPECT_LE(rep.after.area_distortion, 0.2);
+    o.target_area_distortion = 0.0;
+    o.relative_decrease = 1e-3;
+    map = f.map;
+    rep = stages::optimize_map(f.mesh.vertices, f.mesh.triangles, map, o);
+    EXPECT_NE(rep.termination.find("relative decrease"), std::string::npos);
+    EXPECT_LT(rep.iterations, 5000);
+}
+
+TEST(OptimizeTest, rejects_mismatched_sizes) {
+    const auto m = test::octahedron();
+    std::vector<double> map(3 * 5, 0.0);
+    EXPECT_THROW((void)stages::optimize_map(m.vertices, m.triangles, map, OptimizeOptions{}),
+                 engine::InvalidInput);
+}
