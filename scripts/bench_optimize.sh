@@ -25,12 +25,12 @@ rows = list(csv.reader(open(sys.argv[1])))
 # error_occurred,error_message, then counters in the order of the header (fixed below)
 hdr = ["D_A", "D_A_before", "bytes_per_vertex", "flips", "iterations", "vertices"]
 groups = collections.defaultdict(list)
-print(f'{"case":<24}{"vertices":>9}{"seconds":>9}{"iters":>7}{"D_A0":>7}{"D_A":>7}{"flips":>6}{"B/vertex":>9}')
+print(f'{"case":<24}{"vertices":>9}{"seconds":>9}{"iters":>7}{"D_A0":>7}{"D_A":>7}{"flips":>6}{"B/vertex":>9}  stopped')
 for r in rows:
-    label = r[7].strip('"')
+    label, _, why = r[7].strip('"').partition(" | ")
     c = dict(zip(hdr, map(float, r[10:16])))
     secs = float(r[2])
-    print(f'{label:<24}{c["vertices"]:>9.0f}{secs:>9.2f}{c["iterations"]:>7.0f}{c["D_A_before"]:>7.3f}{c["D_A"]:>7.3f}{c["flips"]:>6.0f}{c["bytes_per_vertex"]:>9.0f}')
+    print(f'{label:<24}{c["vertices"]:>9.0f}{secs:>9.2f}{c["iterations"]:>7.0f}{c["D_A_before"]:>7.3f}{c["D_A"]:>7.3f}{c["flips"]:>6.0f}{c["bytes_per_vertex"]:>9.0f}  {why}')
     groups[label].append((c["vertices"], secs))
 for label, pts in groups.items():
     if len(pts) < 2: continue

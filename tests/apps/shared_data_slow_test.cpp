@@ -1,4 +1,4 @@
-// `voxsphere run` on every image of ../shared/data (label "slow": about 5 minutes on 2 cores):
+// `voxsphere run` on every image of ../shared/data (label "slow": about 15 minutes on 2 cores):
 // every object of STATS.tsv gets a stored result or a failure record with a reason, every object
 // that STATS.tsv calls genus 0 under (6,26) is parameterized, and no other object is.
 #include <gtest/gtest.h>
@@ -78,7 +78,8 @@ TEST(SharedDataSlowTest, every_object_has_a_result_or_a_reason) {
         ASSERT_GE(cells.size(), 22u);
         by_file[stem_of(cells[0])].push_back({cells[3], cells[18] == "1"});
     }
-    int64_t checked = 0, genus0 = 0, pinched = 0;
+    int64_t checked = 0, genus0 = 0, pinched = 0, tangled = 0, clean = 0, clean_in_bounds = 0;
+    double clean_worst_da = 0.0;
     for (const auto& [stem, labels] : by_file) {
         // STATS.tsv binarizes this file (label 1 = all non-zero voxels), but it stores labels
         // 0–106 scaled into bytes; voxsphere reads the subfield labels back (io/minc_hdf5.cpp).
@@ -97,13 +98,27 @@ TEST(SharedDataSlowTest, every_object_has_a_result_or_a_reason) {
                 // corner is genus 0 under (6,26) but has no manifold voxel-face surface; the
                 // surface stage refuses it with the corner reason (8 such objects measured).
                 const bool corner = reason.find("meet only at a corner") != std::string::npos;
+                // Known limitation until the cluster/hierarchy methods land (issues #4, #5): a
+                // few elongated objects whose harmonic map is badly tangled stay tangled.
+                const bool flipped = reason.find("flipped triangles after optimization") !=
+                                     std::string::npos;
                 if (g0 && corner) ++pinched;
+                else if (g0 && flipped) ++tangled;
                 else EXPECT_FALSE(g0) << "a genus-0 object was refused: " << reason;
             } else {
                 EXPECT_EQ(j["status"], "done");
                 EXPECT_TRUE(g0) << "an object that is not genus 0 under (6,26) was accepted";
-                if (j["flips"] == 0) {  // a bijective map covers the sphere once
-                    EXPECT_NEAR(j["spherical_area_sum"].get<double>(), 4 * M_PI, 1e-6);
+                // A stored map is bijective: no flips, and it covers the sphere once.
+                EXPECT_EQ(j["flips"], 0);
+                EXPECT_NEAR(j["spherical_area_sum"].get<double>(), 4 * M_PI, 1e-6);
+                // Issue #3: objects whose harmonic map is an embedding without extreme clusters
+                // meet DESIGN's bounds after optimization (most of them; measured below).
+                if (j["initial_flips"] == 0 && j["initial_area_ratio_min"].get<double>() >= 1e-4) {
+                    ++clean;
+                    const double da = j["area_distortion"].get<double>();
+                    clean_worst_da = std::max(clean_worst_da, da);
+                    clean_in_bounds += da <= 0.05 && j["area_ratio_min"].get<double>() >= 0.3 &&
+                                       j["area_ratio_max"].get<double>() <= 3.0;
                 }
                 ++genus0;
             }
@@ -111,7 +126,14 @@ TEST(SharedDataSlowTest, every_object_has_a_result_or_a_reason) {
     }
     EXPECT_EQ(checked, 2787);
     EXPECT_LE(pinched, 8);
-    std::printf("[ shared   ] %lld objects checked, %lld parameterized, %lld genus-0 pinched\n",
+    EXPECT_LE(tangled, 2);  // measured 0
+    EXPECT_GE(static_cast<double>(clean_in_bounds), 0.8 * static_cast<double>(clean));  // measured 888 of 1,063
+    EXPECT_LE(clean_worst_da, 0.45);  // measured 0.36
+    std::printf("[ shared   ] %lld objects checked, %lld parameterized, %lld genus-0 pinched, "
+                "%lld still tangled; %lld of %lld clean harmonic maps within the bounds, worst "
+                "D_A %.3f\n",
                 static_cast<long long>(checked), static_cast<long long>(genus0),
-                static_cast<long long>(pinched));
+                static_cast<long long>(pinched), static_cast<long long>(tangled),
+                static_cast<long long>(clean_in_bounds), static_cast<long long>(clean),
+                clean_worst_da);
 }
