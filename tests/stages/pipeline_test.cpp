@@ -44,7 +44,8 @@ TEST(PipelineTest, phantoms_have_complete_records) {
 }
 
 TEST(PipelineTest, harmonic_map_of_compact_phantoms_is_bijective) {
-    const engine::Config config;
+    engine::Config config;
+    config.optimize.enabled = false;  // the harmonic map itself
     for (const char* id : {"ellipsoid", "cube_concavity"}) {
         SCOPED_TRACE(id);
         engine::ObjectRecord r;
