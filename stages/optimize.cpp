@@ -581,7 +581,6 @@ public:
         rhs_ = x;
         return (rhs_.transpose() * (m_ * rhs_)).trace();
     }
-    [[nodiscard]] int64_t factor_nonzeros() const { return ldlt_.matrixL().nestedExpression().nonZeros(); }
 
 private:
     int32_t n_;
