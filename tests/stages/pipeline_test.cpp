@@ -67,7 +67,7 @@ TEST(PipelineTest, elongated_phantom_clusters_and_says_so) {
     EXPECT_LT(r.optimize.before.area_ratio_min, 1e-8);
     EXPECT_GT(r.optimize.before.area_distortion, 2.0);
     EXPECT_EQ(r.metrics.flips, 0);
-    // measured: D_A 4.77 → 0.29, min r 5.6e-15 → 0.30
+    // measured (default config): D_A 4.77 → 0.13, min r 5.6e-15 → 0.59
     EXPECT_LT(r.metrics.area_distortion, 0.5);
     EXPECT_GT(r.metrics.area_ratio_min, 0.1);
 }
