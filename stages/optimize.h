@@ -1,7 +1,8 @@
 #pragma once
 /// Optimization of a sphere map (thesis §2.2.3, §3.2 Paper II, §3.4 Paper IV): move the vertices on
 /// the sphere to minimize area and/or length distortion while every triangle keeps (or regains)
-/// its orientation. L-BFGS with a Wolfe line search (Ceres' GradientProblemSolver).
+/// its orientation. Our L-BFGS (Laplacian-preconditioned, flip-bounded Armijo line search); Ceres'
+/// GradientProblemSolver is kept for comparison (`Solver::ceres`).
 ///
 /// Energy, for a map u (unit vectors) of a surface with triangle areas A_t (total A) and edges
 /// of length ℓ_e, with T_t = 4π·A_t/A, T̄ = 4π/F and ℓ'_e = ℓ_e·sqrt(4π/A):
@@ -22,8 +23,9 @@
 /// while untangling, where flipped triangles must cross s = 0.
 ///
 /// Two phases: *untangle* (start has flips: minimize without a feasibility test until no triangle
-/// is flipped) and *optimize* (flip-free start: every trial point with a flipped triangle is
-/// reported to the line search as infeasible, so no accepted step creates a flip).
+/// is flipped) and *optimize* (flip-free start: the first trial step is 0.8 × the exact first
+/// flip along the direction, vertices of triangles that would flip almost at once are held for the
+/// step, and any trial with a flipped triangle is rejected, so no accepted step creates a flip).
 #include <cstdint>
 #include <span>
 #include <string>
@@ -36,7 +38,8 @@ namespace voxsphere::stages {
 enum class Objective { area, isometric, combined };
 /// Optimization variables: unit vectors moved along tangent steps and re-projected (no
 /// singularity), or spherical coordinates (θ, φ) as in the thesis (singular at the poles; the
-/// map is rotated first so the poles of (θ, φ) sit inside the two largest triangles).
+/// map is rotated first so that the axis of (θ, φ) goes through the centroid of the large
+/// triangle whose centroid and antipode are farthest from every vertex).
 enum class Variables { tangent, spherical };
 /// `lbfgs`: ours, with a line search that starts below the first flip along the direction
 /// (exact cubic root per triangle) and backtracks (Armijo). `ceres`: Ceres' L-BFGS with a Wolfe
@@ -59,7 +62,7 @@ struct OptimizeOptions {
     double barrier_weight = 0.01;     ///< β (0 = no barrier)
     int32_t lbfgs_rank = 8;         ///< L-BFGS memory (pairs)
     int32_t max_iterations = 3000;  ///< over both phases
-    double relative_decrease = 1e-9;  ///< stop when (f_old − f_new) < this · f_old
+    double relative_decrease = 1e-9;  ///< stop when (f_old − f_new) < this · f_old, 5 times running
     double gradient_tolerance = 0.0;  ///< stop when max |projected gradient| ≤ this (0 = off)
     double time_budget = 120.0;       ///< seconds over both phases
     double target_area_distortion = 0.0;  ///< stop once D_A ≤ this (0 = off; checked every 10 it.)
@@ -67,7 +70,7 @@ struct OptimizeOptions {
 
 [[nodiscard]] const char* to_string(Objective objective);
 [[nodiscard]] const char* to_string(Variables variables);
-/// \throws ConfigError-free: returns false for unknown names.
+/// Name ↔ enum; the parsers return false for unknown names.
 bool objective_from_string(const std::string& name, Objective& out);
 bool variables_from_string(const std::string& name, Variables& out);
 [[nodiscard]] const char* to_string(Solver solver);
