@@ -262,8 +262,9 @@ TEST(OptimizeTest, every_variant_keeps_a_flip_free_map_flip_free) {
         EXPECT_EQ(rep.after.flips, 0) << rep.termination;
         EXPECT_LE(rep.objective_after, rep.objective_before);
         EXPECT_GT(rep.iterations, 0);
-        if (v.o.objective == Objective::area)
+        if (v.o.objective == Objective::area) {
             EXPECT_LT(rep.after.area_distortion, 0.5 * rep.before.area_distortion);
+        }
     }
 }
 
