@@ -58,8 +58,8 @@ double deterministic_sum(const std::vector<double>& v) {
         [](double a, double b) { return a + b; });
 }
 
-/// CSR of vertex → slots (element·arity + position) for elements of `arity` vertices.
-void incidence(std::span<const int32_t> elements, int arity, int32_t vertices,
+/// CSR of vertex → slots: the indices into `elements` (element·arity + position) holding it.
+void incidence(std::span<const int32_t> elements, int32_t vertices,
                std::vector<int32_t>& start, std::vector<int32_t>& slots) {
     start.assign(static_cast<size_t>(vertices) + 1, 0);
     for (int32_t v : elements) ++start[static_cast<size_t>(v) + 1];
@@ -69,7 +69,6 @@ void incidence(std::span<const int32_t> elements, int arity, int32_t vertices,
     for (size_t s = 0; s < elements.size(); ++s)
         slots[static_cast<size_t>(fill[static_cast<size_t>(elements[s])]++)] =
             static_cast<int32_t>(s);
-    (void)arity;
 }
 
 }  // namespace
@@ -144,7 +143,7 @@ MapEnergy::MapEnergy(std::span<const double> vertices, std::span<const int32_t> 
     tri_value_.resize(faces);
     tri_grad_.resize(faces * 9);
     tri_flip_.resize(faces);
-    incidence(triangles, 3, vertex_count_, tri_start_, tri_slots_);
+    incidence(triangles, vertex_count_, tri_start_, tri_slots_);
 
     if (length_weight_ > 0.0) {
         std::vector<std::pair<int32_t, int32_t>> e;
@@ -173,7 +172,7 @@ MapEnergy::MapEnergy(std::span<const double> vertices, std::span<const int32_t> 
         length_norm_ = norm;
         edge_value_.resize(e.size());
         edge_grad_.resize(e.size() * 6);
-        incidence(edges_, 2, vertex_count_, edge_start_, edge_slots_);
+        incidence(edges_, vertex_count_, edge_start_, edge_slots_);
     }
     u_.resize(static_cast<size_t>(vertex_count_) * 3);
     norm_.resize(static_cast<size_t>(vertex_count_));
@@ -356,6 +355,18 @@ double first_root(double c0, double c1, double c2, double c3, double cap) {
 
 inline double det3(const Vec3& a, const Vec3& b, const Vec3& c) { return dot(a, cross(b, c)); }
 
+/// Coefficients c0..c3 of det(a + t·da, b + t·db, c + t·dc) for triangle t of x moving along d.
+std::array<double, 4> flip_cubic(std::span<const int32_t> triangles, std::span<const double> x,
+                                 std::span<const double> d, size_t t) {
+    const size_t ia = 3 * static_cast<size_t>(triangles[3 * t]);
+    const size_t ib = 3 * static_cast<size_t>(triangles[3 * t + 1]);
+    const size_t ic = 3 * static_cast<size_t>(triangles[3 * t + 2]);
+    const Vec3 a = load(&x[ia]), b = load(&x[ib]), c = load(&x[ic]);
+    const Vec3 da = load(&d[ia]), db = load(&d[ib]), dc = load(&d[ic]);
+    return {det3(a, b, c), det3(da, b, c) + det3(a, db, c) + det3(a, b, dc),
+            det3(da, db, c) + det3(da, b, dc) + det3(a, db, dc), det3(da, db, dc)};
+}
+
 }  // namespace
 
 double MapEnergy::max_feasible_step(std::span<const double> x, std::span<const double> d,
@@ -364,17 +375,9 @@ double MapEnergy::max_feasible_step(std::span<const double> x, std::span<const d
         tbb::blocked_range<size_t>(0, tri_value_.size(), kSumBlock), cap,
         [&](const tbb::blocked_range<size_t>& r, double best) {
             for (size_t t = r.begin(); t != r.end(); ++t) {
-                const size_t ia = 3 * static_cast<size_t>(triangles_[3 * t]);
-                const size_t ib = 3 * static_cast<size_t>(triangles_[3 * t + 1]);
-                const size_t ic = 3 * static_cast<size_t>(triangles_[3 * t + 2]);
-                const Vec3 a = load(&x[ia]), b = load(&x[ib]), c = load(&x[ic]);
-                const Vec3 da = load(&d[ia]), db = load(&d[ib]), dc = load(&d[ic]);
-                const double c0 = det3(a, b, c);
-                if (c0 <= 0.0) return 0.0;  // already flipped: no feasible step
-                const double c1 = det3(da, b, c) + det3(a, db, c) + det3(a, b, dc);
-                const double c2 = det3(da, db, c) + det3(da, b, dc) + det3(a, db, dc);
-                const double c3 = det3(da, db, dc);
-                best = std::min(best, first_root(c0, c1, c2, c3, best));
+                const auto c = flip_cubic(triangles_, x, d, t);
+                if (c[0] <= 0.0) return 0.0;  // already flipped: no feasible step
+                best = std::min(best, first_root(c[0], c[1], c[2], c[3], best));
             }
             return best;
         },
@@ -384,16 +387,8 @@ double MapEnergy::max_feasible_step(std::span<const double> x, std::span<const d
 int64_t MapEnergy::freeze_blocking(std::span<const double> x, std::span<double> d,
                                    double step) const {
     parallel_range(tri_value_.size(), [&](size_t t) {
-        const size_t ia = 3 * static_cast<size_t>(triangles_[3 * t]);
-        const size_t ib = 3 * static_cast<size_t>(triangles_[3 * t + 1]);
-        const size_t ic = 3 * static_cast<size_t>(triangles_[3 * t + 2]);
-        const Vec3 a = load(&x[ia]), b = load(&x[ib]), c = load(&x[ic]);
-        const Vec3 da = load(&d[ia]), db = load(&d[ib]), dc = load(&d[ic]);
-        const double c0 = det3(a, b, c);
-        const double c1 = det3(da, b, c) + det3(a, db, c) + det3(a, b, dc);
-        const double c2 = det3(da, db, c) + det3(da, b, dc) + det3(a, db, dc);
-        const double c3 = det3(da, db, dc);
-        tri_flip_[t] = c0 <= 0.0 || first_root(c0, c1, c2, c3, step) < step;
+        const auto c = flip_cubic(triangles_, x, d, t);
+        tri_flip_[t] = c[0] <= 0.0 || first_root(c[0], c[1], c[2], c[3], step) < step;
     });
     int64_t frozen = 0;
     for (size_t t = 0; t < tri_value_.size(); ++t) {

@@ -148,7 +148,11 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
         });
     }
     timed(record, "metrics", [&] {
-        record.metrics = compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
+        // optimize_map already measured its result; the harmonic map is measured here.
+        record.metrics = record.optimize.ran
+                             ? record.optimize.after
+                             : compute_map_metrics(surface.vertices, surface.triangles,
+                                                   record.sphere);
         // A map with a flipped triangle is not a bijection: never a success.
         if (record.metrics.flips > 0)
             throw engine::NumericalError(
