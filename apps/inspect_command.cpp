@@ -43,6 +43,7 @@ nlohmann::json row_json(const io::IndexRow& r,
         j["optimize_termination"] = o.termination;
         j["optimize_iterations"] = o.iterations;
         j["optimize_untangle_iterations"] = o.untangle_iterations;
+        j["optimize_area_bound_iterations"] = o.area_bound_iterations;
         j["optimize_seconds"] = number(o.seconds);
         j["initial_flips"] = o.before.flips;
         j["initial_area_distortion"] = number(o.before.area_distortion);

@@ -50,6 +50,8 @@ std::vector<Field> fields(Config& c) {
         {"optimize.gradient_tolerance", &c.optimize.gradient_tolerance},
         {"optimize.time_budget", &c.optimize.time_budget},
         {"optimize.target_area_distortion", &c.optimize.target_area_distortion},
+        {"optimize.area_bound", &c.optimize.area_bound},
+        {"optimize.area_bound_iterations", &c.optimize.area_bound_iterations},
         {"sh.degree", &c.sh.degree},
         {"sh.error_degrees", &c.sh.error_degrees},
         {"run.threads", &c.run.threads},
@@ -208,6 +210,8 @@ void validate(const Config& c) {
     if (!(o.time_budget > 0.0)) bad("optimize.time_budget", "must be positive");
     if (!(o.target_area_distortion >= 0.0))
         bad("optimize.target_area_distortion", "must be >= 0");
+    if (!(o.area_bound >= 0.0)) bad("optimize.area_bound", "must be >= 0");
+    if (o.area_bound_iterations < 0) bad("optimize.area_bound_iterations", "must be >= 0");
     if (c.sh.degree < 0 || c.sh.degree > 100) bad("sh.degree", "must be in [0, 100]");
     for (int64_t d : c.sh.error_degrees)
         if (d < 0 || d > c.sh.degree)

@@ -48,6 +48,8 @@ struct Config {
         double gradient_tolerance = 0.0;     ///< stop at this max |gradient| (0 = off)
         double time_budget = 120.0;          ///< seconds per object
         double target_area_distortion = 0.0; ///< stop once D_A ≤ this (0 = off)
+        double area_bound = 0.05;            ///< area objective after combined while D_A > this
+        int32_t area_bound_iterations = 500;
     } optimize;
     struct Sh {
         int32_t degree = 20;                ///< fitted degree N

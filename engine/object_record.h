@@ -74,6 +74,7 @@ struct OptimizeReport {
     std::string termination;          ///< why each phase stopped
     int32_t iterations = 0;           ///< both phases
     int32_t untangle_iterations = 0;  ///< phase 1 (0 when the start had no flips)
+    int32_t area_bound_iterations = 0;  ///< area-bound finish (0 when not needed or off)
     int64_t evaluations = 0;          ///< objective + gradient evaluations
     double objective_before = kNaN;
     double objective_after = kNaN;

@@ -10,7 +10,7 @@
 
 namespace voxsphere::io {
 
-inline constexpr int32_t kStoreFormatVersion = 2;  ///< 2: optimization columns
+inline constexpr int32_t kStoreFormatVersion = 3;  ///< 2: optimization columns; 3: area-bound finish and later columns
 
 /// One row of the object index table.
 struct IndexRow {

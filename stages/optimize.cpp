@@ -968,6 +968,31 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
     if (flips == 0) run_phase(false);
     if (report.termination.empty()) report.termination = "no iteration budget";
 
+    // Area-bound finish: the area objective alone, from the flip-free result, until D_A ≤ bound.
+    if (flips == 0 && options.area_bound > 0.0 && options.objective != Objective::area &&
+        energy.area_distortion(space.positions(p)) > options.area_bound) {
+        OptimizeOptions area = options;
+        area.objective = Objective::area;
+        area.target_area_distortion = options.area_bound;
+        MapEnergy area_energy(vertices, triangles, area);
+        area_energy.set_barrier(area.barrier_weight > 0.0);
+        Space area_space(area_energy, options.variables);
+        PhaseLimits limits;
+        limits.max_iterations = options.area_bound_iterations;
+        limits.seconds = options.time_budget - elapsed();
+        if (limits.max_iterations > 0 && limits.seconds > 0.0) {
+            const PhaseResult r =
+                options.solver == Solver::lbfgs
+                    ? lbfgs(area_space, p, area, limits, pre.get())
+                    : ceres_lbfgs(area_space, p, area, limits,
+                                  options.variables == Variables::tangent);
+            report.iterations += r.iterations;
+            report.evaluations += r.evaluations;
+            report.area_bound_iterations = r.iterations;
+            report.termination += "; area bound: " + r.message;
+        }
+    }
+
     // Back to unit vectors in the original frame.
     const auto u = space.positions(p);
     for (size_t i = 0; i < sphere.size() / 3; ++i) {

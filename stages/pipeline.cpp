@@ -63,6 +63,8 @@ OptimizeOptions optimize_options(const engine::Config::Optimize& c) {
     o.gradient_tolerance = c.gradient_tolerance;
     o.time_budget = c.time_budget;
     o.target_area_distortion = c.target_area_distortion;
+    o.area_bound = c.area_bound;
+    o.area_bound_iterations = c.area_bound_iterations;
     return o;
 }
 

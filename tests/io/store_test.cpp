@@ -108,6 +108,7 @@ ObjectRecord done_record(const std::string& id, int32_t nv, int32_t degree, uint
     r.optimize.termination = "untangle: untangled; optimize: relative decrease below tolerance";
     r.optimize.iterations = 77 + static_cast<int32_t>(seed);
     r.optimize.untangle_iterations = 5;
+    r.optimize.area_bound_iterations = 7;
     r.optimize.evaluations = 91;
     r.optimize.objective_before = 38.5;
     r.optimize.objective_after = 0.0062;
@@ -212,6 +213,7 @@ void expect_same(const ObjectRecord& a, const ObjectRecord& b) {
     EXPECT_EQ(a.optimize.termination, b.optimize.termination) << w;
     EXPECT_EQ(a.optimize.iterations, b.optimize.iterations) << w;
     EXPECT_EQ(a.optimize.untangle_iterations, b.optimize.untangle_iterations) << w;
+    EXPECT_EQ(a.optimize.area_bound_iterations, b.optimize.area_bound_iterations) << w;
     EXPECT_EQ(a.optimize.evaluations, b.optimize.evaluations) << w;
     expect_bits(a.optimize.objective_before, b.optimize.objective_before, w + "f before");
     expect_bits(a.optimize.objective_after, b.optimize.objective_after, w + "f after");

@@ -290,6 +290,44 @@ TEST(OptimizeTest, stopping_rules) {
     EXPECT_LT(rep.iterations, 5000);
 }
 
+TEST(OptimizeTest, area_bound_finish_caps_the_area_distortion_of_a_length_objective) {
+    // The isometric objective alone leaves the area distortion of an elongated object well above
+    // 0.05; the finish continues with the area objective until D_A ≤ bound, still flip-free.
+    const auto image = engine::demo_phantom("bar").image;
+    engine::Config config;
+    config.optimize.enabled = false;
+    config.sh.degree = 1;
+    config.sh.error_degrees = {1};
+    engine::ObjectRecord r;
+    stages::run_pipeline(image, 0, config, r);
+    ASSERT_TRUE(r.failed_stage.empty()) << r.reason;
+    OptimizeOptions o;
+    o.objective = Objective::isometric;
+    o.max_iterations = 400;
+    std::vector<double> plain = r.sphere;
+    const auto without = stages::optimize_map(r.surface.vertices, r.surface.triangles, plain, o);
+    ASSERT_EQ(without.after.flips, 0);
+    EXPECT_EQ(without.area_bound_iterations, 0);
+    ASSERT_GT(without.after.area_distortion, 0.1);
+    o.area_bound = 0.05;
+    std::vector<double> bounded = r.sphere;
+    const auto with = stages::optimize_map(r.surface.vertices, r.surface.triangles, bounded, o);
+    EXPECT_EQ(with.after.flips, 0) << with.termination;
+    EXPECT_GT(with.area_bound_iterations, 0);
+    EXPECT_LE(with.after.area_distortion, 0.05) << with.termination;
+    EXPECT_NE(with.termination.find("area bound: target area distortion reached"),
+              std::string::npos)
+        << with.termination;
+    EXPECT_NEAR(with.after.spherical_area_sum, 4 * M_PI, 1e-9);
+    // The area objective itself needs no finish.
+    o.objective = Objective::area;
+    o.max_iterations = 50;
+    std::vector<double> area = r.sphere;
+    EXPECT_EQ(stages::optimize_map(r.surface.vertices, r.surface.triangles, area, o)
+                  .area_bound_iterations,
+              0);
+}
+
 TEST(OptimizeTest, rejects_mismatched_sizes) {
     const auto m = test::octahedron();
     std::vector<double> map(3 * 5, 0.0);
