@@ -71,6 +71,17 @@ double gradient_error(const MapEnergy& energy, std::vector<double> x) {
     return err / gmax;
 }
 
+/// A demo phantom through the pipeline with the optimizer off: its harmonic map.
+engine::ObjectRecord harmonic_record(const char* id) {
+    engine::Config config;
+    config.optimize.enabled = false;
+    config.sh.degree = 1;
+    config.sh.error_degrees = {1};
+    engine::ObjectRecord r;
+    stages::run_pipeline(engine::demo_phantom(id).image, 0, config, r);
+    return r;
+}
+
 OptimizeOptions with(Objective objective) {
     OptimizeOptions o;
     o.objective = objective;
@@ -232,13 +243,7 @@ TEST(OptimizeTest, results_do_not_depend_on_the_thread_count) {
 TEST(OptimizeTest, every_variant_keeps_a_flip_free_map_flip_free) {
     // Spherical coordinates, unpreconditioned L-BFGS, Ceres and the pure isometric objective
     // must all end flip-free from a flip-free start and not increase the objective.
-    const auto image = engine::demo_phantom("ellipsoid").image;
-    engine::Config config;
-    config.optimize.enabled = false;
-    config.sh.degree = 1;
-    config.sh.error_degrees = {1};
-    engine::ObjectRecord r;
-    stages::run_pipeline(image, 0, config, r);
+    const engine::ObjectRecord r = harmonic_record("ellipsoid");
     struct Variant {
         const char* name;
         OptimizeOptions o;
@@ -293,13 +298,7 @@ TEST(OptimizeTest, stopping_rules) {
 TEST(OptimizeTest, area_bound_finish_caps_the_area_distortion_of_a_length_objective) {
     // The isometric objective alone leaves the area distortion of an elongated object well above
     // 0.05; the finish continues with the area objective until D_A ≤ bound, still flip-free.
-    const auto image = engine::demo_phantom("bar").image;
-    engine::Config config;
-    config.optimize.enabled = false;
-    config.sh.degree = 1;
-    config.sh.error_degrees = {1};
-    engine::ObjectRecord r;
-    stages::run_pipeline(image, 0, config, r);
+    const engine::ObjectRecord r = harmonic_record("bar");
     ASSERT_TRUE(r.failed_stage.empty()) << r.reason;
     OptimizeOptions o;
     o.objective = Objective::isometric;
