@@ -51,6 +51,24 @@ nlohmann::json row_json(const io::IndexRow& r,
         j["initial_area_ratio_max"] = number(o.before.area_ratio_max);
         j["initial_length_distortion"] = number(o.before.length_distortion);
     }
+    const auto& c = r.clusters;
+    if (c.ran) {
+        j["cluster_method"] = c.method;
+        j["clusters"] = c.clusters;
+        j["cluster_sizes"] = r.cluster_sizes;
+        j["clusters_after"] = c.clusters_after;
+        j["cluster_rounds"] = c.rounds;
+        j["cluster_transforms"] = c.transforms;
+        j["cluster_rejected"] = c.rejected;
+        j["cluster_flips_before"] = c.flips_before;
+        j["cluster_flips_after"] = c.flips_after;
+        j["cluster_area_ratio_min_before"] = number(c.area_ratio_min_before);
+        j["cluster_area_ratio_min_after"] = number(c.area_ratio_min_after);
+        j["cluster_area_ratio_max_before"] = number(c.area_ratio_max_before);
+        j["cluster_area_ratio_max_after"] = number(c.area_ratio_max_after);
+        j["cluster_uniform_edge_length"] = number(c.uniform_edge_length);
+        j["cluster_edge_length"] = number(c.cluster_edge_length);
+    }
     const auto& e = r.extract;
     j["voxels"] = e.object_voxels;
     j["voxel_volume"] = number(e.voxel_volume);

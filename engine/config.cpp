@@ -35,6 +35,10 @@ std::vector<Field> fields(Config& c) {
         {"param.solver", &c.param.solver},
         {"param.tolerance", &c.param.tolerance},
         {"param.max_iterations", &c.param.max_iterations},
+        {"clusters.probability", &c.clusters.probability},
+        {"clusters.min_size", &c.clusters.min_size},
+        {"clusters.max_rounds", &c.clusters.max_rounds},
+        {"clusters.fair_share", &c.clusters.fair_share},
         {"optimize.enabled", &c.optimize.enabled},
         {"optimize.objective", &c.optimize.objective},
         {"optimize.area_weight", &c.optimize.area_weight},
@@ -178,11 +182,17 @@ void validate(const Config& c) {
         bad("surface.diagonal", "must be parallel or alternate");
     if (c.surface.max_vertices <= 0) bad("surface.max_vertices", "must be positive");
     const std::string& m = c.param.method;
-    if (m != "auto" && m != "harmonic") {
-        if (m == "cluster_resolve" || m == "convex" || m == "hierarchy" || m == "starshaped")
+    if (m != "auto" && m != "harmonic" && m != "cluster_resolve") {
+        if (m == "convex" || m == "hierarchy" || m == "starshaped")
             bad("param.method", "'" + m + "' is not implemented yet in this version");
-        bad("param.method", "unknown method '" + m + "' (auto, harmonic)");
+        bad("param.method", "unknown method '" + m + "' (auto, harmonic, cluster_resolve)");
     }
+    const auto& cl = c.clusters;
+    if (!(cl.probability > 0.0 && cl.probability < 1.0))
+        bad("clusters.probability", "must be in (0, 1)");
+    if (cl.min_size < 1) bad("clusters.min_size", "must be >= 1");
+    if (cl.max_rounds < 0) bad("clusters.max_rounds", "must be >= 0");
+    if (!(cl.fair_share > 0.0)) bad("clusters.fair_share", "must be positive");
     if (c.param.graph != "triangles" && c.param.graph != "quads")
         bad("param.graph", "must be triangles or quads");
     if (c.param.solver != "auto" && c.param.solver != "cholesky" && c.param.solver != "cholmod" &&

@@ -23,7 +23,7 @@ struct Config {
         int64_t max_vertices = 2'000'000;    ///< objects with more surface vertices fail
     } surface;
     struct Param {
-        std::string method = "auto";        ///< auto | harmonic (more in later issues)
+        std::string method = "auto";        ///< auto | harmonic | cluster_resolve (more later)
         std::string graph = "triangles";    ///< neighbours of the harmonic map: triangles | quads
         /// auto (cholesky below 200k vertices, cholmod above: measured crossover) | cholesky
         /// (Eigen sparse LDLT) | cholmod (CHOLMOD supernodal LLT) | cg
@@ -31,6 +31,13 @@ struct Config {
         double tolerance = 1e-12;           ///< CG relative residual
         int32_t max_iterations = 20000;     ///< CG iterations
     } param;
+    /// Cluster detection and resolving of the initial map (stages/clusters.h; Paper II, §3.2).
+    struct Clusters {
+        double probability = 0.01;  ///< cluster edges: shorter than a uniform map has with this p
+        int32_t min_size = 4;       ///< smaller groups are not clusters
+        int32_t max_rounds = 20;    ///< detect → resolve rounds
+        double fair_share = 1.0;    ///< a cluster's image is at most this × its uniform share
+    } clusters;
     /// Optimization of the sphere map (stages/optimize.h; thesis §2.2.3, §3.2, §3.4).
     struct Optimize {
         bool enabled = true;

@@ -83,6 +83,26 @@ struct OptimizeReport {
     double seconds = 0.0;
 };
 
+/// What cluster resolving (Paper II) or the convex-combination weights (Paper III) did.
+struct ClusterReport {
+    bool ran = false;
+    std::string method;                 ///< cluster_resolve | convex
+    double uniform_edge_length = kNaN;  ///< d_u
+    double cluster_edge_length = kNaN;  ///< edges shorter than this are cluster edges
+    int32_t clusters = 0;               ///< clusters of the initial map (Paper III: regions)
+    std::vector<int32_t> sizes;         ///< their vertex counts, largest first
+    int32_t clusters_after = 0;         ///< clusters left in the final map
+    int32_t rounds = 0;                 ///< detect → resolve rounds
+    int32_t transforms = 0;             ///< T_v applied
+    int32_t rejected = 0;               ///< T_v rejected because it created flips
+    int64_t flips_before = 0;
+    int64_t flips_after = 0;
+    double area_ratio_min_before = kNaN;
+    double area_ratio_min_after = kNaN;
+    double area_ratio_max_before = kNaN;
+    double area_ratio_max_after = kNaN;
+};
+
 /// One object: identity, status, and every array the pipeline produced.
 struct ObjectRecord {
     // identity (DESIGN §5)
@@ -107,6 +127,7 @@ struct ObjectRecord {
     SolveReport latitude_report;
     SolveReport longitude_report;
     MapMetrics metrics;               ///< of the final map
+    ClusterReport clusters;           ///< Paper II / III figures when they ran
     OptimizeReport optimize;          ///< before/after figures when the map was optimized
 
     // spherical harmonics: (degree+1)² rows × 3 columns (x, y, z), row index l² + l + m

@@ -212,7 +212,8 @@ const Schema& schema() {
          VS_COL("optimize_objective", optimize.objective),
          VS_COL("optimize_variables", optimize.variables),
          VS_COL("optimize_solver", optimize.solver),
-         VS_COL("optimize_termination", optimize.termination)},
+         VS_COL("optimize_termination", optimize.termination),
+         VS_COL("cluster_method", clusters.method), VS_COL("cluster_sizes", cluster_sizes)},
         {VS_COL("label", label), VS_COL("vertices", vertices), VS_COL("triangles", triangles),
          VS_COL("vertex_offset", vertex_offset), VS_COL("triangle_offset", triangle_offset),
          VS_COL("coefficient_offset", coefficient_offset),
@@ -237,13 +238,19 @@ const Schema& schema() {
          VS_COL("extract_object_voxels", extract.object_voxels),
          VS_COL("optimize_evaluations", optimize.evaluations),
          VS_COL("initial_flips", optimize.before.flips),
+         VS_COL("cluster_flips_before", clusters.flips_before),
+         VS_COL("cluster_flips_after", clusters.flips_after),
          VS_ARR("image_size", 3, frame.size)},
         {VS_COL("sh_degree", sh_degree), VS_COL("north", north), VS_COL("south", south),
          VS_COL("latitude_iterations", latitude_report.iterations),
          VS_COL("longitude_iterations", longitude_report.iterations),
          VS_COL("optimize_iterations", optimize.iterations),
          VS_COL("optimize_untangle_iterations", optimize.untangle_iterations),
-         VS_COL("optimize_area_bound_iterations", optimize.area_bound_iterations)},
+         VS_COL("optimize_area_bound_iterations", optimize.area_bound_iterations),
+         VS_COL("clusters", clusters.clusters), VS_COL("clusters_after", clusters.clusters_after),
+         VS_COL("cluster_rounds", clusters.rounds),
+         VS_COL("cluster_transforms", clusters.transforms),
+         VS_COL("cluster_rejected", clusters.rejected)},
         {VS_COL("area_distortion", metrics.area_distortion),
          VS_COL("area_ratio_min", metrics.area_ratio_min),
          VS_COL("area_ratio_max", metrics.area_ratio_max),
@@ -261,11 +268,17 @@ const Schema& schema() {
          VS_COL("initial_area_ratio_min", optimize.before.area_ratio_min),
          VS_COL("initial_area_ratio_max", optimize.before.area_ratio_max),
          VS_COL("initial_length_distortion", optimize.before.length_distortion),
+         VS_COL("cluster_uniform_edge_length", clusters.uniform_edge_length),
+         VS_COL("cluster_edge_length", clusters.cluster_edge_length),
+         VS_COL("cluster_area_ratio_min_before", clusters.area_ratio_min_before),
+         VS_COL("cluster_area_ratio_min_after", clusters.area_ratio_min_after),
+         VS_COL("cluster_area_ratio_max_before", clusters.area_ratio_max_before),
+         VS_COL("cluster_area_ratio_max_after", clusters.area_ratio_max_after),
          VS_ARR("spacing", 3, frame.spacing), VS_ARR("origin", 3, frame.origin),
          VS_ARR("direction", 9, frame.direction)},
         {VS_COL("latitude_converged", latitude_report.converged),
          VS_COL("longitude_converged", longitude_report.converged),
-         VS_COL("optimized", optimize.ran)},
+         VS_COL("optimized", optimize.ran), VS_COL("clusters_ran", clusters.ran)},
     };
     return s;
 }
@@ -726,6 +739,11 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     row.latitude_report = rec.latitude_report;
     row.longitude_report = rec.longitude_report;
     row.optimize = rec.optimize;
+    row.clusters = rec.clusters;
+    for (const int32_t size : rec.clusters.sizes) {
+        if (!row.cluster_sizes.empty()) row.cluster_sizes += ',';
+        row.cluster_sizes += std::to_string(size);
+    }
     row.frame = rec.frame;
     for (const auto& t : rec.timings) row.total_seconds += t.seconds;
 
@@ -1011,6 +1029,14 @@ engine::ObjectRecord StoreReader::read_object(const std::string& id, bool with_a
     rec.latitude_report = r.latitude_report;
     rec.longitude_report = r.longitude_report;
     rec.optimize = r.optimize;
+    rec.clusters = r.clusters;
+    rec.clusters.sizes.clear();
+    for (size_t p = 0; p < r.cluster_sizes.size();) {
+        size_t end = r.cluster_sizes.find(',', p);
+        if (end == std::string::npos) end = r.cluster_sizes.size();
+        rec.clusters.sizes.push_back(std::stoi(r.cluster_sizes.substr(p, end - p)));
+        p = end + 1;
+    }
     if (rec.optimize.ran) rec.optimize.after = r.metrics;  // the final map's metrics
     rec.metrics = r.metrics;
     rec.sh_degree = r.sh_degree;

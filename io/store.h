@@ -43,6 +43,8 @@ struct IndexRow {
     int32_t north = -1, south = -1;
     engine::SolveReport latitude_report, longitude_report;
     engine::OptimizeReport optimize;
+    engine::ClusterReport clusters;  ///< `sizes` travels as the text column cluster_sizes
+    std::string cluster_sizes;       ///< "281,281": ClusterReport::sizes
     engine::ImageFrame frame;
     /// Rows recon_offset .. recon_offset + recon_count of /reconstruction (loaded with the index).
     std::vector<engine::ReconstructionError> reconstruction;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <numbers>
 #include <string>
@@ -102,6 +103,20 @@ std::vector<double> spherical_areas(std::span<const double> sphere,
                           }
                       });
     return areas;
+}
+
+int64_t count_flips(std::span<const double> sphere, std::span<const int32_t> triangles) {
+    return tbb::parallel_reduce(
+        tbb::blocked_range<size_t>(0, triangles.size() / 3, kGrain), int64_t{0},
+        [&](const tbb::blocked_range<size_t>& r, int64_t n) {
+            for (size_t t = r.begin(); t != r.end(); ++t)
+                n += det3(at(sphere, triangles[3 * t]), at(sphere, triangles[3 * t + 1]),
+                          at(sphere, triangles[3 * t + 2])) <= 0.0
+                         ? 1
+                         : 0;
+            return n;
+        },
+        std::plus<>());
 }
 
 engine::MapMetrics compute_map_metrics(std::span<const double> vertices,

@@ -21,6 +21,11 @@ namespace voxsphere::stages {
                                                      std::span<const int32_t> triangles,
                                                      std::span<const double> sphere);
 
+/// Triangles of `triangles` (#F×3) with det[u_a,u_b,u_c] ≤ 0 on `sphere` (#V×3): the flips of
+/// DESIGN §6 alone.
+[[nodiscard]] int64_t count_flips(std::span<const double> sphere,
+                                  std::span<const int32_t> triangles);
+
 /// Volume enclosed by a closed outward-oriented triangle mesh (divergence theorem).
 [[nodiscard]] double mesh_volume(std::span<const double> vertices,
                                  std::span<const int32_t> triangles);

@@ -7,6 +7,7 @@
 #include "engine/errors.h"
 #include "engine/graph_util.h"
 #include "engine/memory.h"
+#include "stages/clusters.h"
 #include "stages/extract.h"
 #include "stages/latitude.h"
 #include "stages/longitude.h"
@@ -121,8 +122,8 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
                     ? engine::edge_adjacency_from_ring(surface.ring, surface.ring_edge)
                     : engine::adjacency_from_triangles(surface.triangles, surface.vertex_count());
     });
-    // Only the harmonic initial map exists so far; `auto` uses it and says so.
-    record.method = "harmonic";
+    // `auto` is the harmonic initial map for now (it will choose among the methods).
+    record.method = config.param.method == "auto" ? "harmonic" : config.param.method;
     timed(record, "poles", [&] {
         const Poles poles = find_poles(graph);
         record.north = poles.north;
@@ -142,6 +143,20 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
         require_converged(lon.report, "longitude");
         record.sphere = spherical_to_cartesian(record.theta, record.phi);
     });
+    if (record.method == "cluster_resolve") {
+        timed(record, "clusters", [&] {
+            ClusterOptions o;
+            o.probability = config.clusters.probability;
+            o.min_size = config.clusters.min_size;
+            o.max_rounds = config.clusters.max_rounds;
+            o.fair_share = config.clusters.fair_share;
+            const engine::Adjacency edges =
+                engine::adjacency_from_triangles(surface.triangles, surface.vertex_count());
+            record.clusters = resolve_clusters(edges, surface.vertices, surface.triangles,
+                                               record.sphere, o);
+            spherical_from_cartesian(record);
+        });
+    }
     if (config.optimize.enabled) {
         timed(record, "optimize", [&] {
             record.optimize = optimize_map(surface.vertices, surface.triangles, record.sphere,
