@@ -39,6 +39,10 @@ std::vector<Field> fields(Config& c) {
         {"clusters.min_size", &c.clusters.min_size},
         {"clusters.max_rounds", &c.clusters.max_rounds},
         {"clusters.fair_share", &c.clusters.fair_share},
+        {"convex.min_depth", &c.convex.min_depth},
+        {"convex.lateral_weight", &c.convex.lateral_weight},
+        {"convex.tipward_weight", &c.convex.tipward_weight},
+        {"convex.symmetry", &c.convex.symmetry},
         {"optimize.enabled", &c.optimize.enabled},
         {"optimize.objective", &c.optimize.objective},
         {"optimize.area_weight", &c.optimize.area_weight},
@@ -182,10 +186,10 @@ void validate(const Config& c) {
         bad("surface.diagonal", "must be parallel or alternate");
     if (c.surface.max_vertices <= 0) bad("surface.max_vertices", "must be positive");
     const std::string& m = c.param.method;
-    if (m != "auto" && m != "harmonic" && m != "cluster_resolve") {
-        if (m == "convex" || m == "hierarchy" || m == "starshaped")
+    if (m != "auto" && m != "harmonic" && m != "cluster_resolve" && m != "convex") {
+        if (m == "hierarchy" || m == "starshaped")
             bad("param.method", "'" + m + "' is not implemented yet in this version");
-        bad("param.method", "unknown method '" + m + "' (auto, harmonic, cluster_resolve)");
+        bad("param.method", "unknown method '" + m + "' (auto, harmonic, cluster_resolve, convex)");
     }
     const auto& cl = c.clusters;
     if (!(cl.probability > 0.0 && cl.probability < 1.0))
@@ -193,6 +197,11 @@ void validate(const Config& c) {
     if (cl.min_size < 1) bad("clusters.min_size", "must be >= 1");
     if (cl.max_rounds < 0) bad("clusters.max_rounds", "must be >= 0");
     if (!(cl.fair_share > 0.0)) bad("clusters.fair_share", "must be positive");
+    if (c.convex.min_depth < 1) bad("convex.min_depth", "must be >= 1");
+    if (!(c.convex.lateral_weight > 0.0 && c.convex.lateral_weight <= 1.0))
+        bad("convex.lateral_weight", "must be in (0, 1]");
+    if (!(c.convex.tipward_weight > 0.0 && c.convex.tipward_weight <= 1.0))
+        bad("convex.tipward_weight", "must be in (0, 1]");
     if (c.param.graph != "triangles" && c.param.graph != "quads")
         bad("param.graph", "must be triangles or quads");
     if (c.param.solver != "auto" && c.param.solver != "cholesky" && c.param.solver != "cholmod" &&

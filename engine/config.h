@@ -23,7 +23,7 @@ struct Config {
         int64_t max_vertices = 2'000'000;    ///< objects with more surface vertices fail
     } surface;
     struct Param {
-        std::string method = "auto";        ///< auto | harmonic | cluster_resolve (more later)
+        std::string method = "auto";  ///< auto | harmonic | cluster_resolve | convex (more later)
         std::string graph = "triangles";    ///< neighbours of the harmonic map: triangles | quads
         /// auto (cholesky below 200k vertices, cholmod above: measured crossover) | cholesky
         /// (Eigen sparse LDLT) | cholmod (CHOLMOD supernodal LLT) | cg
@@ -38,6 +38,13 @@ struct Config {
         int32_t max_rounds = 20;    ///< detect → resolve rounds
         double fair_share = 1.0;    ///< a cluster's image is at most this × its uniform share
     } clusters;
+    /// Convex-combination weights in pre-detected cluster regions (stages/convex.h; Paper III).
+    struct Convex {
+        int32_t min_depth = 3;         ///< dead-end branches with fewer distance layers stay harmonic
+        double lateral_weight = 0.3;   ///< η: weight of a same-ring neighbour inside a region
+        double tipward_weight = 0.3;   ///< β: weight of a neighbour nearer the region's tip
+        bool symmetry = true;          ///< the rotational-symmetry search (Fig. 3.6)
+    } convex;
     /// Optimization of the sphere map (stages/optimize.h; thesis §2.2.3, §3.2, §3.4).
     struct Optimize {
         bool enabled = true;

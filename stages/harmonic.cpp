@@ -8,6 +8,7 @@
 #include <Eigen/OrderingMethods>
 #include <Eigen/SparseCholesky>
 #include <Eigen/SparseCore>
+#include <Eigen/SparseLU>
 #include <algorithm>
 #include <cmath>
 #include <deque>
@@ -86,30 +87,18 @@ void run_cg(Cg& cg, const SparseMatrix& a, const Vector& b, const HarmonicOption
     report.converged = cg.info() == Eigen::Success;
 }
 
-}  // namespace
+// The unknowns of a Dirichlet problem: values (fixed ones set), per-vertex unknown number or
+// kFixed / kRemoved, the free vertices in order. Validates sizes, ids and components.
+struct Unknowns {
+    std::vector<double> f;
+    std::vector<int32_t> index;
+    std::vector<int32_t> free_vertices;
+    int32_t nf = 0;
+};
 
-const char* to_string(LinearSolver solver) {
-    switch (solver) {
-        case LinearSolver::cholesky: return "cholesky";
-        case LinearSolver::cholmod: return "cholmod";
-        case LinearSolver::cg: return "cg";
-    }
-    return "unknown";
-}
-
-std::optional<LinearSolver> linear_solver_from_string(std::string_view name) {
-    for (const auto s : {LinearSolver::cholesky, LinearSolver::cholmod, LinearSolver::cg})
-        if (name == to_string(s)) return s;
-    return std::nullopt;
-}
-
-std::vector<double> solve_laplace_system(const engine::Adjacency& graph,
-                                         std::span<const int32_t> fixed,
-                                         std::span<const double> values,
-                                         std::span<const uint8_t> removed,
-                                         std::span<const double> rhs,
-                                         const HarmonicOptions& options,
-                                         engine::SolveReport* report) {
+Unknowns prepare_unknowns(const engine::Adjacency& graph, std::span<const int32_t> fixed,
+                          std::span<const double> values, std::span<const uint8_t> removed,
+                          std::span<const double> rhs) {
     const int32_t n = graph.vertex_count();
     if (fixed.size() != values.size()) {
         throw engine::InvalidInput("harmonic: " + std::to_string(fixed.size()) +
@@ -151,6 +140,35 @@ std::vector<double> solve_laplace_system(const engine::Adjacency& graph,
             free_vertices.push_back(v);
         }
     }
+    if (nf > 0) check_components(graph, index);
+    return {std::move(f), std::move(index), std::move(free_vertices), nf};
+}
+
+}  // namespace
+
+const char* to_string(LinearSolver solver) {
+    switch (solver) {
+        case LinearSolver::cholesky: return "cholesky";
+        case LinearSolver::cholmod: return "cholmod";
+        case LinearSolver::cg: return "cg";
+    }
+    return "unknown";
+}
+
+std::optional<LinearSolver> linear_solver_from_string(std::string_view name) {
+    for (const auto s : {LinearSolver::cholesky, LinearSolver::cholmod, LinearSolver::cg})
+        if (name == to_string(s)) return s;
+    return std::nullopt;
+}
+
+std::vector<double> solve_laplace_system(const engine::Adjacency& graph,
+                                         std::span<const int32_t> fixed,
+                                         std::span<const double> values,
+                                         std::span<const uint8_t> removed,
+                                         std::span<const double> rhs,
+                                         const HarmonicOptions& options,
+                                         engine::SolveReport* report) {
+    auto [f, index, free_vertices, nf] = prepare_unknowns(graph, fixed, values, removed, rhs);
     engine::SolveReport local;
     local.solver = to_string(options.solver);
     if (nf == 0) {
@@ -159,7 +177,6 @@ std::vector<double> solve_laplace_system(const engine::Adjacency& graph,
         if (report) *report = local;
         return f;
     }
-    check_components(graph, index);
 
     // Assemble L_ff column by column (it is symmetric, so columns are rows) in compressed form,
     // and b = rhs + Σ fixed neighbour values.
@@ -260,6 +277,85 @@ std::vector<double> solve_laplace_system(const engine::Adjacency& graph,
     local.residual = relative_residual(a, x, b);
     if (!std::isfinite(local.residual)) local.converged = false;
     for_vertices(nf, [&](int32_t i) { f[free_vertices[i]] = x[i]; });
+    if (report) *report = local;
+    return f;
+}
+
+std::vector<double> solve_convex_system(const engine::Adjacency& graph,
+                                        std::span<const double> weights,
+                                        std::span<const int32_t> fixed,
+                                        std::span<const double> values,
+                                        std::span<const uint8_t> removed,
+                                        std::span<const double> rhs, const HarmonicOptions& options,
+                                        engine::SolveReport* report) {
+    if (weights.size() != graph.neighbors.size())
+        throw engine::InvalidInput("convex: " + std::to_string(weights.size()) + " weights for " +
+                                   std::to_string(graph.neighbors.size()) + " adjacency entries");
+    for (const double w : weights)
+        if (!(w > 0.0 && std::isfinite(w)))
+            throw engine::InvalidInput("convex: weights must be positive and finite");
+    auto [f, index, free_vertices, nf] = prepare_unknowns(graph, fixed, values, removed, rhs);
+    engine::SolveReport local;
+    local.solver = "bicgstab_ilut";
+    if (nf == 0) {
+        local.residual = 0.0;
+        local.converged = true;
+        if (report) *report = local;
+        return f;
+    }
+    // Row v: Σ_u w_vu (f_v − f_u) = rhs_v: a non-symmetric, diagonally dominant M-matrix
+    // (Paper III: positive definite in the sense xᵀAx > 0, not symmetric).
+    using RowMatrix = Eigen::SparseMatrix<double, Eigen::RowMajor, int>;
+    std::vector<Eigen::Triplet<double, int>> triplets;
+    triplets.reserve(graph.neighbors.size() + static_cast<size_t>(nf));
+    Vector b(nf);
+    for (int32_t i = 0; i < nf; ++i) {
+        const int32_t v = free_vertices[i];
+        double diagonal = 0.0;
+        double bi = rhs.empty() ? 0.0 : rhs[v];
+        for (int32_t k = graph.offsets[v]; k < graph.offsets[v + 1]; ++k) {
+            const int32_t u = graph.neighbors[k];
+            const int32_t j = index[u];
+            if (j == kRemoved) continue;
+            const double w = weights[k];
+            diagonal += w;
+            if (j == kFixed)
+                bi += w * f[u];
+            else
+                triplets.emplace_back(i, j, -w);
+        }
+        triplets.emplace_back(i, i, diagonal);
+        b[i] = bi;
+    }
+    RowMatrix a(nf, nf);
+    a.setFromTriplets(triplets.begin(), triplets.end());
+    Vector x;
+    Eigen::BiCGSTAB<RowMatrix, Eigen::IncompleteLUT<double, int>> bicg;
+    bicg.preconditioner().setDroptol(1e-4);
+    bicg.preconditioner().setFillfactor(10);
+    bicg.setTolerance(options.tolerance);
+    bicg.setMaxIterations(options.max_iterations);
+    bicg.compute(a);
+    if (bicg.info() == Eigen::Success) {
+        x = bicg.solve(b);
+        local.iterations = static_cast<int32_t>(bicg.iterations());
+        local.converged = bicg.info() == Eigen::Success;
+    }
+    if (!local.converged) {
+        // BiCGSTAB can stagnate on badly scaled rows: a sparse LU solves the same system.
+        Eigen::SparseLU<Eigen::SparseMatrix<double, Eigen::ColMajor, int>> lu;
+        lu.compute(Eigen::SparseMatrix<double, Eigen::ColMajor, int>(a));
+        if (lu.info() != Eigen::Success)
+            throw engine::NumericalError("convex: sparse LU factorization failed");
+        x = lu.solve(b);
+        local.solver = "sparse_lu";
+        local.iterations = 1;
+        local.converged = lu.info() == Eigen::Success;
+    }
+    const double nb = b.norm();
+    local.residual = nb > 0.0 ? (b - a * x).norm() / nb : (b - a * x).norm();
+    if (!std::isfinite(local.residual)) local.converged = false;
+    for (int32_t i = 0; i < nf; ++i) f[free_vertices[i]] = x[i];
     if (report) *report = local;
     return f;
 }

@@ -51,6 +51,23 @@ struct HarmonicOptions {
                                                        const HarmonicOptions& options,
                                                        engine::SolveReport* report = nullptr);
 
+/// Convex-combination version of solve_laplace_system (Paper III, thesis §3.3): for every free v,
+/// Σ_{u ∈ N'(v)} w_vu (f(v) − f(u)) = rhs[v], i.e. f(v) = Σ λ_vu f(u) + rhs[v]/Σw with
+/// λ_vu = w_vu/Σ_u w_vu. `weights` are aligned with graph.neighbors (w_vu at the entry of u in
+/// v's list) and positive; w_vu ≠ w_uv in general, so the system is not symmetric: BiCGSTAB with
+/// an incomplete-LU preconditioner (options.tolerance, options.max_iterations), falling back to
+/// a sparse LU when it does not converge. Uniform weights give solve_laplace_system's solution.
+/// 	hrows engine::InvalidInput on bad sizes, ids, non-positive weights, or a free component
+/// without a fixed vertex; engine::NumericalError if the LU fallback fails.
+[[nodiscard]] std::vector<double> solve_convex_system(const engine::Adjacency& graph,
+                                                      std::span<const double> weights,
+                                                      std::span<const int32_t> fixed,
+                                                      std::span<const double> values,
+                                                      std::span<const uint8_t> removed,
+                                                      std::span<const double> rhs,
+                                                      const HarmonicOptions& options,
+                                                      engine::SolveReport* report = nullptr);
+
 /// Name of a solver as written into SolveReport::solver ("cholesky", "cholmod", "cg").
 [[nodiscard]] const char* to_string(LinearSolver solver);
 

@@ -37,10 +37,19 @@ std::vector<int32_t> date_line(const engine::Adjacency& graph, std::span<const d
     return line;
 }
 
+// w_uv: the weight at v's entry in u's neighbour list.
+double weight_of(const engine::Adjacency& graph, std::span<const double> weights, int32_t u,
+                 int32_t v) {
+    for (int32_t k = graph.offsets[u]; k < graph.offsets[u + 1]; ++k)
+        if (graph.neighbors[k] == v) return weights[k];
+    throw engine::InvalidInput("longitude: graph is not symmetric at vertex " + std::to_string(u));
+}
+
 }  // namespace
 
 LongitudeResult solve_longitude(const engine::Adjacency& graph, std::span<const double> theta,
-                                int32_t north, int32_t south, const HarmonicOptions& options) {
+                                int32_t north, int32_t south, const HarmonicOptions& options,
+                                std::span<const double> weights) {
     const int32_t n = graph.vertex_count();
     if (theta.size() != static_cast<size_t>(n))
         throw engine::InvalidInput("longitude: θ has " + std::to_string(theta.size()) +
@@ -48,6 +57,10 @@ LongitudeResult solve_longitude(const engine::Adjacency& graph, std::span<const 
     if (north < 0 || north >= n || south < 0 || south >= n || north == south)
         throw engine::InvalidInput("longitude: invalid poles " + std::to_string(north) + ", " +
                                    std::to_string(south));
+    if (!weights.empty() && weights.size() != graph.neighbors.size())
+        throw engine::InvalidInput("longitude: " + std::to_string(weights.size()) +
+                                   " weights for " + std::to_string(graph.neighbors.size()) +
+                                   " adjacency entries");
     LongitudeResult result;
     result.date_line = date_line(graph, theta, north, south);
     const auto& line = result.date_line;
@@ -81,17 +94,22 @@ LongitudeResult solve_longitude(const engine::Adjacency& graph, std::span<const 
         if (from < 0 || to < 0)
             throw engine::InvalidInput("longitude: graph is not symmetric at vertex " +
                                        std::to_string(d));
-        // East: from d_{i+1} on, counter-clockwise, back to d_{i−1}.
+        // East: from d_{i+1} on, counter-clockwise, back to d_{i−1}. Row d sees φ(u) + 2π with
+        // weight w_du, row u sees φ(d) − 2π with weight w_ud (1 without weights).
         for (int32_t k = (to + 1) % deg; k != from; k = (k + 1) % deg) {
             const int32_t u = ring[k];
             if (position[u] >= 0) continue;
-            rhs[d] += kTwoPi;
-            rhs[u] -= kTwoPi;
+            rhs[d] += kTwoPi * (weights.empty() ? 1.0 : weights[graph.offsets[d] + k]);
+            rhs[u] -= kTwoPi * (weights.empty() ? 1.0 : weight_of(graph, weights, u, d));
         }
     }
     const std::array<int32_t, 1> fixed{line[1]};
     const std::array<double, 1> values{0.0};
-    result.phi = solve_laplace_system(graph, fixed, values, removed, rhs, options, &result.report);
+    result.phi =
+        weights.empty()
+            ? solve_laplace_system(graph, fixed, values, removed, rhs, options, &result.report)
+            : solve_convex_system(graph, weights, fixed, values, removed, rhs, options,
+                                  &result.report);
     for (double& p : result.phi) {
         p = std::fmod(p, kTwoPi);
         if (p < 0.0) p += kTwoPi;

@@ -8,6 +8,7 @@
 #include "engine/graph_util.h"
 #include "engine/memory.h"
 #include "stages/clusters.h"
+#include "stages/convex.h"
 #include "stages/extract.h"
 #include "stages/latitude.h"
 #include "stages/longitude.h"
@@ -130,18 +131,51 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
         record.south = poles.south;
     });
     const HarmonicOptions solve = harmonic_options(config, surface.vertex_count());
+    ConvexWeights convex;
+    if (record.method == "convex") {
+        timed(record, "clusters", [&] {
+            ConvexOptions o;
+            o.min_depth = config.convex.min_depth;
+            o.lateral_weight = config.convex.lateral_weight;
+            o.tipward_weight = config.convex.tipward_weight;
+            o.symmetry = config.convex.symmetry;
+            convex = convex_weights(graph, record.north, record.south, o);
+            auto& c = record.clusters;
+            c.ran = true;
+            c.method = "convex";
+            c.clusters = static_cast<int32_t>(convex.sizes.size());
+            c.sizes = convex.sizes;
+            // "before": the harmonic map the weights replace (for the comparison).
+            const auto lat = solve_latitude(graph, record.north, record.south, solve);
+            const auto lon =
+                solve_longitude(graph, lat.theta, record.north, record.south, solve);
+            const auto m = compute_map_metrics(surface.vertices, surface.triangles,
+                                               spherical_to_cartesian(lat.theta, lon.phi));
+            c.flips_before = m.flips;
+            c.area_ratio_min_before = m.area_ratio_min;
+            c.area_ratio_max_before = m.area_ratio_max;
+        });
+    }
     timed(record, "latitude", [&] {
-        auto lat = solve_latitude(graph, record.north, record.south, solve);
+        auto lat = solve_latitude(graph, record.north, record.south, solve, convex.weights);
         record.theta = std::move(lat.theta);
         record.latitude_report = lat.report;
         require_converged(lat.report, "latitude");
     });
     timed(record, "longitude", [&] {
-        auto lon = solve_longitude(graph, record.theta, record.north, record.south, solve);
+        auto lon = solve_longitude(graph, record.theta, record.north, record.south, solve,
+                                   convex.weights);
         record.phi = std::move(lon.phi);
         record.longitude_report = lon.report;
         require_converged(lon.report, "longitude");
         record.sphere = spherical_to_cartesian(record.theta, record.phi);
+        if (record.method == "convex") {
+            // The figures of the map the weights gave (the harmonic map is not computed).
+            const auto m = compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
+            record.clusters.flips_after = m.flips;
+            record.clusters.area_ratio_min_after = m.area_ratio_min;
+            record.clusters.area_ratio_max_after = m.area_ratio_max;
+        }
     });
     if (record.method == "cluster_resolve") {
         timed(record, "clusters", [&] {

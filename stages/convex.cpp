@@ -1,0 +1,173 @@
+#include "stages/convex.h"
+
+#include <algorithm>
+#include <string>
+
+#include "engine/errors.h"
+
+namespace voxsphere::stages {
+namespace {
+
+// Components of each distance layer: vertices with equal distance joined by an edge.
+std::vector<int32_t> layer_components(const engine::Adjacency& graph,
+                                      const std::vector<int32_t>& dist, int32_t& count) {
+    const int32_t n = graph.vertex_count();
+    std::vector<int32_t> comp(static_cast<size_t>(n), -1), queue;
+    count = 0;
+    for (int32_t s = 0; s < n; ++s) {
+        if (comp[s] >= 0) continue;
+        comp[s] = count;
+        queue.assign(1, s);
+        for (size_t q = 0; q < queue.size(); ++q)
+            for (const int32_t u : graph.of(queue[q]))
+                if (comp[u] < 0 && dist[u] == dist[s]) {
+                    comp[u] = count;
+                    queue.push_back(u);
+                }
+        ++count;
+    }
+    return comp;
+}
+
+}  // namespace
+
+std::vector<int32_t> graph_distance(const engine::Adjacency& graph, int32_t source) {
+    const int32_t n = graph.vertex_count();
+    if (source < 0 || source >= n)
+        throw engine::InvalidInput("graph_distance: source " + std::to_string(source) +
+                                   " out of range");
+    std::vector<int32_t> dist(static_cast<size_t>(n), -1), queue{source};
+    dist[source] = 0;
+    for (size_t q = 0; q < queue.size(); ++q)
+        for (const int32_t u : graph.of(queue[q]))
+            if (dist[u] < 0) {
+                dist[u] = dist[queue[q]] + 1;
+                queue.push_back(u);
+            }
+    return dist;
+}
+
+ConvexWeights convex_weights(const engine::Adjacency& graph, int32_t north, int32_t south,
+                             const ConvexOptions& options) {
+    const int32_t n = graph.vertex_count();
+    if (north < 0 || north >= n || south < 0 || south >= n || north == south)
+        throw engine::InvalidInput("convex: invalid poles " + std::to_string(north) + ", " +
+                                   std::to_string(south));
+    const auto dist = graph_distance(graph, south);
+    for (const int32_t d : dist)
+        if (d < 0) throw engine::InvalidInput("convex: graph is not connected");
+    int32_t ncomp = 0;
+    const auto comp = layer_components(graph, dist, ncomp);
+    // Per component: its layer, whether it leads (upward) to the north pole, and its deepest
+    // layer upward; processed from the top layer down.
+    std::vector<int32_t> layer(static_cast<size_t>(ncomp), 0);
+    for (int32_t v = 0; v < n; ++v) layer[comp[v]] = dist[v];
+    std::vector<uint8_t> leads(static_cast<size_t>(ncomp), 0);
+    leads[comp[north]] = 1;
+    std::vector<int32_t> top(layer);
+    std::vector<int32_t> order(static_cast<size_t>(n));
+    for (int32_t v = 0; v < n; ++v) order[v] = v;
+    std::stable_sort(order.begin(), order.end(),
+                     [&](int32_t a, int32_t b) { return dist[a] > dist[b]; });
+    for (const int32_t v : order)
+        for (const int32_t u : graph.of(v))
+            if (dist[u] == dist[v] + 1) {
+                leads[comp[v]] = leads[comp[v]] | leads[comp[u]];
+                top[comp[v]] = std::max(top[comp[v]], top[comp[u]]);
+            }
+    // Branch roots: dead-end components with a parent (layer below) that leads to the north.
+    ConvexWeights result;
+    result.region.assign(static_cast<size_t>(n), -1);
+    std::vector<int32_t> branch_of(static_cast<size_t>(ncomp), -1);
+    std::vector<int32_t> roots;
+    for (int32_t v = 0; v < n; ++v) {
+        const int32_t c = comp[v];
+        if (leads[c] || branch_of[c] >= 0) continue;
+        bool root = false;
+        for (const int32_t u : graph.of(v))
+            if (dist[u] == dist[v] - 1 && leads[comp[u]]) root = true;
+        if (root && top[c] - layer[c] + 1 >= options.min_depth) {
+            branch_of[c] = static_cast<int32_t>(roots.size());
+            roots.push_back(c);
+        }
+    }
+    // Each branch: its root component and everything above it (all dead ends).
+    std::vector<int32_t> member(static_cast<size_t>(n), -1);
+    std::vector<std::vector<int32_t>> branches(roots.size());
+    for (size_t b = 0; b < roots.size(); ++b) {
+        std::vector<int32_t> queue;
+        for (int32_t v = 0; v < n; ++v)
+            if (comp[v] == roots[b] && member[v] < 0) {
+                member[v] = static_cast<int32_t>(b);
+                queue.push_back(v);
+            }
+        for (size_t q = 0; q < queue.size(); ++q)
+            for (const int32_t u : graph.of(queue[q]))
+                if (member[u] < 0 && dist[u] >= dist[queue[q]] && !leads[comp[u]]) {
+                    member[u] = static_cast<int32_t>(b);
+                    queue.push_back(u);
+                }
+        branches[b] = std::move(queue);
+        result.branches.push_back(static_cast<int32_t>(branches[b].size()));
+    }
+
+    // Symmetry search and weights per region, by rings of distance from the branch's tip.
+    result.weights.assign(graph.neighbors.size(), 1.0);
+    std::vector<int32_t> ring(static_cast<size_t>(n), -1);
+    for (size_t b = 0; b < branches.size(); ++b) {
+        int32_t tip = branches[b].front();
+        for (const int32_t v : branches[b])
+            if (dist[v] > dist[tip]) tip = v;
+        const auto tau = graph_distance(graph, tip);
+        int32_t last = 0;  // rings 0..last are in the region
+        for (const int32_t v : branches[b]) last = std::max(last, tau[v]);
+        if (options.symmetry) {
+            // Extend while the next ring is one connected ring of equal south distance (±1).
+            std::vector<std::vector<int32_t>> rings;
+            for (int32_t v = 0; v < n; ++v) {
+                if (tau[v] >= static_cast<int32_t>(rings.size())) rings.resize(tau[v] + 1);
+                rings[tau[v]].push_back(v);
+            }
+            for (auto k = static_cast<size_t>(last) + 1; k < rings.size(); ++k) {
+                const auto& r = rings[k];
+                const auto [lo, hi] = std::minmax_element(
+                    r.begin(), r.end(), [&](int32_t a, int32_t c) { return dist[a] < dist[c]; });
+                if (dist[*hi] - dist[*lo] > 1 || dist[*lo] == 0) break;
+                // One connected ring (edges inside the ring).
+                std::vector<int32_t> queue{r.front()};
+                std::vector<uint8_t> seen(static_cast<size_t>(n), 0);
+                seen[r.front()] = 1;
+                for (size_t q = 0; q < queue.size(); ++q)
+                    for (const int32_t u : graph.of(queue[q]))
+                        if (!seen[u] && tau[u] == static_cast<int32_t>(k)) {
+                            seen[u] = 1;
+                            queue.push_back(u);
+                        }
+                if (queue.size() != r.size()) break;
+                last = static_cast<int32_t>(k);
+            }
+        }
+        const auto id = static_cast<int32_t>(result.sizes.size());
+        int32_t size = 0;
+        for (int32_t v = 0; v < n; ++v)
+            if ((tau[v] <= last || member[v] == static_cast<int32_t>(b)) &&
+                result.region[v] < 0 && v != north && v != south) {
+                result.region[v] = id;
+                ring[v] = tau[v];
+                ++size;
+            }
+        result.sizes.push_back(size);
+    }
+    for (int32_t v = 0; v < n; ++v) {
+        if (result.region[v] < 0) continue;
+        for (int32_t k = graph.offsets[v]; k < graph.offsets[v + 1]; ++k) {
+            const int32_t u = graph.neighbors[k];
+            if (result.region[u] != result.region[v]) continue;
+            if (ring[u] == ring[v]) result.weights[k] = options.lateral_weight;
+            if (ring[u] < ring[v]) result.weights[k] = options.tipward_weight;
+        }
+    }
+    return result;
+}
+
+}  // namespace voxsphere::stages

@@ -1,0 +1,52 @@
+#pragma once
+/// Paper III (thesis §3.3): cluster regions pre-detected on the surface graph, and
+/// convex-combination weights there that keep the initial map from collapsing them.
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "engine/mesh.h"
+
+namespace voxsphere::stages {
+
+/// Breadth-first graph distance (edges) from `source` to every vertex (−1 if unreachable).
+[[nodiscard]] std::vector<int32_t> graph_distance(const engine::Adjacency& graph, int32_t source);
+
+struct ConvexOptions {
+    /// Dead-end branches of fewer distance layers are left harmonic (each layer of a tube shrinks
+    /// a harmonic map by ~(2 − √3) ≈ 0.27, Fig. 3.4: 3 layers already lose a factor 50).
+    int32_t min_depth = 3;
+    /// η: weight of a neighbour in the same distance layer inside a region (across layers: 1).
+    double lateral_weight = 0.3;
+    /// β: weight of a neighbour in the ring nearer the tip (the ring nearer the root: 1). With
+    /// β ≪ 1 each ring nearly copies its rootward neighbours, so a ring's image shrinks by
+    /// ~cos(angular offset) per ring instead of the harmonic (2 − √3)-like factor.
+    double tipward_weight = 0.3;
+    /// The local search for rotational symmetry (Fig. 3.6) that extends each region along its
+    /// axis; off: the pre-detected branches alone.
+    bool symmetry = true;
+};
+
+/// Regions and weights. `weights` is aligned with graph.neighbors (w_vu at the entry of u in
+/// v's list); `region` is #V (−1 outside); `sizes` per region; `branches` are the pre-detected
+/// regions' sizes (before the symmetry search).
+struct ConvexWeights {
+    std::vector<double> weights;
+    std::vector<int32_t> region;
+    std::vector<int32_t> sizes;
+    std::vector<int32_t> branches;
+};
+
+/// Pre-detection (thesis §3.3): graph distance to the south pole; the connected components of
+/// each distance layer; a component whose layers upward never reach the north pole is a dead
+/// end, where a harmonic function of the two poles is almost constant (its image a cluster).
+/// Each maximal dead-end branch of ≥ min_depth layers is a region; the symmetry search then
+/// walks the rings of graph distance from the branch's tip while they stay rotationally
+/// symmetric about the axis (one connected ring whose south distances differ by ≤ 1) and adds
+/// them. Inside a region, weights follow the distance from the tip (Fig. 3.7): 1 to a neighbour
+/// in the ring nearer the root, η in the same ring, β in the ring nearer the tip.
+/// \throws engine::InvalidInput for poles out of range or equal.
+[[nodiscard]] ConvexWeights convex_weights(const engine::Adjacency& graph, int32_t north,
+                                           int32_t south, const ConvexOptions& options = {});
+
+}  // namespace voxsphere::stages

@@ -1,0 +1,157 @@
+#include "stages/convex.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <random>
+
+#include "engine/config.h"
+#include "engine/errors.h"
+#include "engine/graph_util.h"
+#include "engine/phantoms.h"
+#include "stages/harmonic.h"
+#include "stages/latitude.h"
+#include "stages/longitude.h"
+#include "stages/pipeline.h"
+#include "tests/test_meshes.h"
+
+using namespace voxsphere;
+
+namespace {
+
+engine::ObjectRecord run(const char* id, const std::string& method, bool optimize) {
+    engine::Config config;
+    config.param.method = method;
+    config.optimize.enabled = optimize;
+    config.sh.degree = 1;
+    config.sh.error_degrees = {1};
+    engine::ObjectRecord r;
+    stages::run_pipeline(engine::demo_phantom(id).image, 0, config, r);
+    return r;
+}
+
+stages::HarmonicOptions krylov() {
+    stages::HarmonicOptions o;
+    o.tolerance = 1e-13;
+    return o;
+}
+
+}  // namespace
+
+TEST(ConvexTest, uniform_weights_reproduce_the_harmonic_maps) {
+    const auto mesh = test::icosphere(3);
+    const auto n = static_cast<int32_t>(mesh.vertices.size() / 3);
+    const auto g = engine::adjacency_from_triangles(mesh.triangles, n);
+    const std::vector<double> ones(g.neighbors.size(), 1.0);
+    const auto a = stages::solve_latitude(g, 0, 11);
+    const auto b = stages::solve_latitude(g, 0, 11, krylov(), ones);
+    for (int32_t v = 0; v < n; ++v) EXPECT_NEAR(a.theta[v], b.theta[v], 1e-10) << v;
+    const auto la = stages::solve_longitude(g, a.theta, 0, 11);
+    const auto lb = stages::solve_longitude(g, a.theta, 0, 11, krylov(), ones);
+    for (int32_t v = 0; v < n; ++v) {
+        const double d = std::abs(la.phi[v] - lb.phi[v]);
+        EXPECT_LT(std::min(d, 2 * M_PI - d), 1e-9) << v;
+    }
+    EXPECT_TRUE(lb.report.converged);
+    EXPECT_EQ(lb.report.solver, "bicgstab_ilut");
+}
+
+TEST(ConvexTest, non_symmetric_weights_keep_the_maximum_principle) {
+    // Random positive w_vu ≠ w_uv: every free value is a convex combination of its neighbours,
+    // so it lies between the fixed values (0 and π) and each free vertex is within its
+    // neighbours' range.
+    const auto mesh = test::icosphere(3);
+    const auto n = static_cast<int32_t>(mesh.vertices.size() / 3);
+    const auto g = engine::adjacency_from_triangles(mesh.triangles, n);
+    std::mt19937_64 rng(7);
+    std::uniform_real_distribution<double> d(0.01, 1.0);
+    std::vector<double> w(g.neighbors.size());
+    for (double& x : w) x = d(rng);
+    const std::array<int32_t, 2> fixed{0, 11};
+    const std::array<double, 2> values{0.0, std::numbers::pi};
+    engine::SolveReport report;
+    const auto f = stages::solve_convex_system(g, w, fixed, values, {}, {}, krylov(), &report);
+    EXPECT_TRUE(report.converged);
+    EXPECT_LT(report.residual, 1e-10);
+    for (int32_t v = 0; v < n; ++v) {
+        EXPECT_GE(f[v], 0.0);
+        EXPECT_LE(f[v], std::numbers::pi);
+        if (v == 0 || v == 11) continue;
+        double lo = 1e300, hi = -1e300, sum = 0.0, wsum = 0.0;
+        for (int32_t k = g.offsets[v]; k < g.offsets[v + 1]; ++k) {
+            lo = std::min(lo, f[g.neighbors[k]]);
+            hi = std::max(hi, f[g.neighbors[k]]);
+            sum += w[k] * f[g.neighbors[k]];
+            wsum += w[k];
+        }
+        EXPECT_GE(f[v], lo - 1e-10);
+        EXPECT_LE(f[v], hi + 1e-10);
+        EXPECT_NEAR(f[v], sum / wsum, 1e-9);
+    }
+    std::vector<double> bad = w;
+    bad[3] = 0.0;
+    EXPECT_THROW((void)stages::solve_convex_system(g, bad, fixed, values, {}, {}, krylov()),
+                 engine::InvalidInput);
+}
+
+TEST(ConvexTest, graph_distance_counts_edges) {
+    const auto mesh = test::octahedron();
+    const auto g = engine::adjacency_from_triangles(mesh.triangles, 6);
+    const auto d = stages::graph_distance(g, 0);
+    EXPECT_EQ(d[0], 0);
+    EXPECT_EQ(*std::max_element(d.begin(), d.end()), 2);
+    EXPECT_EQ(std::count(d.begin(), d.end(), 1), 4);
+}
+
+TEST(ConvexTest, compact_objects_have_no_regions) {
+    for (const char* id : {"ellipsoid", "cube_concavity"}) {
+        SCOPED_TRACE(id);
+        const auto c = run(id, "convex", false);
+        ASSERT_TRUE(c.failed_stage.empty()) << c.reason;
+        EXPECT_EQ(c.clusters.clusters, 0);
+        const auto h = run(id, "harmonic", false);
+        EXPECT_NEAR(c.metrics.area_ratio_min, h.metrics.area_ratio_min,
+                    1e-6 * h.metrics.area_ratio_min);
+    }
+}
+
+TEST(ConvexTest, protrusion_regions_are_found_and_their_cluster_is_reduced) {
+    // The two protrusions along x without a pole are dead ends (~281 vertices each are in
+    // Paper II's clusters); the weights lift the map's min area ratio from ~6e-15 by > 10⁴
+    // (measured 1.1×10⁵ with η = β = 0.3) and the map stays an embedding.
+    const auto h = run("protrusions", "harmonic", false);
+    const auto c = run("protrusions", "convex", false);
+    ASSERT_TRUE(c.failed_stage.empty()) << c.reason;
+    EXPECT_EQ(c.method, "convex");
+    ASSERT_EQ(c.clusters.clusters, 2);
+    for (const int32_t s : c.clusters.sizes) {
+        EXPECT_GT(s, 250);
+        EXPECT_LT(s, 400);
+    }
+    EXPECT_EQ(c.metrics.flips, 0);
+    EXPECT_NEAR(c.metrics.spherical_area_sum, 4 * M_PI, 1e-9);
+    EXPECT_NEAR(c.clusters.area_ratio_min_before, h.metrics.area_ratio_min, 1e-20);
+    EXPECT_GE(c.metrics.area_ratio_min, 1e4 * h.metrics.area_ratio_min)
+        << h.metrics.area_ratio_min << " -> " << c.metrics.area_ratio_min;
+    EXPECT_DOUBLE_EQ(c.clusters.area_ratio_min_after, c.metrics.area_ratio_min);
+    // Without the symmetry search the regions are the pre-detected branches (smaller or equal).
+    engine::Config config;
+    config.param.method = "convex";
+    config.convex.symmetry = false;
+    config.optimize.enabled = false;
+    config.sh.degree = 1;
+    config.sh.error_degrees = {1};
+    engine::ObjectRecord b;
+    stages::run_pipeline(engine::demo_phantom("protrusions").image, 0, config, b);
+    ASSERT_EQ(b.clusters.sizes.size(), c.clusters.sizes.size());
+    for (size_t k = 0; k < b.clusters.sizes.size(); ++k)
+        EXPECT_LE(b.clusters.sizes[k], c.clusters.sizes[k]);
+
+    // Then the optimizer: 0 flips, D_A ≤ 0.1.
+    const auto o = run("protrusions", "convex", true);
+    ASSERT_TRUE(o.failed_stage.empty()) << o.reason;
+    EXPECT_EQ(o.metrics.flips, 0);
+    EXPECT_LE(o.metrics.area_distortion, 0.1) << o.optimize.termination;
+}
