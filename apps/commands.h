@@ -38,6 +38,7 @@ struct ExportRequest {
     std::string store, id, out_dir, format = "ply";
     std::vector<std::string> what{"surface", "sphere"};
     int32_t degree = -1;  ///< reconstruction degree; −1 = the fitted degree
+    int32_t level = -1;   ///< icosphere level of the reconstruction; −1 = the store's config
 };
 /// `voxsphere export STORE ID ...`.
 int export_command(const ExportRequest& request);

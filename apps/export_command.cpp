@@ -7,6 +7,7 @@
 #include "engine/errors.h"
 #include "io/mesh_io.h"
 #include "io/store.h"
+#include "stages/reconstruct.h"
 #include "stages/sh_fit.h"
 
 namespace voxsphere::apps {
@@ -42,13 +43,27 @@ int export_command(const ExportRequest& request) {
                     throw engine::InvalidInput("--degree " + std::to_string(degree) +
                                                " exceeds the fitted degree " +
                                                std::to_string(record.sh_degree));
-                const auto points = stages::evaluate_sh_expansion(
-                    record.coefficients, record.sh_degree, degree, record.sphere);
+                // The store's icosphere level unless --level is given.
+                const int32_t level =
+                    request.level >= 0
+                        ? request.level
+                        : engine::parse_config(store.config_toml(), request.store + ": config")
+                              .sh.reconstruction_level;
+                const stages::Reconstruction rec = stages::reconstruct(
+                    record.coefficients, record.sh_degree, stages::icosphere(level), {degree});
                 const auto p =
                     (dir / (request.id + ".reconstruction_L" + std::to_string(degree) + "." + ext))
                         .string();
-                io::write_mesh(p, format, points, record.surface.triangles);
+                io::write_mesh(p, format, rec.vertices, rec.triangles);
                 std::printf("%s\n", p.c_str());
+                std::fprintf(stderr,
+                             "%s: degree %d on icosphere level %d: volume %.6g (voxel volume "
+                             "%.6g, relative error %+.4f), area %.6g\n",
+                             request.id.c_str(), degree, level, rec.volume,
+                             record.extract.voxel_volume,
+                             (rec.volume - record.extract.voxel_volume) /
+                                 record.extract.voxel_volume,
+                             rec.area);
             } else if (what == "coefficients") {
                 const auto p = (dir / (request.id + ".coefficients.csv")).string();
                 std::ofstream out(p);

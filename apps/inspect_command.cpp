@@ -69,6 +69,9 @@ nlohmann::json row_json(const io::IndexRow& r,
         j["reconstruction_rms_voxels_L" + d] = number(rec.rms_voxels);
         j["reconstruction_max_voxels_L" + d] = number(rec.max_voxels);
         j["volume_rel_error_L" + d] = number(rec.volume_rel_error);
+        j["mesh_volume_L" + d] = number(rec.mesh_volume);
+        j["mesh_area_L" + d] = number(rec.mesh_area);
+        j["mesh_volume_rel_error_L" + d] = number(rec.mesh_volume_rel_error);
     }
     nlohmann::json stage_seconds = nlohmann::json::object();
     for (const auto& t : timings) stage_seconds[t.stage] = t.seconds;

@@ -111,6 +111,10 @@ int main(int argc, char** argv) {
                            "Comma list of surface, sphere, reconstruction, coefficients")
         ->capture_default_str();
     export_cmd->add_option("--degree", ex.degree, "Reconstruction degree (default: fitted)");
+    export_cmd->add_option("--level", ex.level,
+                           "Icosphere level of the reconstruction mesh (10*4^level+2 vertices; "
+                           "default: the store's sh.reconstruction_level)")
+        ->check(CLI::Range(0, 8));
     export_cmd->add_option("--format", ex.format, "Mesh format: ply or obj")
         ->capture_default_str()
         ->check(CLI::IsMember({"ply", "obj"}));

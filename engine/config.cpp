@@ -52,6 +52,11 @@ std::vector<Field> fields(Config& c) {
         {"optimize.target_area_distortion", &c.optimize.target_area_distortion},
         {"sh.degree", &c.sh.degree},
         {"sh.error_degrees", &c.sh.error_degrees},
+        {"sh.reconstruction_level", &c.sh.reconstruction_level},
+        {"descriptors.enabled", &c.descriptors.enabled},
+        {"descriptors.degree", &c.descriptors.degree},
+        {"descriptors.kind", &c.descriptors.kind},
+        {"descriptors.scale", &c.descriptors.scale},
         {"run.threads", &c.run.threads},
         {"run.max_in_flight", &c.run.max_in_flight},
         {"run.progress", &c.run.progress},
@@ -138,6 +143,21 @@ Config load_config(const std::string& path) {
     return config;
 }
 
+Config parse_config(const std::string& toml_text, const std::string& where) {
+    Config config;
+    toml::table table;
+    try {
+        table = toml::parse(toml_text);
+    } catch (const toml::parse_error& e) {
+        std::ostringstream msg;
+        msg << where << ": " << e.description() << " (line " << e.source().begin.line << ")";
+        throw ConfigError(msg.str());
+    }
+    apply_table(config, table, where);
+    validate(config);
+    return config;
+}
+
 void apply_override(Config& config, const std::string& assignment) {
     const auto eq = assignment.find('=');
     const std::string where = "--set " + assignment;
@@ -212,6 +232,14 @@ void validate(const Config& c) {
     for (int64_t d : c.sh.error_degrees)
         if (d < 0 || d > c.sh.degree)
             bad("sh.error_degrees", "degree " + std::to_string(d) + " outside [0, sh.degree]");
+    if (c.sh.reconstruction_level < 0 || c.sh.reconstruction_level > 8)
+        bad("sh.reconstruction_level", "must be in [0, 8]");
+    const auto& d = c.descriptors;
+    if (d.degree < 1 || d.degree > 100) bad("descriptors.degree", "must be in [1, 100]");
+    if (d.kind != "singular_values" && d.kind != "energies")
+        bad("descriptors.kind", "must be singular_values or energies");
+    if (d.scale != "none" && d.scale != "area" && d.scale != "ellipsoid")
+        bad("descriptors.scale", "must be none, area or ellipsoid");
     if (c.run.threads < 0) bad("run.threads", "must be >= 0");
     if (c.run.max_in_flight < 0) bad("run.max_in_flight", "must be >= 0");
 }

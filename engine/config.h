@@ -52,7 +52,15 @@ struct Config {
     struct Sh {
         int32_t degree = 20;                ///< fitted degree N
         std::vector<int64_t> error_degrees{5, 10, 20};  ///< reconstruction errors reported
+        int32_t reconstruction_level = 5;   ///< icosphere level of reconstruction meshes
     } sh;
+    /// Shape descriptors (stages/descriptors.h; thesis §2.2.3, summary §5).
+    struct Descriptors {
+        bool enabled = true;
+        int32_t degree = 10;                ///< degrees 1..degree enter the descriptor vector
+        std::string kind = "singular_values";  ///< singular_values (3 per degree) | energies (1)
+        std::string scale = "none";         ///< none | area | ellipsoid
+    } descriptors;
     struct Run {
         int32_t threads = 0;                ///< 0 = all cores
         int32_t max_in_flight = 0;          ///< objects in flight; 0 = 2 × threads
@@ -63,6 +71,10 @@ struct Config {
 /// Reads a TOML config file on top of the defaults. Unknown keys and wrong types are errors.
 /// \throws ConfigError naming the file, the key and the reason.
 [[nodiscard]] Config load_config(const std::string& path);
+
+/// Parses TOML text (e.g. the config stored in a store) on top of the defaults; `where`
+/// names the text's origin in errors. \throws ConfigError.
+[[nodiscard]] Config parse_config(const std::string& toml_text, const std::string& where);
 
 /// Applies one `key=value` override (`param.method=harmonic`, `sh.error_degrees=[5,10]`);
 /// the value is parsed as a TOML value, bare words as strings.

@@ -47,6 +47,10 @@ struct ReconstructionError {
     double max_voxels = kNaN;
     double volume = kNaN;             ///< volume of the reconstruction (same triangles)
     double volume_rel_error = kNaN;   ///< (volume − voxel volume) / voxel volume
+    // The reconstruction evaluated on an icosphere (stages/reconstruct.h, sh.reconstruction_level).
+    double mesh_volume = kNaN;            ///< its volume (divergence theorem)
+    double mesh_area = kNaN;              ///< its surface area
+    double mesh_volume_rel_error = kNaN;  ///< (mesh_volume − voxel volume) / voxel volume
 };
 
 /// Wall time and memory of one stage of one object.

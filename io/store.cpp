@@ -297,6 +297,9 @@ enum Ragged : int {
     kReconMaxVoxels,
     kReconVolume,
     kReconVolumeRel,
+    kReconMeshVolume,
+    kReconMeshArea,
+    kReconMeshVolumeRel,
     kRaggedCount
 };
 
@@ -331,6 +334,9 @@ constexpr RaggedSpec kRaggedSpecs[kRaggedCount] = {
     {"/reconstruction/max_voxels", Kind::f64, 1, false},
     {"/reconstruction/volume", Kind::f64, 1, false},
     {"/reconstruction/volume_rel_error", Kind::f64, 1, false},
+    {"/reconstruction/mesh_volume", Kind::f64, 1, false},
+    {"/reconstruction/mesh_area", Kind::f64, 1, false},
+    {"/reconstruction/mesh_volume_rel_error", Kind::f64, 1, false},
 };
 constexpr const char* kTimingStage = "/timings/stage";
 
@@ -794,6 +800,7 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     const size_t nr = rec.reconstruction.size();
     std::vector<int32_t> degree(nr);
     std::vector<double> rms(nr), mx(nr), rms_vox(nr), max_vox(nr), volume(nr), vol_rel(nr);
+    std::vector<double> mesh_volume(nr), mesh_area(nr), mesh_vol_rel(nr);
     for (size_t i = 0; i < nr; ++i) {
         const auto& e = rec.reconstruction[i];
         degree[i] = e.degree;
@@ -803,6 +810,9 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
         max_vox[i] = e.max_voxels;
         volume[i] = e.volume;
         vol_rel[i] = e.volume_rel_error;
+        mesh_volume[i] = e.mesh_volume;
+        mesh_area[i] = e.mesh_area;
+        mesh_vol_rel[i] = e.mesh_volume_rel_error;
     }
     put(kReconDegree, degree, row.recon_count);
     put(kReconRms, rms, row.recon_count);
@@ -811,6 +821,9 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     put(kReconMaxVoxels, max_vox, row.recon_count);
     put(kReconVolume, volume, row.recon_count);
     put(kReconVolumeRel, vol_rel, row.recon_count);
+    put(kReconMeshVolume, mesh_volume, row.recon_count);
+    put(kReconMeshArea, mesh_area, row.recon_count);
+    put(kReconMeshVolumeRel, mesh_vol_rel, row.recon_count);
 
     // The index row last: a row present in every index column means the object is whole.
     const Schema& sc = schema();
@@ -952,7 +965,7 @@ StoreReader::StoreReader(const std::string& path) : impl_(std::make_unique<Impl>
     }
     std::vector<std::vector<double>> f(kRaggedCount);
     std::vector<int32_t> degree;
-    for (int k = kReconDegree; k <= kReconVolumeRel; ++k) {
+    for (int k = kReconDegree; k <= kReconMeshVolumeRel; ++k) {
         const Opened o = open_dataset(s.ctx, root, kRaggedSpecs[k].name);
         if (k == kReconDegree) {
             degree = read_rows<int32_t>(s.ctx, o, H5T_NATIVE_INT32, 0, recon_rows);
@@ -969,7 +982,9 @@ StoreReader::StoreReader(const std::string& path) : impl_(std::make_unique<Impl>
             const auto u = static_cast<size_t>(j);
             r.reconstruction.push_back({degree[u], f[kReconRms][u], f[kReconMax][u],
                                         f[kReconRmsVoxels][u], f[kReconMaxVoxels][u],
-                                        f[kReconVolume][u], f[kReconVolumeRel][u]});
+                                        f[kReconVolume][u], f[kReconVolumeRel][u],
+                                        f[kReconMeshVolume][u], f[kReconMeshArea][u],
+                                        f[kReconMeshVolumeRel][u]});
         }
         s.by_id[r.id] = static_cast<int64_t>(i);
     }

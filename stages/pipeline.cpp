@@ -13,6 +13,7 @@
 #include "stages/metrics.h"
 #include "stages/optimize.h"
 #include "stages/poles.h"
+#include "stages/reconstruct.h"
 #include "stages/sh_fit.h"
 #include "stages/surface.h"
 #include "stages/topology.h"
@@ -174,12 +175,20 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
     timed(record, "reconstruction", [&] {
         const auto& sp = image.frame.spacing;
         const double voxel_size = std::cbrt(sp[0] * sp[1] * sp[2]);
+        const SphereMesh mesh = icosphere(config.sh.reconstruction_level);
         for (int64_t d : config.sh.error_degrees) {
             if (d > record.sh_degree) continue;  // the object was fitted at a lower degree
-            record.reconstruction.push_back(reconstruction_error(
-                surface.vertices, surface.triangles, record.sphere, record.coefficients,
-                record.sh_degree, static_cast<int32_t>(d), voxel_size,
-                record.extract.voxel_volume));
+            auto e = reconstruction_error(surface.vertices, surface.triangles, record.sphere,
+                                          record.coefficients, record.sh_degree,
+                                          static_cast<int32_t>(d), voxel_size,
+                                          record.extract.voxel_volume);
+            const Reconstruction r = reconstruct(record.coefficients, record.sh_degree, mesh,
+                                                 {static_cast<int32_t>(d)});
+            e.mesh_volume = r.volume;
+            e.mesh_area = r.area;
+            e.mesh_volume_rel_error =
+                (r.volume - record.extract.voxel_volume) / record.extract.voxel_volume;
+            record.reconstruction.push_back(e);
         }
     });
     record.failed_stage.clear();

@@ -118,7 +118,8 @@ ObjectRecord done_record(const std::string& id, int32_t nv, int32_t degree, uint
     r.coefficients = random_vector<double>(rng, 3 * size_t((degree + 1) * (degree + 1)), -5.0,
                                            5.0);
     for (int32_t l : {1, 5, degree}) {
-        r.reconstruction.push_back({l, 1.0 / l, 2.0 / l, 3.0 / l, 4.0 / l, 1000.0 + l, -0.01 * l});
+        r.reconstruction.push_back({l, 1.0 / l, 2.0 / l, 3.0 / l, 4.0 / l, 1000.0 + l, -0.01 * l,
+                                    990.0 + l, 500.0 + l, -0.02 * l});
     }
     r.timings = {{"load", 0.01, 1000, 1 << 20}, {"surface", 0.25, 200000, 3 << 20},
                  {"optimize", 1.5, 300000, 5 << 20}};
@@ -236,6 +237,9 @@ void expect_same(const ObjectRecord& a, const ObjectRecord& b) {
         expect_bits(x.max_voxels, y.max_voxels, w + "max_voxels");
         expect_bits(x.volume, y.volume, w + "volume");
         expect_bits(x.volume_rel_error, y.volume_rel_error, w + "volume_rel_error");
+        expect_bits(x.mesh_volume, y.mesh_volume, w + "mesh_volume");
+        expect_bits(x.mesh_area, y.mesh_area, w + "mesh_area");
+        expect_bits(x.mesh_volume_rel_error, y.mesh_volume_rel_error, w + "mesh_volume_rel_error");
     }
     ASSERT_EQ(a.timings.size(), b.timings.size()) << w;
     for (size_t i = 0; i < a.timings.size(); ++i) {
