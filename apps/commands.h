@@ -43,6 +43,20 @@ struct ExportRequest {
 /// `voxsphere export STORE ID ...`.
 int export_command(const ExportRequest& request);
 
+struct QueryRequest {
+    std::string store;
+    std::string id;     ///< query by a stored object ...
+    std::string input;  ///< ... or by a new image, run through the store's config
+    int64_t label = -1;  ///< label of `input` (−1: its only label)
+    int32_t k = 10;
+    std::string metric = "l2";
+    bool json = false;
+    bool quiet = false;
+};
+/// `voxsphere query STORE (--id ID | --input FILE [--label L]) -k K [--metric] [--json]`:
+/// exact k nearest neighbours over the store's descriptor matrix.
+int query_command(const QueryRequest& request);
+
 /// Prints the per-object metrics table of a store (used by demo and inspect).
 void print_metrics_table(const std::string& store);
 

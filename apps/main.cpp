@@ -121,6 +121,27 @@ int main(int argc, char** argv) {
     export_cmd->add_option("--out-dir", ex.out_dir, "Output folder")->required();
     export_cmd->footer(kExitCodes);
 
+    apps::QueryRequest query;
+    auto* query_cmd = app.add_subcommand(
+        "query", "The objects of a store most similar to a stored object or a new image "
+                 "(exact k-nearest neighbours over the rotation-invariant descriptors)");
+    query_cmd->add_option("store", query.store, "HDF5 store")->required();
+    auto* query_id = query_cmd->add_option("--id", query.id, "Query by a stored object");
+    auto* query_input = query_cmd->add_option(
+        "--input", query.input, "Query by an image, run through the store's pipeline config");
+    query_id->excludes(query_input);
+    query_cmd->add_option("--label", query.label, "Label of the --input image (default: its "
+                                                  "only label)")
+        ->needs(query_input);
+    query_cmd->add_option("-k", query.k, "Neighbours to return")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 1000000));
+    query_cmd->add_option("--metric", query.metric, "Distance: l2 or cosine")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"l2", "cosine"}));
+    query_cmd->add_flag("--json", query.json, "One JSON object per neighbour and line");
+    query_cmd->footer(kExitCodes);
+
     try {
         app.parse(argc, argv);
     } catch (const CLI::CallForHelp& e) {
@@ -142,6 +163,14 @@ int main(int argc, char** argv) {
         }
         if (*demo_cmd) return apps::demo_command(demo_dir, make_config(demo_cfg), quiet);
         if (*inspect_cmd) return apps::inspect_command(inspect_store, inspect_id, inspect_json);
+        if (*query_cmd) {
+            if (query.id.empty() && query.input.empty()) {
+                std::fprintf(stderr, "voxsphere query: give --id ID or --input FILE\n");
+                return apps::kExitUsage;
+            }
+            query.quiet = quiet;
+            return apps::query_command(query);
+        }
         if (*export_cmd) {
             ex.what.clear();
             std::stringstream ss(what);

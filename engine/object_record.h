@@ -1,6 +1,7 @@
 #pragma once
 /// The record of one object as it flows through the pipeline and into the store: flat arrays and
 /// plain numbers only (structure of arrays, DESIGN §3).
+#include <array>
 #include <cstdint>
 #include <limits>
 #include <string>
@@ -116,6 +117,15 @@ struct ObjectRecord {
     int32_t sh_degree = -1;
     std::vector<double> coefficients;
     std::vector<ReconstructionError> reconstruction;
+
+    // descriptors (stages/descriptors.h; empty/NaN when descriptors.enabled is false)
+    std::vector<float> descriptors;                ///< rotation-invariant vector (store matrix row)
+    std::vector<double> normalized_coefficients;  ///< (sh_degree+1)²×3, canonical frame
+    std::array<double, 3> normalize_translation{kNaN, kNaN, kNaN};  ///< t removed
+    std::array<double, 9> normalize_rotation{};            ///< R, row-major: x' = R(x − t)/s
+    std::array<double, 9> normalize_parameter_rotation{};  ///< Q, row-major: x'(u') = x(Q u')
+    std::array<double, 3> ellipsoid_axes{kNaN, kNaN, kNaN};  ///< degree-1 semi-axes a ≥ b ≥ c
+    double shape_scale = kNaN;                     ///< s (descriptors.scale; 1 for none)
 
     std::vector<StageTiming> timings;
 

@@ -3,6 +3,8 @@
 #include <hdf5.h>
 
 #include <algorithm>
+#include <cmath>
+#include <limits>
 #include <cerrno>
 #include <cstring>
 #include <ctime>
@@ -229,6 +231,8 @@ const Schema& schema() {
          VS_COL("phi_count", phi_count), VS_COL("timing_offset", timing_offset),
          VS_COL("timing_count", timing_count), VS_COL("recon_offset", recon_offset),
          VS_COL("recon_count", recon_count), VS_COL("split_vertices", split_vertices),
+         VS_COL("normalized_offset", normalized_offset),
+         VS_COL("normalized_count", normalized_count),
          VS_COL("flips", metrics.flips), VS_COL("extract_input_voxels", extract.input_voxels),
          VS_COL("extract_components", extract.components),
          VS_COL("extract_removed_voxels", extract.removed_voxels),
@@ -261,7 +265,11 @@ const Schema& schema() {
          VS_COL("initial_area_ratio_max", optimize.before.area_ratio_max),
          VS_COL("initial_length_distortion", optimize.before.length_distortion),
          VS_ARR("spacing", 3, frame.spacing), VS_ARR("origin", 3, frame.origin),
-         VS_ARR("direction", 9, frame.direction)},
+         VS_ARR("direction", 9, frame.direction),
+         VS_ARR("normalize_translation", 3, normalize_translation),
+         VS_ARR("normalize_rotation", 9, normalize_rotation),
+         VS_ARR("normalize_parameter_rotation", 9, normalize_parameter_rotation),
+         VS_ARR("ellipsoid_axes", 3, ellipsoid_axes), VS_COL("shape_scale", shape_scale)},
         {VS_COL("latitude_converged", latitude_report.converged),
          VS_COL("longitude_converged", longitude_report.converged),
          VS_COL("optimized", optimize.ran)},
@@ -300,6 +308,7 @@ enum Ragged : int {
     kReconMeshVolume,
     kReconMeshArea,
     kReconMeshVolumeRel,
+    kNormalizedCoefficients,
     kRaggedCount
 };
 
@@ -337,7 +346,15 @@ constexpr RaggedSpec kRaggedSpecs[kRaggedCount] = {
     {"/reconstruction/mesh_volume", Kind::f64, 1, false},
     {"/reconstruction/mesh_area", Kind::f64, 1, false},
     {"/reconstruction/mesh_volume_rel_error", Kind::f64, 1, false},
+    {"/sh/normalized_coefficients", Kind::f64, 3, true},
 };
+constexpr const char* kDescriptorMatrix = "/descriptors/matrix";
+/// Descriptor matrix chunks: ~256 KiB (the query streams whole chunks), uncompressed (search
+/// speed; float descriptors compress poorly anyway).
+constexpr hsize_t kDescriptorChunkBytes = 256 * 1024;
+hsize_t descriptor_chunk_rows(hsize_t dimension) {
+    return std::clamp<hsize_t>(kDescriptorChunkBytes / (4 * dimension), 64, 65536);
+}
 constexpr const char* kTimingStage = "/timings/stage";
 
 hid_t kind_native(Kind k) {
@@ -603,6 +620,8 @@ struct StoreWriter::Impl {
     Hid dxpl;
     std::unordered_set<std::string> ids;
     bool broken = false;
+    Appendable descriptors;        ///< created with the first object that has descriptors
+    hsize_t objects = 0;           ///< objects appended (rows of the index)
 
     template <class T>
     void create_columns(const std::vector<Column<T>>& cols, std::vector<Appendable>& out) {
@@ -764,6 +783,19 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     row.recon_offset = off(kReconDegree);
     row.recon_count = static_cast<int64_t>(rec.reconstruction.size());
 
+    const auto dim = static_cast<hsize_t>(rec.descriptors.size());
+    if (dim > 0 && s.descriptors.ds.valid() && dim != s.descriptors.width)
+        throw engine::InvalidInput(path + ": object '" + rec.id + "': " + std::to_string(dim) +
+                                   " descriptors, the store's matrix has " +
+                                   std::to_string(s.descriptors.width));
+    row.normalize_translation = rec.normalize_translation;
+    row.normalize_rotation = rec.normalize_rotation;
+    row.normalize_parameter_rotation = rec.normalize_parameter_rotation;
+    row.ellipsoid_axes = rec.ellipsoid_axes;
+    row.shape_scale = rec.shape_scale;
+    row.normalized_offset = off(kNormalizedCoefficients);
+    row.normalized_count = n3(rec.normalized_coefficients.size(), 3);
+
     // From here on a failure leaves datasets of unknown length: the writer becomes unusable.
     s.broken = true;
     const Ctx& c = s.ctx;
@@ -824,6 +856,25 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     put(kReconMeshVolume, mesh_volume, row.recon_count);
     put(kReconMeshArea, mesh_area, row.recon_count);
     put(kReconMeshVolumeRel, mesh_vol_rel, row.recon_count);
+    put(kNormalizedCoefficients, rec.normalized_coefficients, row.normalized_count);
+
+    // Descriptor matrix row (row i = index row i; NaN for objects without descriptors).
+    if (dim > 0 && !s.descriptors.ds.valid()) {
+        s.descriptors = create_appendable(c, s.file.get(), kDescriptorMatrix, H5T_IEEE_F32LE,
+                                          H5T_NATIVE_FLOAT, dim, descriptor_chunk_rows(dim),
+                                          false);
+        const std::vector<float> nan_rows(s.objects * dim, std::numeric_limits<float>::quiet_NaN());
+        append_rows(c, s.dxpl.get(), s.descriptors, nan_rows.data(), s.objects);
+    }
+    if (s.descriptors.ds.valid()) {
+        if (dim > 0) {
+            append_rows(c, s.dxpl.get(), s.descriptors, rec.descriptors.data(), 1);
+        } else {
+            const std::vector<float> nan_row(s.descriptors.width,
+                                             std::numeric_limits<float>::quiet_NaN());
+            append_rows(c, s.dxpl.get(), s.descriptors, nan_row.data(), 1);
+        }
+    }
 
     // The index row last: a row present in every index column means the object is whole.
     const Schema& sc = schema();
@@ -837,6 +888,7 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     s.append_columns(sc.flag, s.flag_cols, row);
     c.call([&] { return H5Fflush(s.file.get(), H5F_SCOPE_LOCAL); }, "", "flush");
     s.ids.insert(rec.id);
+    ++s.objects;
     s.broken = false;
 }
 
@@ -850,6 +902,7 @@ void StoreWriter::close() {
     s.flag_cols.clear();
     s.ragged.clear();
     s.timing_stage = Appendable{};
+    s.descriptors = Appendable{};
     s.vlen.reset();
     s.dxpl.reset();
     errno = 0;
@@ -1055,7 +1108,20 @@ engine::ObjectRecord StoreReader::read_object(const std::string& id, bool with_a
         slice(rec.theta, kTheta, r.theta_offset, r.theta_count);
         slice(rec.phi, kPhi, r.phi_offset, r.phi_count);
         slice(rec.coefficients, kCoefficients, r.coefficient_offset, r.coefficient_count);
+        slice(rec.normalized_coefficients, kNormalizedCoefficients, r.normalized_offset,
+              r.normalized_count);
+        const DescriptorMatrixReader matrix(s.ctx.path, static_cast<int64_t>(s.index.size()));
+        if (matrix.dimension() > 0) {
+            rec.descriptors.resize(static_cast<size_t>(matrix.dimension()));
+            matrix.read(i, 1, rec.descriptors.data());
+            if (std::isnan(rec.descriptors[0])) rec.descriptors.clear();
+        }
     }
+    rec.normalize_translation = r.normalize_translation;
+    rec.normalize_rotation = r.normalize_rotation;
+    rec.normalize_parameter_rotation = r.normalize_parameter_rotation;
+    rec.ellipsoid_axes = r.ellipsoid_axes;
+    rec.shape_scale = r.shape_scale;
 
     if (r.timing_count > 0) {
         std::vector<double> seconds;
@@ -1071,6 +1137,83 @@ engine::ObjectRecord StoreReader::read_object(const std::string& id, bool with_a
         }
     }
     return rec;
+}
+
+// ======================================================================= descriptor matrix ====
+
+struct DescriptorMatrixReader::Impl {
+    Ctx ctx;
+    Hid file;
+    Opened matrix;
+    bool present = false;
+    int64_t rows = 0;
+    int64_t chunk_rows = 0;
+};
+
+DescriptorMatrixReader::DescriptorMatrixReader(const std::string& path, int64_t max_rows)
+    : impl_(std::make_unique<Impl>()) {
+    silence_hdf5();
+    Impl& s = *impl_;
+    s.ctx.path = path;
+    std::error_code ec;
+    if (!fs::exists(path, ec)) throw engine::IoError(path + ": no such file");
+    s.file = checked(s.ctx, H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose, "",
+                     "open");
+    if (H5Lexists(s.file.get(), "/descriptors", H5P_DEFAULT) <= 0 ||
+        H5Lexists(s.file.get(), kDescriptorMatrix, H5P_DEFAULT) <= 0) {
+        H5Eclear2(H5E_DEFAULT);
+        return;  // 0 × 0: a store written with descriptors.enabled = false
+    }
+    s.matrix = open_dataset(s.ctx, s.file.get(), kDescriptorMatrix);
+    s.present = true;
+    s.rows = static_cast<int64_t>(s.matrix.rows);
+    if (max_rows >= 0) s.rows = std::min(s.rows, max_rows);
+    Hid dcpl = checked(s.ctx, H5Dget_create_plist(s.matrix.ds.get()), H5Pclose,
+                       kDescriptorMatrix, "open");
+    hsize_t chunk[2] = {0, 0};
+    s.chunk_rows = H5Pget_chunk(dcpl.get(), 2, chunk) > 0 ? static_cast<int64_t>(chunk[0]) : 4096;
+}
+
+DescriptorMatrixReader::~DescriptorMatrixReader() = default;
+
+int64_t DescriptorMatrixReader::rows() const { return impl_->rows; }
+int64_t DescriptorMatrixReader::dimension() const {
+    return impl_->present ? static_cast<int64_t>(impl_->matrix.width) : 0;
+}
+int64_t DescriptorMatrixReader::chunk_rows() const { return impl_->chunk_rows; }
+
+void DescriptorMatrixReader::read(int64_t first, int64_t count, float* out) const {
+    const Impl& s = *impl_;
+    if (first < 0 || count < 0 || first + count > s.rows)
+        throw engine::IoError(s.ctx.path + ": " + kDescriptorMatrix + ": rows " +
+                              std::to_string(first) + ".." + std::to_string(first + count) +
+                              " beyond its " + std::to_string(s.rows) + " rows");
+    if (count == 0) return;
+    auto [fspace, mspace] = select_rows(s.ctx, s.matrix, static_cast<hsize_t>(first),
+                                        static_cast<hsize_t>(count));
+    s.ctx.call([&] {
+        return H5Dread(s.matrix.ds.get(), H5T_NATIVE_FLOAT, mspace.get(), fspace.get(),
+                       H5P_DEFAULT, out);
+    }, kDescriptorMatrix, "read");
+}
+
+void write_descriptor_matrix(const std::string& path, std::span<const float> data,
+                             int64_t dimension) {
+    if (dimension <= 0 || data.size() % static_cast<size_t>(dimension) != 0)
+        throw engine::InvalidInput(path + ": " + std::to_string(data.size()) +
+                                   " descriptor values do not form rows of " +
+                                   std::to_string(dimension));
+    silence_hdf5();
+    Ctx ctx;
+    ctx.path = path;
+    Hid file = checked(ctx, H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT),
+                       H5Fclose, "", "create");
+    const auto dim = static_cast<hsize_t>(dimension);
+    Appendable a = create_appendable(ctx, file.get(), kDescriptorMatrix, H5T_IEEE_F32LE,
+                                     H5T_NATIVE_FLOAT, dim, descriptor_chunk_rows(dim), false);
+    append_rows(ctx, H5P_DEFAULT, a, data.data(), data.size() / dim);
+    a = Appendable{};
+    if (file.close() < 0) ctx.fail("", "close", errno);
 }
 
 }  // namespace voxsphere::io

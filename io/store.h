@@ -1,8 +1,10 @@
 #pragma once
 /// The HDF5 store (DESIGN §4). Only io/store.cpp includes HDF5; only the engine's single serial
 /// writer node calls StoreWriter (HDF5 is not thread-safe).
+#include <array>
 #include <cstdint>
 #include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -37,6 +39,7 @@ struct IndexRow {
     int64_t coefficient_count = 0;
     int64_t timing_offset = 0, timing_count = 0;
     int64_t recon_offset = 0, recon_count = 0;
+    int64_t normalized_offset = 0, normalized_count = 0;  ///< /sh/normalized_coefficients
 
     int64_t split_vertices = 0;
     int64_t midpoint_vertices = 0;
@@ -44,6 +47,12 @@ struct IndexRow {
     engine::SolveReport latitude_report, longitude_report;
     engine::OptimizeReport optimize;
     engine::ImageFrame frame;
+    // Normalization of the coefficients (engine::ObjectRecord's fields of the same names).
+    std::array<double, 3> normalize_translation{};
+    std::array<double, 9> normalize_rotation{};
+    std::array<double, 9> normalize_parameter_rotation{};
+    std::array<double, 3> ellipsoid_axes{};
+    double shape_scale = engine::kNaN;
     /// Rows recon_offset .. recon_offset + recon_count of /reconstruction (loaded with the index).
     std::vector<engine::ReconstructionError> reconstruction;
 };
@@ -71,6 +80,38 @@ private:
     struct Impl;
     std::unique_ptr<Impl> impl_;
 };
+
+/// Streams a descriptor matrix (`/descriptors/matrix`, float32, rows × D: row i belongs to
+/// index row i; NaN rows for objects without descriptors) in row blocks (hyperslabs), so the
+/// matrix need not fit in memory. Opens a store or a file of write_descriptor_matrix.
+class DescriptorMatrixReader {
+public:
+    /// \param max_rows rows to expose at most (a store's object count: rows beyond it are
+    /// left-overs of an interrupted append); −1: all. A file without the matrix has 0 × 0.
+    /// \throws engine::IoError if the file cannot be opened or the matrix is not 1-D/2-D.
+    explicit DescriptorMatrixReader(const std::string& path, int64_t max_rows = -1);
+    ~DescriptorMatrixReader();
+    DescriptorMatrixReader(const DescriptorMatrixReader&) = delete;
+    DescriptorMatrixReader& operator=(const DescriptorMatrixReader&) = delete;
+
+    [[nodiscard]] int64_t rows() const;
+    [[nodiscard]] int64_t dimension() const;
+    /// Rows per HDF5 chunk (reads of whole chunks are the cheapest).
+    [[nodiscard]] int64_t chunk_rows() const;
+    /// Rows [first, first + count) into out (count × dimension() floats, row-major).
+    /// \throws engine::IoError on a read error or a range beyond rows().
+    void read(int64_t first, int64_t count, float* out) const;
+
+private:
+    struct Impl;
+    std::unique_ptr<Impl> impl_;
+};
+
+/// Writes an HDF5 file holding only a descriptor matrix (`data` rows × `dimension`, the same
+/// layout, chunking and type as a store's): for benchmarks and tools that search synthetic or
+/// exported descriptors. \throws engine::IoError, engine::InvalidInput for bad sizes.
+void write_descriptor_matrix(const std::string& path, std::span<const float> data,
+                             int64_t dimension);
 
 class StoreReader {
 public:

@@ -7,6 +7,7 @@
 #include "engine/errors.h"
 #include "engine/graph_util.h"
 #include "engine/memory.h"
+#include "stages/descriptors.h"
 #include "stages/extract.h"
 #include "stages/latitude.h"
 #include "stages/longitude.h"
@@ -191,6 +192,27 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
             record.reconstruction.push_back(e);
         }
     });
+    if (config.descriptors.enabled) {
+        timed(record, "descriptors", [&] {
+            const auto& c = config.descriptors;
+            DescriptorOptions o;
+            o.degree = c.degree;
+            o.kind = descriptor_kind_from_string(c.kind).value_or(DescriptorKind::singular_values);
+            o.scale = scale_from_string(c.scale).value_or(ScaleNormalization::none);
+            const SphereMesh quadrature = quadrature_sphere(record.sh_degree);
+            NormalizedShape n = normalize_shape(record.coefficients, record.sh_degree, o.scale,
+                                                quadrature);
+            const auto d =
+                invariant_descriptors(record.coefficients, record.sh_degree, o, n.scale);
+            record.descriptors.assign(d.begin(), d.end());
+            record.normalized_coefficients = std::move(n.coefficients);
+            record.normalize_translation = n.translation;
+            record.normalize_rotation = n.rotation;
+            record.normalize_parameter_rotation = n.parameter_rotation;
+            record.ellipsoid_axes = n.semi_axes;
+            record.shape_scale = n.scale;
+        });
+    }
     record.failed_stage.clear();
 }
 

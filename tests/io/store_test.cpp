@@ -7,6 +7,8 @@
 #endif
 
 #include <gtest/gtest.h>
+
+#include <cmath>
 #include <unistd.h>
 
 #include <bit>
@@ -123,6 +125,15 @@ ObjectRecord done_record(const std::string& id, int32_t nv, int32_t degree, uint
     }
     r.timings = {{"load", 0.01, 1000, 1 << 20}, {"surface", 0.25, 200000, 3 << 20},
                  {"optimize", 1.5, 300000, 5 << 20}};
+    r.normalized_coefficients = random_vector<double>(rng, r.coefficients.size(), -5.0, 5.0);
+    for (size_t k = 0; k < 9; ++k) {
+        r.normalize_rotation[k] = 0.1 * static_cast<double>(k) + 0.01 * static_cast<double>(seed);
+        r.normalize_parameter_rotation[k] = -0.2 * static_cast<double>(k);
+    }
+    r.normalize_translation = {1.5, -2.5, 3.25 + static_cast<double>(seed)};
+    r.ellipsoid_axes = {20.0, 12.0, 8.0 / static_cast<double>(seed)};
+    r.shape_scale = 1.0 + 0.5 * static_cast<double>(seed);
+    for (int k = 0; k < 6; ++k) r.descriptors.push_back(static_cast<float>(seed) + 0.125f * static_cast<float>(k));
     return r;
 }
 
@@ -241,6 +252,17 @@ void expect_same(const ObjectRecord& a, const ObjectRecord& b) {
         expect_bits(x.mesh_area, y.mesh_area, w + "mesh_area");
         expect_bits(x.mesh_volume_rel_error, y.mesh_volume_rel_error, w + "mesh_volume_rel_error");
     }
+    EXPECT_EQ(a.descriptors, b.descriptors) << w;
+    expect_bits(a.normalized_coefficients, b.normalized_coefficients, w + "normalized");
+    for (size_t k = 0; k < 9; ++k) {
+        expect_bits(a.normalize_rotation[k], b.normalize_rotation[k], w + "R");
+        expect_bits(a.normalize_parameter_rotation[k], b.normalize_parameter_rotation[k], w + "Q");
+    }
+    for (size_t k = 0; k < 3; ++k) {
+        expect_bits(a.normalize_translation[k], b.normalize_translation[k], w + "t");
+        expect_bits(a.ellipsoid_axes[k], b.ellipsoid_axes[k], w + "axes");
+    }
+    expect_bits(a.shape_scale, b.shape_scale, w + "scale");
     ASSERT_EQ(a.timings.size(), b.timings.size()) << w;
     for (size_t i = 0; i < a.timings.size(); ++i) {
         EXPECT_EQ(a.timings[i].stage, b.timings[i].stage) << w;
@@ -325,6 +347,62 @@ TEST(StoreTest, round_trip_is_bit_identical) {
     } catch (const engine::InvalidInput& e) {
         EXPECT_EQ(std::string(e.what()), path.string() + ": no object 'x'");
     }
+}
+
+TEST(StoreTest, descriptor_matrix_rows_follow_the_index) {
+    // The first object failed (no descriptors): the matrix is created with the second object
+    // and the first row back-filled with NaN.
+    const fs::path path = temp_dir("descriptors") / "store.h5";
+    {
+        StoreWriter w(path.string(), kConfig, false);
+        w.append(failed_record("first_failed"));
+        w.append(done_record("a", 100, 4, 3));
+        w.append(failed_record("middle_failed"));
+        w.append(done_record("b", 100, 4, 4));
+        ObjectRecord bad = done_record("c", 100, 4, 5);
+        bad.descriptors.push_back(1.0f);  // 7 ≠ 6
+        EXPECT_THROW(w.append(bad), engine::InvalidInput);
+        w.close();
+    }
+    const DescriptorMatrixReader m(path.string(), 4);
+    ASSERT_EQ(m.rows(), 4);
+    ASSERT_EQ(m.dimension(), 6);
+    EXPECT_GE(m.chunk_rows(), 64);
+    std::vector<float> all(24);
+    m.read(0, 4, all.data());
+    for (int k = 0; k < 6; ++k) {
+        EXPECT_TRUE(std::isnan(all[static_cast<size_t>(k)]));
+        EXPECT_EQ(all[static_cast<size_t>(6 + k)], 3.0f + 0.125f * static_cast<float>(k));
+        EXPECT_TRUE(std::isnan(all[static_cast<size_t>(12 + k)]));
+        EXPECT_EQ(all[static_cast<size_t>(18 + k)], 4.0f + 0.125f * static_cast<float>(k));
+    }
+    EXPECT_THROW(m.read(3, 2, all.data()), engine::IoError);
+    const StoreReader reader(path.string());
+    EXPECT_TRUE(reader.read_object("first_failed").descriptors.empty());
+    EXPECT_EQ(reader.read_object("b").descriptors.size(), 6u);
+
+    // A matrix file of write_descriptor_matrix reads back as written.
+    const fs::path file = temp_dir("descriptors") / "matrix.h5";
+    std::vector<float> data(3000 * 5);
+    for (size_t i = 0; i < data.size(); ++i) data[i] = static_cast<float>(i) * 0.5f;
+    write_descriptor_matrix(file.string(), data, 5);
+    const DescriptorMatrixReader f(file.string());
+    ASSERT_EQ(f.rows(), 3000);
+    ASSERT_EQ(f.dimension(), 5);
+    std::vector<float> back(data.size());
+    f.read(0, 1000, back.data());
+    f.read(1000, 2000, back.data() + 5000);
+    EXPECT_EQ(back, data);
+    EXPECT_THROW(write_descriptor_matrix(file.string(), data, 7), engine::InvalidInput);
+    // A store without descriptors has a 0 × 0 matrix.
+    const fs::path none = temp_dir("descriptors") / "none.h5";
+    {
+        StoreWriter w(none.string(), kConfig, false);
+        w.append(failed_record("x"));
+    }
+    const DescriptorMatrixReader empty(none.string(), 1);
+    EXPECT_EQ(empty.rows(), 0);
+    EXPECT_EQ(empty.dimension(), 0);
 }
 
 TEST(StoreTest, empty_store_opens_and_keeps_a_large_config) {

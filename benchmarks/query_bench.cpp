@@ -1,0 +1,113 @@
+// Exact k-NN query over a store-layout descriptor matrix (issue 7 target: 1,000,000 × 64 in
+// ≤ 0.5 s on this 2-core machine). The matrix (Gaussian random floats, fixed seed) is written
+// once with io::write_descriptor_matrix into the system temp folder and removed at exit.
+// Run: query_bench [--benchmark_filter=...]. "hdf5" streams row blocks from the file (the
+// `voxsphere query` path; the file is in the page cache after the first repetition), "memory"
+// scans a matrix already in RAM (the compute part alone).
+#include <benchmark/benchmark.h>
+
+#include <cstdint>
+#include <filesystem>
+#include <random>
+#include <string>
+#include <unistd.h>
+#include <vector>
+
+#include "io/store.h"
+#include "stages/search.h"
+
+namespace {
+
+using namespace voxsphere;
+
+struct Fixture {
+    int64_t rows = 0, dim = 0;
+    std::vector<float> data;
+    std::filesystem::path file;
+    ~Fixture() {
+        std::error_code ec;
+        if (!file.empty()) std::filesystem::remove(file, ec);
+    }
+};
+
+Fixture& fixture(int64_t rows, int64_t dim) {
+    static Fixture f;
+    if (f.rows != rows || f.dim != dim) {
+        std::mt19937_64 rng(42);
+        std::normal_distribution<float> n;
+        f.data.resize(static_cast<size_t>(rows * dim));
+        for (auto& x : f.data) x = n(rng);
+        f.rows = rows;
+        f.dim = dim;
+        f.file = std::filesystem::temp_directory_path() /
+                 ("voxsphere_query_bench_" + std::to_string(::getpid()) + ".h5");
+        io::write_descriptor_matrix(f.file.string(), f.data, dim);
+    }
+    return f;
+}
+
+std::vector<float> query_vector(int64_t dim, uint64_t seed) {
+    std::mt19937_64 rng(seed);
+    std::normal_distribution<float> n;
+    std::vector<float> q(static_cast<size_t>(dim));
+    for (auto& x : q) x = n(rng);
+    return q;
+}
+
+/// k = 10 and the metric of argument 2 (0: l2, 1: cosine).
+stages::SearchOptions options_of(const benchmark::State& state) {
+    stages::SearchOptions o;
+    o.k = 10;
+    o.metric = state.range(2) == 0 ? stages::Metric::l2 : stages::Metric::cosine;
+    return o;
+}
+
+void BM_exact_query_hdf5(benchmark::State& state) {
+    const int64_t rows = state.range(0), dim = state.range(1);
+    Fixture& f = fixture(rows, dim);
+    const stages::SearchOptions o = options_of(state);
+    uint64_t seed = 1;
+    for (auto _ : state) {
+        const io::DescriptorMatrixReader m(f.file.string());
+        const auto q = query_vector(dim, seed++);
+        auto r = stages::exact_knn(m.rows(), m.dimension(),
+                                   [&](int64_t first, int64_t count, float* out) {
+                                       m.read(first, count, out);
+                                   },
+                                   q, o);
+        benchmark::DoNotOptimize(r.data());
+    }
+    state.counters["rows_per_s"] =
+        benchmark::Counter(static_cast<double>(rows), benchmark::Counter::kIsIterationInvariantRate);
+}
+
+void BM_exact_query_memory(benchmark::State& state) {
+    const int64_t rows = state.range(0), dim = state.range(1);
+    Fixture& f = fixture(rows, dim);
+    const stages::SearchOptions o = options_of(state);
+    uint64_t seed = 1;
+    for (auto _ : state) {
+        const auto q = query_vector(dim, seed++);
+        auto r = stages::exact_knn(rows, dim,
+                                   [&](int64_t first, int64_t count, float* out) {
+                                       std::copy_n(f.data.data() + first * dim, count * dim, out);
+                                   },
+                                   q, o);
+        benchmark::DoNotOptimize(r.data());
+    }
+}
+
+}  // namespace
+
+BENCHMARK(BM_exact_query_hdf5)
+    ->Args({1'000'000, 64, 0})
+    ->Args({1'000'000, 64, 1})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinTime(2.0);
+BENCHMARK(BM_exact_query_memory)
+    ->Args({1'000'000, 64, 0})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinTime(2.0);
+BENCHMARK_MAIN();
