@@ -89,8 +89,11 @@ std::vector<Neighbor> exact_knn(int64_t rows, int64_t dim, const RowBlockReader&
                     for (Eigen::Index i = 0; i < dots.size(); ++i) {
                         if (std::isnan(dots(i)) || std::isnan(norms(i))) continue;
                         const double denom = static_cast<double>(norms(i)) * q_norm;
-                        const double v =
-                            denom > 0.0 ? 1.0 - static_cast<double>(dots(i)) / denom : 1.0;
+                        // Clamped: float rounding gives −1e-7 for a row equal to the query.
+                        const double v = denom > 0.0
+                                             ? std::clamp(1.0 - static_cast<double>(dots(i)) / denom,
+                                                          0.0, 2.0)
+                                             : 1.0;
                         if (v <= top.bound()) top.offer(first + r.begin() + i, v);
                     }
                 }

@@ -206,3 +206,65 @@ TEST(CliTest, label_maps_binary_labels_and_manifests) {
     EXPECT_EQ(r.code, 1) << r.out;  // the store refuses a second record with the same id
     EXPECT_NE(r.out.find("duplicate"), std::string::npos) << r.out;
 }
+
+TEST(CliTest, query_finds_the_object_itself_and_export_writes_icosphere_reconstructions) {
+    const auto dir = temp_dir("query");
+    ASSERT_NE(run("demo --quiet --out " + dir.string()).code, 1);
+    const auto store = (dir / "demo.h5").string();
+    const auto rows = inspect(store);
+    size_t done = 0;
+    for (const auto& [id, j] : rows) done += j["status"] == "done" ? 1 : 0;
+    ASSERT_GE(done, 3u);
+
+    // A file that is already in the store, run again through the store's config: itself first,
+    // at distance ≈ 0 (the pipeline is deterministic: measured exactly 0).
+    const auto input = (dir / "phantoms" / "bent_bar.nii.gz").string();
+    auto r = run("query " + store + " --input " + input + " -k 10 --json");
+    ASSERT_EQ(r.code, 0) << r.out;
+    std::vector<nlohmann::json> hits;
+    std::istringstream lines(r.out);
+    for (std::string line; std::getline(lines, line);)
+        if (!line.empty() && line[0] == '{') hits.push_back(nlohmann::json::parse(line));
+    ASSERT_EQ(hits.size(), done);  // k = 10 > objects: every done object once
+    EXPECT_EQ(hits[0]["id"], "bent_bar");
+    EXPECT_EQ(hits[0]["rank"], 1);
+    EXPECT_LT(hits[0]["distance"].get<double>(), 1e-6 * hits[1]["distance"].get<double>());
+    EXPECT_NE(hits[0]["source"].get<std::string>().find("bent_bar"), std::string::npos);
+    for (size_t i = 1; i < hits.size(); ++i)
+        EXPECT_GE(hits[i]["distance"].get<double>(), hits[i - 1]["distance"].get<double>());
+
+    // By id, table output, cosine.
+    r = run("query " + store + " --id ellipsoid -k 2 --metric cosine");
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("1     ellipsoid"), std::string::npos) << r.out;
+
+    // Errors: unknown id, missing file, neither --id nor --input.
+    r = run("query " + store + " --id nosuch");
+    EXPECT_EQ(r.code, 1);
+    EXPECT_NE(r.out.find("nosuch"), std::string::npos) << r.out;
+    r = run("query " + store + " --input " + (dir / "missing.nii.gz").string());
+    EXPECT_EQ(r.code, 1);
+    EXPECT_NE(r.out.find("missing.nii.gz"), std::string::npos) << r.out;
+    EXPECT_EQ(run("query " + store).code, 2);
+
+    // export --what reconstruction: the icosphere mesh of the store's level (5: 10242
+    // vertices) or of --level.
+    const auto out = dir / "rec";
+    r = run("export " + store + " ellipsoid --what reconstruction --degree 8 --out-dir " +
+            out.string());
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("icosphere level 5"), std::string::npos) << r.out;
+    auto header = [](const fs::path& p) {
+        std::ifstream in(p);
+        std::string all, line;
+        for (int i = 0; i < 12 && std::getline(in, line); ++i) all += line + "\n";
+        return all;
+    };
+    EXPECT_NE(header(out / "ellipsoid.reconstruction_L8.ply").find("element vertex 10242"),
+              std::string::npos);
+    r = run("export " + store + " ellipsoid --what reconstruction --degree 8 --level 2 "
+            "--out-dir " + out.string());
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(header(out / "ellipsoid.reconstruction_L8.ply").find("element vertex 162"),
+              std::string::npos);
+}
