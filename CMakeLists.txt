@@ -64,6 +64,10 @@ add_library(voxsphere_io STATIC ${VOXSPHERE_IO_SOURCES})
 target_link_libraries(voxsphere_io PUBLIC voxsphere_engine PRIVATE ${ITK_LIBRARIES}
   ${HDF5_C_LIBRARIES} ZLIB::ZLIB)
 target_include_directories(voxsphere_io PRIVATE ${ITK_INCLUDE_DIRS} ${HDF5_C_INCLUDE_DIRS})
+# FAISS (IVF-Flat) for the optional approximate descriptor index (io/ann_index.cpp).
+find_package(OpenMP REQUIRED)  # faiss-config.cmake links OpenMP::OpenMP_CXX without finding it
+find_package(faiss REQUIRED)
+target_link_libraries(voxsphere_io PRIVATE faiss)
 target_compile_definitions(voxsphere_io PRIVATE ${HDF5_C_DEFINITIONS})
 
 # --- apps ----------------------------------------------------------------------------------------

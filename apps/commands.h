@@ -52,10 +52,15 @@ struct QueryRequest {
     std::string metric = "l2";
     bool json = false;
     bool quiet = false;
+    bool approximate = false;  ///< search STORE.ivf (voxsphere index) instead of the matrix
+    int32_t nprobe = 32;       ///< inverted lists probed by the approximate search
 };
 /// `voxsphere query STORE (--id ID | --input FILE [--label L]) -k K [--metric] [--json]`:
 /// exact k nearest neighbours over the store's descriptor matrix.
 int query_command(const QueryRequest& request);
+
+/// `voxsphere index STORE [--nlist N]`: builds the approximate index STORE.ivf (FAISS IVF-Flat).
+int index_command(const std::string& store, int32_t nlist, bool quiet);
 
 /// Prints the per-object metrics table of a store (used by demo and inspect).
 void print_metrics_table(const std::string& store);

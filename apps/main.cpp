@@ -140,7 +140,23 @@ int main(int argc, char** argv) {
         ->capture_default_str()
         ->check(CLI::IsMember({"l2", "cosine"}));
     query_cmd->add_flag("--json", query.json, "One JSON object per neighbour and line");
+    query_cmd->add_flag("--approximate", query.approximate,
+                        "Search the approximate index STORE.ivf (voxsphere index; l2 only)");
+    query_cmd->add_option("--nprobe", query.nprobe, "Lists probed by --approximate")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 1 << 20));
     query_cmd->footer(kExitCodes);
+
+    std::string index_store;
+    int32_t index_nlist = 1024;
+    auto* index_cmd = app.add_subcommand(
+        "index", "Build the approximate descriptor index STORE.ivf (FAISS IVF-Flat, l2)");
+    index_cmd->add_option("store", index_store, "HDF5 store")->required();
+    index_cmd->add_option("--nlist", index_nlist, "Inverted lists (about sqrt(objects) to "
+                                                   "4 sqrt(objects))")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 1 << 20));
+    index_cmd->footer(kExitCodes);
 
     try {
         app.parse(argc, argv);
@@ -171,6 +187,7 @@ int main(int argc, char** argv) {
             query.quiet = quiet;
             return apps::query_command(query);
         }
+        if (*index_cmd) return apps::index_command(index_store, index_nlist, quiet);
         if (*export_cmd) {
             ex.what.clear();
             std::stringstream ss(what);

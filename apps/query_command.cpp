@@ -5,6 +5,7 @@
 
 #include "apps/commands.h"
 #include "engine/errors.h"
+#include "io/ann_index.h"
 #include "io/image_io.h"
 #include "io/store.h"
 #include "stages/extract.h"
@@ -91,10 +92,22 @@ int query_command(const QueryRequest& request) {
         o.k = request.k;
         o.metric = *metric;
         const auto start = std::chrono::steady_clock::now();
-        const auto found = stages::exact_knn(
-            matrix.rows(), matrix.dimension(),
-            [&](int64_t first, int64_t count, float* out) { matrix.read(first, count, out); },
-            query, o);
+        std::vector<stages::Neighbor> found;
+        if (request.approximate) {
+            if (*metric != stages::Metric::l2)
+                throw engine::InvalidInput("--approximate: the index is for --metric l2 only");
+            const auto ivf = io::ApproximateIndex::load(request.store + ".ivf");
+            if (ivf.dimension() != matrix.dimension())
+                throw engine::InvalidInput(request.store + ".ivf: dimension " +
+                                           std::to_string(ivf.dimension()) +
+                                           " differs from the store's (rebuild it)");
+            found = ivf.search(query, request.k, request.nprobe);
+        } else {
+            found = stages::exact_knn(
+                matrix.rows(), matrix.dimension(),
+                [&](int64_t first, int64_t count, float* out) { matrix.read(first, count, out); },
+                query, o);
+        }
         const double seconds =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         if (request.json) {
@@ -119,11 +132,39 @@ int query_command(const QueryRequest& request) {
             }
             if (!request.quiet)
                 std::fprintf(stderr, "%s: %lld descriptors of dimension %lld searched in %.3f s "
-                             "(exact, %s)\n", query_name.c_str(),
+                             "(%s, %s)\n", query_name.c_str(),
                              static_cast<long long>(matrix.rows()),
                              static_cast<long long>(matrix.dimension()), seconds,
+                             request.approximate ? "approximate" : "exact",
                              request.metric.c_str());
         }
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "voxsphere: %s\n", e.what());
+        return kExitError;
+    }
+    return kExitOk;
+}
+
+int index_command(const std::string& store_path, int32_t nlist, bool quiet) {
+    try {
+        const io::StoreReader store(store_path);
+        const io::DescriptorMatrixReader matrix(store_path,
+                                                static_cast<int64_t>(store.index().size()));
+        if (matrix.dimension() == 0)
+            throw engine::InvalidInput(store_path + ": no descriptor matrix");
+        io::IvfOptions o;
+        o.nlist = nlist;
+        o.train_rows = std::max<int64_t>(o.train_rows, 40 * static_cast<int64_t>(nlist));
+        const auto start = std::chrono::steady_clock::now();
+        const auto index = io::ApproximateIndex::build(
+            matrix.rows(), matrix.dimension(),
+            [&](int64_t first, int64_t count, float* out) { matrix.read(first, count, out); }, o);
+        index.save(store_path + ".ivf");
+        if (!quiet)
+            std::fprintf(stderr, "%s.ivf: %lld descriptors in %d lists, built in %.1f s\n",
+                         store_path.c_str(), static_cast<long long>(index.size()), nlist,
+                         std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+                             .count());
     } catch (const std::exception& e) {
         std::fprintf(stderr, "voxsphere: %s\n", e.what());
         return kExitError;

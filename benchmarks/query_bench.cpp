@@ -6,13 +6,18 @@
 // scans a matrix already in RAM (the compute part alone).
 #include <benchmark/benchmark.h>
 
+#include <chrono>
 #include <cstdint>
+#include <cstdio>
 #include <filesystem>
+#include <memory>
 #include <random>
+#include <set>
 #include <string>
 #include <unistd.h>
 #include <vector>
 
+#include "io/ann_index.h"
 #include "io/store.h"
 #include "stages/search.h"
 
@@ -97,8 +102,56 @@ void BM_exact_query_memory(benchmark::State& state) {
     }
 }
 
+/// FAISS IVF-Flat over the same matrix (nlist 1024, built once: its build time is printed),
+/// nprobe = argument 2; recall@10 against the exact search over 20 fixed queries.
+void BM_approximate_query(benchmark::State& state) {
+    const int64_t rows = state.range(0), dim = state.range(1);
+    const auto nprobe = static_cast<int32_t>(state.range(2));
+    Fixture& f = fixture(rows, dim);
+    static std::unique_ptr<io::ApproximateIndex> index;
+    const stages::RowBlockReader read = [&](int64_t first, int64_t count, float* out) {
+        std::copy_n(f.data.data() + first * dim, count * dim, out);
+    };
+    if (!index) {
+        const auto start = std::chrono::steady_clock::now();
+        io::IvfOptions o;
+        o.nlist = 1024;
+        o.train_rows = 40 * 1024;
+        index = std::make_unique<io::ApproximateIndex>(
+            io::ApproximateIndex::build(rows, dim, read, o));
+        std::fprintf(stderr, "IVF-Flat build (nlist 1024, %lld rows): %.1f s\n",
+                     static_cast<long long>(rows),
+                     std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+                         .count());
+    }
+    double hits = 0.0;
+    constexpr int kQueries = 20;
+    stages::SearchOptions exact;
+    exact.k = 10;
+    for (int q = 0; q < kQueries; ++q) {
+        const auto query = query_vector(dim, 1000 + static_cast<uint64_t>(q));
+        std::set<int64_t> truth;
+        for (const auto& n : stages::exact_knn(rows, dim, read, query, exact)) truth.insert(n.row);
+        for (const auto& n : index->search(query, 10, nprobe))
+            hits += static_cast<double>(truth.count(n.row));
+    }
+    uint64_t seed = 1;
+    for (auto _ : state) {
+        const auto q = query_vector(dim, seed++);
+        auto r = index->search(q, 10, nprobe);
+        benchmark::DoNotOptimize(r.data());
+    }
+    state.counters["recall_at_10"] = hits / (10.0 * kQueries);
+}
+
 }  // namespace
 
+BENCHMARK(BM_approximate_query)
+    ->Args({1'000'000, 64, 16})
+    ->Args({1'000'000, 64, 64})
+    ->Args({1'000'000, 64, 256})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 BENCHMARK(BM_exact_query_hdf5)
     ->Args({1'000'000, 64, 0})
     ->Args({1'000'000, 64, 1})

@@ -10,7 +10,7 @@ PACKAGES=(
   libcli11-dev libgtest-dev libgmock-dev libbenchmark-dev
   libinsighttoolkit5-dev libtiff-dev
   libceres-dev libspdlog-dev libfmt-dev libtomlplusplus-dev
-  nlohmann-json3-dev
+  nlohmann-json3-dev libfaiss-dev
   python3-numpy python3-h5py
 )
 

@@ -233,6 +233,15 @@ TEST(CliTest, query_finds_the_object_itself_and_export_writes_icosphere_reconstr
     for (size_t i = 1; i < hits.size(); ++i)
         EXPECT_GE(hits[i]["distance"].get<double>(), hits[i - 1]["distance"].get<double>());
 
+    // The approximate index (few objects: 2 lists, both probed) gives the same first hit.
+    r = run("index " + store + " --nlist 2");
+    ASSERT_EQ(r.code, 0) << r.out;
+    r = run("query " + store + " --input " + input + " -k 3 --json --approximate --nprobe 2");
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("\"id\":\"bent_bar\""), std::string::npos) << r.out;
+    EXPECT_EQ(r.out.find("\"id\":\"bent_bar\""), r.out.find("\"id\"")) << r.out;
+    EXPECT_EQ(run("query " + store + " --id ellipsoid --approximate --metric cosine").code, 1);
+
     // By id, table output, cosine.
     r = run("query " + store + " --id ellipsoid -k 2 --metric cosine");
     ASSERT_EQ(r.code, 0) << r.out;

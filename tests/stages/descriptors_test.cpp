@@ -5,6 +5,7 @@
 #include <Eigen/Dense>
 #include <Eigen/Geometry>
 #include <cmath>
+#include <cstdio>
 #include <numbers>
 #include <random>
 
@@ -144,7 +145,8 @@ TEST(DescriptorsTest, invariant_under_object_rotation_translation_and_scale) {
 TEST(DescriptorsTest, invariant_under_rotation_of_parameter_space_to_1e8) {
     // Rotate the sphere map by a random Q and refit the surface: C_l → C_l·D_l(Q)ᵀ up to the
     // rounding of the least-squares solve. Measured max relative difference (over the vector,
-    // relative to its largest entry): ≤ 3e-12 on these phantoms at N = 20.
+    // relative to its largest entry): 4e-16 – 1.1e-14 on these phantoms at N = 20 (recorded as
+    // test properties).
     std::mt19937_64 rng(11);
     for (const char* id : kPhantoms) {
         SCOPED_TRACE(id);
@@ -161,7 +163,9 @@ TEST(DescriptorsTest, invariant_under_rotation_of_parameter_space_to_1e8) {
             const auto b = stages::invariant_descriptors(c, r.sh_degree, o);
             const double d = relative_difference(a, b);
             EXPECT_LT(d, 1e-8);
-            RecordProperty(std::string(id) + "_trial" + std::to_string(trial), std::to_string(d));
+            char text[32];
+            std::snprintf(text, sizeof text, "%.3g", d);
+            RecordProperty(std::string(id) + "_trial" + std::to_string(trial), text);
         }
     }
 }
