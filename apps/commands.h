@@ -62,6 +62,15 @@ int query_command(const QueryRequest& request);
 /// `voxsphere index STORE [--nlist N]`: builds the approximate index STORE.ivf (FAISS IVF-Flat).
 int index_command(const std::string& store, int32_t nlist, bool quiet);
 
+struct StatsRequest {
+    std::string store, group_by = "label", out_dir, format = "ply";
+    int32_t level = -1;  ///< icosphere level of the mean reconstructions; −1: the store's
+    bool json = false;
+};
+/// `voxsphere stats STORE --group-by label|source|method [--out-dir DIR]`: mean normalized
+/// coefficients per group, the mean shapes' volume and area, and their reconstructions.
+int stats_command(const StatsRequest& request);
+
 /// Prints the per-object metrics table of a store (used by demo and inspect).
 void print_metrics_table(const std::string& store);
 

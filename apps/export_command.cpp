@@ -66,17 +66,7 @@ int export_command(const ExportRequest& request) {
                              rec.area);
             } else if (what == "coefficients") {
                 const auto p = (dir / (request.id + ".coefficients.csv")).string();
-                std::ofstream out(p);
-                out << "l,m,x,y,z\n" << std::setprecision(17);
-                for (int32_t l = 0; l <= record.sh_degree; ++l)
-                    for (int32_t m = -l; m <= l; ++m) {
-                        const auto i = static_cast<size_t>(stages::sh_index(l, m));
-                        out << l << ',' << m << ',' << record.coefficients[3 * i] << ','
-                            << record.coefficients[3 * i + 1] << ','
-                            << record.coefficients[3 * i + 2] << '\n';
-                    }
-                out.close();
-                if (!out) throw engine::IoError(p + ": write failed");
+                io::write_coefficients_csv(p, record.coefficients, record.sh_degree);
                 std::printf("%s\n", p.c_str());
             } else {
                 throw engine::InvalidInput("--what: unknown item '" + what +

@@ -158,6 +158,23 @@ int main(int argc, char** argv) {
         ->check(CLI::Range(1, 1 << 20));
     index_cmd->footer(kExitCodes);
 
+    apps::StatsRequest stats;
+    auto* stats_cmd = app.add_subcommand(
+        "stats", "Mean shapes per group: mean normalized coefficients and reconstructions");
+    stats_cmd->add_option("store", stats.store, "HDF5 store")->required();
+    stats_cmd->add_option("--group-by", stats.group_by, "Index column: label, source or method")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"label", "source", "method"}));
+    stats_cmd->add_option("--out-dir", stats.out_dir,
+                          "Write <column>_<group>.mean.coefficients.csv and .mean_L<N>.<fmt>");
+    stats_cmd->add_option("--level", stats.level, "Icosphere level of the mean reconstructions")
+        ->check(CLI::Range(0, 8));
+    stats_cmd->add_option("--format", stats.format, "Mesh format: ply or obj")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"ply", "obj"}));
+    stats_cmd->add_flag("--json", stats.json, "One JSON object per group and line");
+    stats_cmd->footer(kExitCodes);
+
     try {
         app.parse(argc, argv);
     } catch (const CLI::CallForHelp& e) {
@@ -187,6 +204,7 @@ int main(int argc, char** argv) {
             query.quiet = quiet;
             return apps::query_command(query);
         }
+        if (*stats_cmd) return apps::stats_command(stats);
         if (*index_cmd) return apps::index_command(index_store, index_nlist, quiet);
         if (*export_cmd) {
             ex.what.clear();

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <iomanip>
 #include <iterator>
 #include <sstream>
 #include <string_view>
@@ -398,6 +399,20 @@ MeshData read_mesh(const std::string& path) {
     MeshData mesh = read_obj(path, data);
     if (mesh.vertices.empty()) throw engine::IoError(path + ": no vertices (not an OBJ mesh?)");
     return mesh;
+}
+
+void write_coefficients_csv(const std::string& path, std::span<const double> coefficients,
+                            int32_t degree) {
+    std::ofstream out(path);
+    out << "l,m,x,y,z\n" << std::setprecision(17);
+    for (int32_t l = 0; l <= degree; ++l)
+        for (int32_t m = -l; m <= l; ++m) {
+            const auto i = static_cast<size_t>(l * l + l + m);
+            out << l << ',' << m << ',' << coefficients[3 * i] << ',' << coefficients[3 * i + 1]
+                << ',' << coefficients[3 * i + 2] << '\n';
+        }
+    out.close();
+    if (!out) throw engine::IoError(path + ": write failed");
 }
 
 }  // namespace voxsphere::io

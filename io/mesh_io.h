@@ -18,6 +18,11 @@ enum class MeshFormat { ply, obj };
 void write_mesh(const std::string& path, MeshFormat format, std::span<const double> vertices,
                 std::span<const int32_t> triangles);
 
+/// Writes SH coefficients ((degree+1)²×3, row l²+l+m) as CSV `l,m,x,y,z` (17 digits).
+/// \throws engine::IoError if the file cannot be written.
+void write_coefficients_csv(const std::string& path, std::span<const double> coefficients,
+                            int32_t degree);
+
 struct MeshData {
     std::vector<double> vertices;
     std::vector<int32_t> triangles;

@@ -276,4 +276,27 @@ TEST(CliTest, query_finds_the_object_itself_and_export_writes_icosphere_reconstr
     ASSERT_EQ(r.code, 0) << r.out;
     EXPECT_NE(header(out / "ellipsoid.reconstruction_L8.ply").find("element vertex 162"),
               std::string::npos);
+
+    // stats: one object per source, so each group's mean shape is that object in its
+    // ellipsoid frame; a rigid motion keeps the volume of its degree-20 reconstruction up to the
+    // icosphere's discretization (the rotated parameterization puts the mesh vertices at other
+    // surface points): measured 4.8e-6 relative for the ellipsoid at level 5.
+    const auto stats_dir = dir / "stats";
+    r = run("stats " + store + " --group-by source --json --out-dir " + stats_dir.string());
+    ASSERT_EQ(r.code, 0) << r.out;
+    std::map<std::string, nlohmann::json> groups;
+    std::istringstream glines(r.out);
+    for (std::string line; std::getline(glines, line);)
+        if (!line.empty() && line[0] == '{') {
+            auto j = nlohmann::json::parse(line);
+            groups[j["group"].get<std::string>()] = j;
+        }
+    ASSERT_EQ(groups.size(), done);
+    const double volume = rows.at("ellipsoid")["mesh_volume_L20"].get<double>();
+    EXPECT_NEAR(groups.at("ellipsoid")["mean_volume"].get<double>(), volume, 1e-4 * volume);
+    EXPECT_TRUE(fs::exists(stats_dir / "source_ellipsoid.mean_L20.ply"));
+    EXPECT_TRUE(fs::exists(stats_dir / "source_ellipsoid.mean.coefficients.csv"));
+    r = run("stats " + store + " --group-by method --json");
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("\"objects\":" + std::to_string(done)), std::string::npos) << r.out;
 }
