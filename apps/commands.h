@@ -38,9 +38,38 @@ struct ExportRequest {
     std::string store, id, out_dir, format = "ply";
     std::vector<std::string> what{"surface", "sphere"};
     int32_t degree = -1;  ///< reconstruction degree; −1 = the fitted degree
+    int32_t level = -1;   ///< icosphere level of the reconstruction; −1 = the store's config
 };
 /// `voxsphere export STORE ID ...`.
 int export_command(const ExportRequest& request);
+
+struct QueryRequest {
+    std::string store;
+    std::string id;     ///< query by a stored object ...
+    std::string input;  ///< ... or by a new image, run through the store's config
+    int64_t label = -1;  ///< label of `input` (−1: its only label)
+    int32_t k = 10;
+    std::string metric = "l2";
+    bool json = false;
+    bool quiet = false;
+    bool approximate = false;  ///< search STORE.ivf (voxsphere index) instead of the matrix
+    int32_t nprobe = 32;       ///< inverted lists probed by the approximate search
+};
+/// `voxsphere query STORE (--id ID | --input FILE [--label L]) -k K [--metric] [--json]`:
+/// exact k nearest neighbours over the store's descriptor matrix.
+int query_command(const QueryRequest& request);
+
+/// `voxsphere index STORE [--nlist N]`: builds the approximate index STORE.ivf (FAISS IVF-Flat).
+int index_command(const std::string& store, int32_t nlist, bool quiet);
+
+struct StatsRequest {
+    std::string store, group_by = "label", out_dir, format = "ply";
+    int32_t level = -1;  ///< icosphere level of the mean reconstructions; −1: the store's
+    bool json = false;
+};
+/// `voxsphere stats STORE --group-by label|source|method [--out-dir DIR]`: mean normalized
+/// coefficients per group, the mean shapes' volume and area, and their reconstructions.
+int stats_command(const StatsRequest& request);
 
 /// Prints the per-object metrics table of a store (used by demo and inspect).
 void print_metrics_table(const std::string& store);

@@ -7,6 +7,7 @@
 #include "engine/errors.h"
 #include "io/mesh_io.h"
 #include "io/store.h"
+#include "stages/reconstruct.h"
 #include "stages/sh_fit.h"
 
 namespace voxsphere::apps {
@@ -42,26 +43,30 @@ int export_command(const ExportRequest& request) {
                     throw engine::InvalidInput("--degree " + std::to_string(degree) +
                                                " exceeds the fitted degree " +
                                                std::to_string(record.sh_degree));
-                const auto points = stages::evaluate_sh_expansion(
-                    record.coefficients, record.sh_degree, degree, record.sphere);
+                // The store's icosphere level unless --level is given.
+                const int32_t level =
+                    request.level >= 0
+                        ? request.level
+                        : engine::parse_config(store.config_toml(), request.store + ": config")
+                              .sh.reconstruction_level;
+                const stages::Reconstruction rec = stages::reconstruct(
+                    record.coefficients, record.sh_degree, stages::icosphere(level), {degree});
                 const auto p =
                     (dir / (request.id + ".reconstruction_L" + std::to_string(degree) + "." + ext))
                         .string();
-                io::write_mesh(p, format, points, record.surface.triangles);
+                io::write_mesh(p, format, rec.vertices, rec.triangles);
                 std::printf("%s\n", p.c_str());
+                std::fprintf(stderr,
+                             "%s: degree %d on icosphere level %d: volume %.6g (voxel volume "
+                             "%.6g, relative error %+.4f), area %.6g\n",
+                             request.id.c_str(), degree, level, rec.volume,
+                             record.extract.voxel_volume,
+                             (rec.volume - record.extract.voxel_volume) /
+                                 record.extract.voxel_volume,
+                             rec.area);
             } else if (what == "coefficients") {
                 const auto p = (dir / (request.id + ".coefficients.csv")).string();
-                std::ofstream out(p);
-                out << "l,m,x,y,z\n" << std::setprecision(17);
-                for (int32_t l = 0; l <= record.sh_degree; ++l)
-                    for (int32_t m = -l; m <= l; ++m) {
-                        const auto i = static_cast<size_t>(stages::sh_index(l, m));
-                        out << l << ',' << m << ',' << record.coefficients[3 * i] << ','
-                            << record.coefficients[3 * i + 1] << ','
-                            << record.coefficients[3 * i + 2] << '\n';
-                    }
-                out.close();
-                if (!out) throw engine::IoError(p + ": write failed");
+                io::write_coefficients_csv(p, record.coefficients, record.sh_degree);
                 std::printf("%s\n", p.c_str());
             } else {
                 throw engine::InvalidInput("--what: unknown item '" + what +

@@ -111,11 +111,69 @@ int main(int argc, char** argv) {
                            "Comma list of surface, sphere, reconstruction, coefficients")
         ->capture_default_str();
     export_cmd->add_option("--degree", ex.degree, "Reconstruction degree (default: fitted)");
+    export_cmd->add_option("--level", ex.level,
+                           "Icosphere level of the reconstruction mesh (10*4^level+2 vertices; "
+                           "default: the store's sh.reconstruction_level)")
+        ->check(CLI::Range(0, 8));
     export_cmd->add_option("--format", ex.format, "Mesh format: ply or obj")
         ->capture_default_str()
         ->check(CLI::IsMember({"ply", "obj"}));
     export_cmd->add_option("--out-dir", ex.out_dir, "Output folder")->required();
     export_cmd->footer(kExitCodes);
+
+    apps::QueryRequest query;
+    auto* query_cmd = app.add_subcommand(
+        "query", "The objects of a store most similar to a stored object or a new image "
+                 "(exact k-nearest neighbours over the rotation-invariant descriptors)");
+    query_cmd->add_option("store", query.store, "HDF5 store")->required();
+    auto* query_id = query_cmd->add_option("--id", query.id, "Query by a stored object");
+    auto* query_input = query_cmd->add_option(
+        "--input", query.input, "Query by an image, run through the store's pipeline config");
+    query_id->excludes(query_input);
+    query_cmd->add_option("--label", query.label, "Label of the --input image (default: its "
+                                                  "only label)")
+        ->needs(query_input);
+    query_cmd->add_option("-k", query.k, "Neighbours to return")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 1000000));
+    query_cmd->add_option("--metric", query.metric, "Distance: l2 or cosine")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"l2", "cosine"}));
+    query_cmd->add_flag("--json", query.json, "One JSON object per neighbour and line");
+    query_cmd->add_flag("--approximate", query.approximate,
+                        "Search the approximate index STORE.ivf (voxsphere index; l2 only)");
+    query_cmd->add_option("--nprobe", query.nprobe, "Lists probed by --approximate")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 1 << 20));
+    query_cmd->footer(kExitCodes);
+
+    std::string index_store;
+    int32_t index_nlist = 1024;
+    auto* index_cmd = app.add_subcommand(
+        "index", "Build the approximate descriptor index STORE.ivf (FAISS IVF-Flat, l2)");
+    index_cmd->add_option("store", index_store, "HDF5 store")->required();
+    index_cmd->add_option("--nlist", index_nlist, "Inverted lists (about sqrt(objects) to "
+                                                   "4 sqrt(objects))")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 1 << 20));
+    index_cmd->footer(kExitCodes);
+
+    apps::StatsRequest stats;
+    auto* stats_cmd = app.add_subcommand(
+        "stats", "Mean shapes per group: mean normalized coefficients and reconstructions");
+    stats_cmd->add_option("store", stats.store, "HDF5 store")->required();
+    stats_cmd->add_option("--group-by", stats.group_by, "Index column: label, source or method")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"label", "source", "method"}));
+    stats_cmd->add_option("--out-dir", stats.out_dir,
+                          "Write <column>_<group>.mean.coefficients.csv and .mean_L<N>.<fmt>");
+    stats_cmd->add_option("--level", stats.level, "Icosphere level of the mean reconstructions")
+        ->check(CLI::Range(0, 8));
+    stats_cmd->add_option("--format", stats.format, "Mesh format: ply or obj")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"ply", "obj"}));
+    stats_cmd->add_flag("--json", stats.json, "One JSON object per group and line");
+    stats_cmd->footer(kExitCodes);
 
     try {
         app.parse(argc, argv);
@@ -138,6 +196,16 @@ int main(int argc, char** argv) {
         }
         if (*demo_cmd) return apps::demo_command(demo_dir, make_config(demo_cfg), quiet);
         if (*inspect_cmd) return apps::inspect_command(inspect_store, inspect_id, inspect_json);
+        if (*query_cmd) {
+            if (query.id.empty() && query.input.empty()) {
+                std::fprintf(stderr, "voxsphere query: give --id ID or --input FILE\n");
+                return apps::kExitUsage;
+            }
+            query.quiet = quiet;
+            return apps::query_command(query);
+        }
+        if (*stats_cmd) return apps::stats_command(stats);
+        if (*index_cmd) return apps::index_command(index_store, index_nlist, quiet);
         if (*export_cmd) {
             ex.what.clear();
             std::stringstream ss(what);

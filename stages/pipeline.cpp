@@ -9,12 +9,14 @@
 #include "engine/memory.h"
 #include "stages/clusters.h"
 #include "stages/convex.h"
+#include "stages/descriptors.h"
 #include "stages/extract.h"
 #include "stages/latitude.h"
 #include "stages/longitude.h"
 #include "stages/metrics.h"
 #include "stages/optimize.h"
 #include "stages/poles.h"
+#include "stages/reconstruct.h"
 #include "stages/sh_fit.h"
 #include "stages/surface.h"
 #include "stages/topology.h"
@@ -225,14 +227,43 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
     timed(record, "reconstruction", [&] {
         const auto& sp = image.frame.spacing;
         const double voxel_size = std::cbrt(sp[0] * sp[1] * sp[2]);
+        const SphereMesh mesh = icosphere(config.sh.reconstruction_level);
         for (int64_t d : config.sh.error_degrees) {
             if (d > record.sh_degree) continue;  // the object was fitted at a lower degree
-            record.reconstruction.push_back(reconstruction_error(
-                surface.vertices, surface.triangles, record.sphere, record.coefficients,
-                record.sh_degree, static_cast<int32_t>(d), voxel_size,
-                record.extract.voxel_volume));
+            auto e = reconstruction_error(surface.vertices, surface.triangles, record.sphere,
+                                          record.coefficients, record.sh_degree,
+                                          static_cast<int32_t>(d), voxel_size,
+                                          record.extract.voxel_volume);
+            const Reconstruction r = reconstruct(record.coefficients, record.sh_degree, mesh,
+                                                 {static_cast<int32_t>(d)});
+            e.mesh_volume = r.volume;
+            e.mesh_area = r.area;
+            e.mesh_volume_rel_error =
+                (r.volume - record.extract.voxel_volume) / record.extract.voxel_volume;
+            record.reconstruction.push_back(e);
         }
     });
+    if (config.descriptors.enabled) {
+        timed(record, "descriptors", [&] {
+            const auto& c = config.descriptors;
+            DescriptorOptions o;
+            o.degree = c.degree;
+            o.kind = descriptor_kind_from_string(c.kind).value_or(DescriptorKind::singular_values);
+            o.scale = scale_from_string(c.scale).value_or(ScaleNormalization::none);
+            const SphereMesh quadrature = quadrature_sphere(record.sh_degree);
+            NormalizedShape n = normalize_shape(record.coefficients, record.sh_degree, o.scale,
+                                                quadrature);
+            const auto d =
+                invariant_descriptors(record.coefficients, record.sh_degree, o, n.scale);
+            record.descriptors.assign(d.begin(), d.end());
+            record.normalized_coefficients = std::move(n.coefficients);
+            record.normalize_translation = n.translation;
+            record.normalize_rotation = n.rotation;
+            record.normalize_parameter_rotation = n.parameter_rotation;
+            record.ellipsoid_axes = n.semi_axes;
+            record.shape_scale = n.scale;
+        });
+    }
     record.failed_stage.clear();
 }
 
