@@ -50,6 +50,13 @@ std::vector<Field> fields(Config& c) {
         {"optimize.gradient_tolerance", &c.optimize.gradient_tolerance},
         {"optimize.time_budget", &c.optimize.time_budget},
         {"optimize.target_area_distortion", &c.optimize.target_area_distortion},
+        {"kernel.seed", &c.kernel.seed},
+        {"kernel.normal_radius", &c.kernel.normal_radius},
+        {"kernel.tolerance", &c.kernel.tolerance},
+        {"kernel.early_test", &c.kernel.early_test},
+        {"kernel.patience", &c.kernel.patience},
+        {"starshaped.resample", &c.starshaped.resample},
+        {"starshaped.grid_points", &c.starshaped.grid_points},
         {"sh.degree", &c.sh.degree},
         {"sh.error_degrees", &c.sh.error_degrees},
         {"run.threads", &c.run.threads},
@@ -176,10 +183,10 @@ void validate(const Config& c) {
         bad("surface.diagonal", "must be parallel or alternate");
     if (c.surface.max_vertices <= 0) bad("surface.max_vertices", "must be positive");
     const std::string& m = c.param.method;
-    if (m != "auto" && m != "harmonic") {
-        if (m == "cluster_resolve" || m == "convex" || m == "hierarchy" || m == "starshaped")
+    if (m != "auto" && m != "harmonic" && m != "starshaped") {
+        if (m == "cluster_resolve" || m == "convex" || m == "hierarchy")
             bad("param.method", "'" + m + "' is not implemented yet in this version");
-        bad("param.method", "unknown method '" + m + "' (auto, harmonic)");
+        bad("param.method", "unknown method '" + m + "' (auto, harmonic, starshaped)");
     }
     if (c.param.graph != "triangles" && c.param.graph != "quads")
         bad("param.graph", "must be triangles or quads");
@@ -208,6 +215,17 @@ void validate(const Config& c) {
     if (!(o.time_budget > 0.0)) bad("optimize.time_budget", "must be positive");
     if (!(o.target_area_distortion >= 0.0))
         bad("optimize.target_area_distortion", "must be >= 0");
+    if (c.kernel.seed < 0) bad("kernel.seed", "must be >= 0");
+    if (c.kernel.normal_radius < 1 || c.kernel.normal_radius > 10)
+        bad("kernel.normal_radius", "must be in [1, 10]");
+    if (!(c.kernel.tolerance >= 0.0 && c.kernel.tolerance <= 2.0))
+        bad("kernel.tolerance", "must be in [0, 2] (voxels)");
+    if (c.kernel.patience < 0) bad("kernel.patience", "must be >= 0 (0: apply every half-space)");
+    const auto& r = c.starshaped.resample;
+    if (r != "none" && r != "sparse" && r != "sphere")
+        bad("starshaped.resample", "must be none, sparse or sphere");
+    if (c.starshaped.grid_points < 0 || c.starshaped.grid_points > 10'000'000)
+        bad("starshaped.grid_points", "must be in [0, 10000000] (0: 10 x (sh.degree + 1)^2)");
     if (c.sh.degree < 0 || c.sh.degree > 100) bad("sh.degree", "must be in [0, 100]");
     for (int64_t d : c.sh.error_degrees)
         if (d < 0 || d > c.sh.degree)

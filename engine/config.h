@@ -23,7 +23,7 @@ struct Config {
         int64_t max_vertices = 2'000'000;    ///< objects with more surface vertices fail
     } surface;
     struct Param {
-        std::string method = "auto";        ///< auto | harmonic (more in later issues)
+        std::string method = "auto";        ///< auto | harmonic | starshaped (more in later issues)
         std::string graph = "triangles";    ///< neighbours of the harmonic map: triangles | quads
         /// auto (cholesky below 200k vertices, cholmod above: measured crossover) | cholesky
         /// (Eigen sparse LDLT) | cholmod (CHOLMOD supernodal LLT) | cg
@@ -49,6 +49,19 @@ struct Config {
         double time_budget = 120.0;          ///< seconds per object
         double target_area_distortion = 0.0; ///< stop once D_A ≤ this (0 = off)
     } optimize;
+    /// Kernel of the object for param.method=starshaped (stages/kernel.h; thesis §3.1, Alg. 2).
+    struct Kernel {
+        int64_t seed = 1;                    ///< random order of the half-spaces
+        int32_t normal_radius = 3;           ///< ball radius (voxels) of the normal estimator
+        double tolerance = 0.5;              ///< half-spaces keep n·(x − s) ≥ −tolerance (voxels)
+        bool early_test = true;              ///< drop half-spaces containing every boundary voxel
+        int64_t patience = 0;                ///< stop after this many idle half-spaces (0 = all)
+    } kernel;
+    /// Radial map and SH samples of the star-shaped path (stages/starshaped.h; thesis §3.1).
+    struct Starshaped {
+        std::string resample = "sphere";     ///< none | sparse | sphere (grid for the SH fit)
+        int32_t grid_points = 0;             ///< Fibonacci grid size; 0 = 10 × (sh.degree + 1)²
+    } starshaped;
     struct Sh {
         int32_t degree = 20;                ///< fitted degree N
         std::vector<int64_t> error_degrees{5, 10, 20};  ///< reconstruction errors reported

@@ -13,7 +13,7 @@ int64_t ObjectRecord::array_bytes() const {
     return bytes(surface.vertices) + bytes(surface.lattice) + bytes(surface.quads) +
            bytes(surface.triangles) + bytes(surface.ring.offsets) +
            bytes(surface.ring.neighbors) + bytes(surface.ring_edge) + bytes(sphere) + bytes(theta) + bytes(phi) +
-           bytes(coefficients);
+           bytes(coefficients) + bytes(kernel_runs);
 }
 
 const char* to_string(ObjectStatus status) {

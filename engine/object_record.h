@@ -1,6 +1,7 @@
 #pragma once
 /// The record of one object as it flows through the pipeline and into the store: flat arrays and
 /// plain numbers only (structure of arrays, DESIGN §3).
+#include <array>
 #include <cstdint>
 #include <limits>
 #include <string>
@@ -82,6 +83,20 @@ struct OptimizeReport {
     double seconds = 0.0;
 };
 
+/// The kernel of the object and its radial map (stages/kernel.h, param.method=starshaped).
+struct KernelReport {
+    bool computed = false;           ///< the kernel stage ran
+    bool star_shaped = false;        ///< the kernel is not empty
+    int64_t voxels = 0;              ///< kernel voxels
+    int64_t boundary_voxels = 0;     ///< |∂S|
+    int64_t half_spaces = 0;         ///< |H|
+    int64_t early_removed = 0;       ///< half-spaces dropped by the early test
+    int64_t applied = 0;             ///< half-spaces applied to the candidates
+    int64_t radial_flips = -1;       ///< flips of the radial map (−1: not projected)
+    std::array<double, 3> centre_index{kNaN, kNaN, kNaN};  ///< barycentre, source voxel index
+    std::array<double, 3> centre{kNaN, kNaN, kNaN};        ///< barycentre, physical
+};
+
 /// One object: identity, status, and every array the pipeline produced.
 struct ObjectRecord {
     // identity (DESIGN §5)
@@ -114,6 +129,10 @@ struct ObjectRecord {
     std::vector<ReconstructionError> reconstruction;
 
     std::vector<StageTiming> timings;
+
+    // kernel (star-shaped path): runs #R×4 (i_first, i_last, j, k) of source voxel indices
+    KernelReport kernel;
+    std::vector<int32_t> kernel_runs;
 
     /// Bytes held by the record's arrays (for the per-stage memory figure).
     [[nodiscard]] int64_t array_bytes() const;

@@ -1,5 +1,7 @@
 #include "engine/phantoms.h"
 
+#include <cmath>
+
 #include "engine/errors.h"
 
 namespace voxsphere::engine {
@@ -51,6 +53,23 @@ Phantom demo_phantom(const std::string& id) {
     for (auto& p : demo_phantoms())
         if (p.id == id) return p;
     throw InvalidInput("unknown phantom '" + id + "'");
+}
+
+LabelImage star_blob(double radius, double amplitude) {
+    if (!(radius > 0.0) || !(amplitude >= 0.0 && amplitude <= 0.5))
+        throw InvalidInput("star_blob: radius must be > 0 and amplitude in [0, 0.5]");
+    const double reach = radius * (1.0 + amplitude);
+    const auto c = static_cast<int64_t>(std::ceil(reach)) + 3;
+    return make_binary_image({2 * c + 1, 2 * c + 1, 2 * c + 1}, [&](auto x, auto y, auto z) {
+        const double dx = static_cast<double>(x - c), dy = static_cast<double>(y - c),
+                     dz = static_cast<double>(z - c);
+        const double d = std::sqrt(dx * dx + dy * dy + dz * dz);
+        if (d == 0.0) return true;
+        const double cos_t = dz / d, sin2_t = 1.0 - cos_t * cos_t;
+        const double phi = std::atan2(dy, dx);
+        const double cos3t = 4.0 * cos_t * cos_t * cos_t - 3.0 * cos_t;
+        return d <= radius * (1.0 + amplitude * (0.6 * sin2_t * std::cos(4.0 * phi) + 0.4 * cos3t));
+    });
 }
 
 }  // namespace voxsphere::engine

@@ -23,6 +23,12 @@ struct Phantom {
 /// One of demo_phantoms() by id. \throws InvalidInput for an unknown id.
 [[nodiscard]] Phantom demo_phantom(const std::string& id);
 
+/// A bumpy star-shaped blob (Paper I's use case): the voxels x with ‖x − c‖ ≤ ρ(u),
+/// ρ(u) = radius · (1 + amplitude · (0.6 sin²θ cos 4φ + 0.4 cos 3θ)), u = (x − c)/‖x − c‖ with
+/// polar angle θ and azimuth φ; star-shaped about c (kernel around the centre) for amplitude
+/// well below 1. Spacing 1, margin ≥ 2. \throws InvalidInput for radius ≤ 0 or amplitude ∉ [0, 0.5].
+[[nodiscard]] LabelImage star_blob(double radius, double amplitude);
+
 /// A binary image of `size` voxels (spacing 1) whose voxel (x,y,z) is set when inside(x,y,z).
 template <class Inside>
 LabelImage make_binary_image(std::array<int64_t, 3> size, Inside inside) {

@@ -8,12 +8,14 @@
 #include "engine/graph_util.h"
 #include "engine/memory.h"
 #include "stages/extract.h"
+#include "stages/kernel.h"
 #include "stages/latitude.h"
 #include "stages/longitude.h"
 #include "stages/metrics.h"
 #include "stages/optimize.h"
 #include "stages/poles.h"
 #include "stages/sh_fit.h"
+#include "stages/starshaped.h"
 #include "stages/surface.h"
 #include "stages/topology.h"
 
@@ -87,7 +89,54 @@ void require_converged(const engine::SolveReport& report, const char* what) {
                                      std::to_string(report.residual) + ")");
 }
 
+/// SH fit of the star-shaped path on the samples starshaped.resample asks for.
+ShFitResult fit_starshaped(const engine::ObjectRecord& record, const engine::Config& config,
+                           const ShFitOptions& o) {
+    const int32_t grid = config.starshaped.grid_points > 0
+                             ? config.starshaped.grid_points
+                             : 10 * sh_count(o.degree);
+    const auto samples = starshaped_fit_samples(
+        record.surface.vertices, record.surface.triangles, record.sphere,
+        resample_from_string(config.starshaped.resample).value_or(Resample::sphere), grid);
+    return fit_sh(samples.points, samples.values, o);
+}
+
 }  // namespace
+
+bool try_starshaped(const engine::VoxelMask& mask, const engine::Config& config,
+                    engine::ObjectRecord& record) {
+    KernelResult kernel;
+    timed(record, "kernel", [&] {
+        KernelOptions o;
+        o.seed = static_cast<uint64_t>(config.kernel.seed);
+        o.normal_radius = config.kernel.normal_radius;
+        o.tolerance = config.kernel.tolerance;
+        o.early_test = config.kernel.early_test;
+        o.patience = config.kernel.patience;
+        kernel = compute_kernel(mask, o);
+        auto& k = record.kernel;
+        k.computed = true;
+        k.star_shaped = kernel.star_shaped;
+        k.voxels = kernel.voxels;
+        k.boundary_voxels = kernel.boundary_voxels;
+        k.half_spaces = kernel.half_spaces;
+        k.early_removed = kernel.early_removed;
+        k.applied = kernel.applied;
+        k.centre_index = kernel.centre_index;
+        k.centre = kernel.centre;
+        record.kernel_runs = std::move(kernel.runs);
+    });
+    if (!kernel.star_shaped) return false;
+    timed(record, "radial", [&] {
+        record.method = "starshaped";
+        record.sphere = radial_projection(record.surface.vertices, kernel.centre);
+        spherical_from_cartesian(record);
+        record.metrics =
+            compute_map_metrics(record.surface.vertices, record.surface.triangles, record.sphere);
+        record.kernel.radial_flips = record.metrics.flips;
+    });
+    return true;
+}
 
 void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::Config& config,
                   engine::ObjectRecord& record, const LabelBox* box) {
@@ -109,7 +158,7 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
                                                             : Diagonal::parallel;
         o.max_vertices = config.surface.max_vertices;
         record.surface = build_surface(mask, o);
-        mask = {};
+        if (config.param.method != "starshaped") mask = {};  // the kernel needs it
     });
     const auto& surface = record.surface;
     engine::Adjacency graph;
@@ -119,27 +168,39 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
                     ? engine::edge_adjacency_from_ring(surface.ring, surface.ring_edge)
                     : engine::adjacency_from_triangles(surface.triangles, surface.vertex_count());
     });
-    // Only the harmonic initial map exists so far; `auto` uses it and says so.
-    record.method = "harmonic";
-    timed(record, "poles", [&] {
-        const Poles poles = find_poles(graph);
-        record.north = poles.north;
-        record.south = poles.south;
-    });
-    const HarmonicOptions solve = harmonic_options(config, surface.vertex_count());
-    timed(record, "latitude", [&] {
-        auto lat = solve_latitude(graph, record.north, record.south, solve);
-        record.theta = std::move(lat.theta);
-        record.latitude_report = lat.report;
-        require_converged(lat.report, "latitude");
-    });
-    timed(record, "longitude", [&] {
-        auto lon = solve_longitude(graph, record.theta, record.north, record.south, solve);
-        record.phi = std::move(lon.phi);
-        record.longitude_report = lon.report;
-        require_converged(lon.report, "longitude");
-        record.sphere = spherical_to_cartesian(record.theta, record.phi);
-    });
+    const bool starshaped = config.param.method == "starshaped";
+    if (starshaped) {
+        if (!try_starshaped(mask, config, record))
+            throw engine::InvalidInput(
+                "not star-shaped: the kernel is empty (" +
+                std::to_string(record.kernel.applied) + " of " +
+                std::to_string(record.kernel.half_spaces) +
+                " half-spaces applied, kernel.tolerance " + std::to_string(config.kernel.tolerance) +
+                ")");
+        mask = {};
+    } else {
+        // Only the harmonic initial map exists so far; `auto` uses it and says so.
+        record.method = "harmonic";
+        timed(record, "poles", [&] {
+            const Poles poles = find_poles(graph);
+            record.north = poles.north;
+            record.south = poles.south;
+        });
+        const HarmonicOptions solve = harmonic_options(config, surface.vertex_count());
+        timed(record, "latitude", [&] {
+            auto lat = solve_latitude(graph, record.north, record.south, solve);
+            record.theta = std::move(lat.theta);
+            record.latitude_report = lat.report;
+            require_converged(lat.report, "latitude");
+        });
+        timed(record, "longitude", [&] {
+            auto lon = solve_longitude(graph, record.theta, record.north, record.south, solve);
+            record.phi = std::move(lon.phi);
+            record.longitude_report = lon.report;
+            require_converged(lon.report, "longitude");
+            record.sphere = spherical_to_cartesian(record.theta, record.phi);
+        });
+    }
     if (config.optimize.enabled) {
         timed(record, "optimize", [&] {
             record.optimize = optimize_map(surface.vertices, surface.triangles, record.sphere,
@@ -149,10 +210,12 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
     }
     timed(record, "metrics", [&] {
         // optimize_map already measured its result; the harmonic map is measured here.
-        record.metrics = record.optimize.ran
-                             ? record.optimize.after
-                             : compute_map_metrics(surface.vertices, surface.triangles,
-                                                   record.sphere);
+        // The radial map was measured by try_starshaped.
+        if (record.optimize.ran)
+            record.metrics = record.optimize.after;
+        else if (!starshaped)
+            record.metrics =
+                compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
         // A map with a flipped triangle is not a bijection: never a success.
         if (record.metrics.flips > 0)
             throw engine::NumericalError(
@@ -167,7 +230,8 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
             1;
         ShFitOptions o;
         o.degree = std::max(0, std::min(config.sh.degree, max_degree));
-        auto fit = fit_sh(record.sphere, surface.vertices, o);
+        auto fit = starshaped ? fit_starshaped(record, config, o)
+                              : fit_sh(record.sphere, surface.vertices, o);
         record.sh_degree = fit.degree;
         record.coefficients = std::move(fit.coefficients);
     });

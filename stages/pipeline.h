@@ -1,6 +1,7 @@
 #pragma once
 /// The stages of one object in order (DESIGN §2): extract → surface → topology → poles →
-/// latitude → longitude → metrics → sh_fit → reconstruction errors. No files, no threads
+/// latitude → longitude → metrics → sh_fit → reconstruction errors; with
+/// param.method=starshaped, kernel → radial replace poles → latitude → longitude. No files, no threads
 /// (beyond the stages' own parallel loops), no HDF5: the engine calls this per object.
 #include <cstdint>
 
@@ -18,5 +19,15 @@ namespace voxsphere::stages {
 /// \param box where the label is (from label_boxes), or null to scan the whole image.
 void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::Config& config,
                   engine::ObjectRecord& record, const LabelBox* box = nullptr);
+
+/// The star-shaped parameterization (thesis §3.1, Paper I) of an object whose surface passed
+/// topology: the kernel of `mask` (stage "kernel": record.kernel, record.kernel_runs, filled
+/// either way), then the radial projection from the kernel's barycentre (stage "radial":
+/// record.sphere, theta, phi, metrics; record.kernel.radial_flips counts its flips, which are
+/// not an error here) and record.method = "starshaped".
+/// \returns false, leaving the sphere map untouched, when the kernel is empty (not star-shaped):
+/// `auto` can then fall through to another method.
+[[nodiscard]] bool try_starshaped(const engine::VoxelMask& mask, const engine::Config& config,
+                                  engine::ObjectRecord& record);
 
 }  // namespace voxsphere::stages
