@@ -57,6 +57,7 @@ std::vector<Field> fields(Config& c) {
         {"kernel.patience", &c.kernel.patience},
         {"starshaped.resample", &c.starshaped.resample},
         {"starshaped.grid_points", &c.starshaped.grid_points},
+        {"starshaped.repair_rounds", &c.starshaped.repair_rounds},
         {"sh.degree", &c.sh.degree},
         {"sh.error_degrees", &c.sh.error_degrees},
         {"run.threads", &c.run.threads},
@@ -226,6 +227,8 @@ void validate(const Config& c) {
         bad("starshaped.resample", "must be none, sparse or sphere");
     if (c.starshaped.grid_points < 0 || c.starshaped.grid_points > 10'000'000)
         bad("starshaped.grid_points", "must be in [0, 10000000] (0: 10 x (sh.degree + 1)^2)");
+    if (c.starshaped.repair_rounds < 0 || c.starshaped.repair_rounds > 1000)
+        bad("starshaped.repair_rounds", "must be in [0, 1000] (0: off)");
     if (c.sh.degree < 0 || c.sh.degree > 100) bad("sh.degree", "must be in [0, 100]");
     for (int64_t d : c.sh.error_degrees)
         if (d < 0 || d > c.sh.degree)

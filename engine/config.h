@@ -61,6 +61,7 @@ struct Config {
     struct Starshaped {
         std::string resample = "sphere";     ///< none | sparse | sphere (grid for the SH fit)
         int32_t grid_points = 0;             ///< Fibonacci grid size; 0 = 10 × (sh.degree + 1)²
+        int32_t repair_rounds = 20;          ///< untangling rounds for radial flips (0 = off)
     } starshaped;
     struct Sh {
         int32_t degree = 20;                ///< fitted degree N

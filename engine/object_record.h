@@ -93,6 +93,7 @@ struct KernelReport {
     int64_t early_removed = 0;       ///< half-spaces dropped by the early test
     int64_t applied = 0;             ///< half-spaces applied to the candidates
     int64_t radial_flips = -1;       ///< flips of the radial map (−1: not projected)
+    int64_t repaired_vertices = 0;   ///< vertices moved off their ray to untangle those flips
     std::array<double, 3> centre_index{kNaN, kNaN, kNaN};  ///< barycentre, source voxel index
     std::array<double, 3> centre{kNaN, kNaN, kNaN};        ///< barycentre, physical
 };

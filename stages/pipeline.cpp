@@ -130,10 +130,13 @@ bool try_starshaped(const engine::VoxelMask& mask, const engine::Config& config,
     timed(record, "radial", [&] {
         record.method = "starshaped";
         record.sphere = radial_projection(record.surface.vertices, kernel.centre);
+        const FlipRepair repair = repair_flips(record.surface.triangles, record.sphere,
+                                               config.starshaped.repair_rounds);
+        record.kernel.radial_flips = repair.flips_before;
+        record.kernel.repaired_vertices = repair.flips_before > 0 ? repair.moved_vertices : 0;
         spherical_from_cartesian(record);
         record.metrics =
             compute_map_metrics(record.surface.vertices, record.surface.triangles, record.sphere);
-        record.kernel.radial_flips = record.metrics.flips;
     });
     return true;
 }

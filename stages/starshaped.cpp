@@ -5,6 +5,7 @@
 #include <string>
 
 #include "engine/errors.h"
+#include "engine/graph_util.h"
 #include "stages/metrics.h"
 
 namespace voxsphere::stages {
@@ -180,6 +181,68 @@ std::vector<double> radial_projection(std::span<const double> vertices,
         for (int a = 0; a < 3; ++a) u[i + a] = d[a] / len;
     }
     return u;
+}
+
+namespace {
+
+std::vector<uint8_t> flipped(std::span<const int32_t> triangles, const std::vector<double>& u,
+                             int64_t& count) {
+    const size_t nf = triangles.size() / 3;
+    std::vector<uint8_t> out(nf, 0);
+    count = 0;
+    for (size_t t = 0; t < nf; ++t) {
+        const double* a = &u[3 * static_cast<size_t>(triangles[3 * t])];
+        const double* b = &u[3 * static_cast<size_t>(triangles[3 * t + 1])];
+        const double* c = &u[3 * static_cast<size_t>(triangles[3 * t + 2])];
+        if (det3(a, b, c) <= 0.0) out[t] = 1, ++count;
+    }
+    return out;
+}
+
+}  // namespace
+
+FlipRepair repair_flips(std::span<const int32_t> triangles, std::vector<double>& sphere,
+                        int32_t max_rounds) {
+    FlipRepair report;
+    auto bad = flipped(triangles, sphere, report.flips_before);
+    report.flips_after = report.flips_before;
+    if (report.flips_before == 0) return report;
+    const auto nv = static_cast<int32_t>(sphere.size() / 3);
+    const engine::Adjacency graph = engine::adjacency_from_triangles(triangles, nv);
+    std::vector<int32_t> depth(static_cast<size_t>(nv));
+    for (int32_t round = 0; round < max_rounds && report.flips_after > 0; ++round) {
+        report.rounds = round + 1;
+        // region: BFS of depth round + 1 from the vertices of flipped triangles
+        std::fill(depth.begin(), depth.end(), -1);
+        std::vector<int32_t> region;
+        for (size_t t = 0; t < bad.size(); ++t)
+            if (bad[t] != 0)
+                for (int e = 0; e < 3; ++e) {
+                    const int32_t v = triangles[3 * t + e];
+                    if (depth[v] < 0) depth[v] = 0, region.push_back(v);
+                }
+        for (size_t head = 0; head < region.size(); ++head) {
+            const int32_t v = region[head];
+            if (depth[v] > round) continue;
+            for (int32_t w : graph.of(v))
+                if (depth[w] < 0) depth[w] = depth[v] + 1, region.push_back(w);
+        }
+        // the outermost ring stays fixed: it frames the relaxed region
+        std::erase_if(region, [&](int32_t v) { return depth[v] > round; });
+        std::sort(region.begin(), region.end());
+        report.moved_vertices = static_cast<int64_t>(region.size());
+        for (int sweep = 0; sweep < 200; ++sweep)
+            for (int32_t v : region) {
+                double m[3] = {0.0, 0.0, 0.0};
+                for (int32_t w : graph.of(v))
+                    for (int a = 0; a < 3; ++a) m[a] += sphere[3 * static_cast<size_t>(w) + a];
+                const double len = std::sqrt(m[0] * m[0] + m[1] * m[1] + m[2] * m[2]);
+                if (len == 0.0) continue;
+                for (int a = 0; a < 3; ++a) sphere[3 * static_cast<size_t>(v) + a] = m[a] / len;
+            }
+        bad = flipped(triangles, sphere, report.flips_after);
+    }
+    return report;
 }
 
 std::vector<double> fibonacci_sphere(int32_t n) {

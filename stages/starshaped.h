@@ -19,6 +19,24 @@ namespace voxsphere::stages {
 [[nodiscard]] std::vector<double> radial_projection(std::span<const double> vertices,
                                                     const std::array<double, 3>& centre);
 
+/// What repair_flips did.
+struct FlipRepair {
+    int64_t flips_before = 0;
+    int64_t flips_after = 0;
+    int32_t rounds = 0;          ///< region growths used
+    int64_t moved_vertices = 0;  ///< vertices of the last region
+};
+
+/// Untangles the triangles with det[u_a, u_b, u_c] ≤ 0 of the map `sphere` (#V×3, in place):
+/// in round r the vertices within r + 1 rings of a flipped triangle are relaxed (Gauss–Seidel,
+/// u_v ← normalize(Σ neighbours)) with the rest fixed, until no flip is left or `max_rounds`
+/// is reached. Why: the voxel-face surface of a star-shaped object has faces parallel to the
+/// axes, and where the smooth surface is oblique to the ray (the flanks of a bump) a face's
+/// plane can pass on the wrong side of the centre: radial flips although the centre is in the
+/// digital kernel. Deterministic.
+[[nodiscard]] FlipRepair repair_flips(std::span<const int32_t> triangles,
+                                      std::vector<double>& sphere, int32_t max_rounds = 20);
+
 /// `n` near-uniform unit vectors (spherical Fibonacci lattice: z_i = 1 − (2i+1)/n, longitude
 /// advancing by the golden angle; every point represents the area 4π/n): #n×3.
 [[nodiscard]] std::vector<double> fibonacci_sphere(int32_t n);
