@@ -1,3 +1,5 @@
+#include <algorithm>
+#include <array>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -5,11 +7,53 @@
 
 #include "apps/commands.h"
 #include "engine/errors.h"
+#include "io/image_io.h"
 #include "io/mesh_io.h"
 #include "io/store.h"
+#include "stages/kernel.h"
 #include "stages/sh_fit.h"
 
 namespace voxsphere::apps {
+
+namespace {
+
+/// The kernel as a voxel list (CSV i,j,k, source image indices) and as a mask cropped to its
+/// bounding box, placed in the source image's physical frame.
+void export_kernel(const engine::ObjectRecord& record, const std::filesystem::path& dir,
+                   const std::string& id) {
+    if (!record.kernel.computed)
+        throw engine::InvalidInput("object '" + id +
+                                   "' has no kernel (param.method=starshaped computes it)");
+    const auto voxels = stages::kernel_voxel_list(record.kernel_runs);
+    const auto csv = (dir / (id + ".kernel.csv")).string();
+    std::ofstream out(csv);
+    out << "i,j,k\n";
+    for (size_t v = 0; v < voxels.size(); v += 3)
+        out << voxels[v] << ',' << voxels[v + 1] << ',' << voxels[v + 2] << '\n';
+    out.close();
+    if (!out) throw engine::IoError(csv + ": write failed");
+    std::printf("%s\n", csv.c_str());
+    if (voxels.empty()) return;  // no mask of an empty kernel
+    std::array<int32_t, 3> lo{voxels[0], voxels[1], voxels[2]}, hi = lo;
+    for (size_t v = 0; v < voxels.size(); v += 3)
+        for (int a = 0; a < 3; ++a) {
+            lo[a] = std::min(lo[a], voxels[v + a]);
+            hi[a] = std::max(hi[a], voxels[v + a]);
+        }
+    engine::LabelImage mask;
+    mask.frame = record.frame;
+    for (int a = 0; a < 3; ++a) mask.frame.size[a] = hi[a] - lo[a] + 1;
+    mask.frame.origin = record.frame.to_physical(lo[0], lo[1], lo[2]);
+    mask.labels.assign(static_cast<size_t>(mask.frame.voxel_count()), 0);
+    for (size_t v = 0; v < voxels.size(); v += 3)
+        mask.labels[static_cast<size_t>(mask.frame.linear(
+            voxels[v] - lo[0], voxels[v + 1] - lo[1], voxels[v + 2] - lo[2]))] = 1;
+    const auto nii = (dir / (id + ".kernel.nii.gz")).string();
+    io::write_label_image(mask, nii);
+    std::printf("%s\n", nii.c_str());
+}
+
+}  // namespace
 
 int export_command(const ExportRequest& request) {
     namespace fs = std::filesystem;
@@ -63,9 +107,12 @@ int export_command(const ExportRequest& request) {
                 out.close();
                 if (!out) throw engine::IoError(p + ": write failed");
                 std::printf("%s\n", p.c_str());
+            } else if (what == "kernel") {
+                export_kernel(record, dir, request.id);
             } else {
-                throw engine::InvalidInput("--what: unknown item '" + what +
-                                           "' (surface, sphere, reconstruction, coefficients)");
+                throw engine::InvalidInput(
+                    "--what: unknown item '" + what +
+                    "' (surface, sphere, reconstruction, coefficients, kernel)");
             }
         }
     } catch (const std::exception& e) {

@@ -62,6 +62,19 @@ nlohmann::json row_json(const io::IndexRow& r,
     j["south"] = r.south;
     j["split_vertices"] = r.split_vertices;
     j["midpoint_vertices"] = r.midpoint_vertices;
+    if (const auto& k = r.kernel; k.computed) {  // param.method=starshaped
+        j["star_shaped"] = k.star_shaped;
+        j["kernel_voxels"] = k.voxels;
+        j["kernel_boundary_voxels"] = k.boundary_voxels;
+        j["kernel_half_spaces"] = k.half_spaces;
+        j["kernel_applied"] = k.applied;
+        j["kernel_early_removed"] = k.early_removed;
+        j["radial_flips"] = k.radial_flips;
+        j["radial_repaired_vertices"] = k.repaired_vertices;
+        j["kernel_centre"] = {number(k.centre[0]), number(k.centre[1]), number(k.centre[2])};
+        j["kernel_centre_index"] = {number(k.centre_index[0]), number(k.centre_index[1]),
+                                    number(k.centre_index[2])};
+    }
     for (const auto& rec : r.reconstruction) {
         const std::string d = std::to_string(rec.degree);
         j["reconstruction_rms_L" + d] = number(rec.rms);

@@ -108,7 +108,8 @@ int main(int argc, char** argv) {
     export_cmd->add_option("store", ex.store, "HDF5 store")->required();
     export_cmd->add_option("id", ex.id, "Object id")->required();
     export_cmd->add_option("--what", what,
-                           "Comma list of surface, sphere, reconstruction, coefficients")
+                           "Comma list of surface, sphere, reconstruction, coefficients, kernel "
+                           "(voxel list CSV and NIfTI mask; param.method=starshaped)")
         ->capture_default_str();
     export_cmd->add_option("--degree", ex.degree, "Reconstruction degree (default: fitted)");
     export_cmd->add_option("--format", ex.format, "Mesh format: ply or obj")

@@ -54,7 +54,7 @@ struct Config {
         int64_t seed = 1;                    ///< random order of the half-spaces
         int32_t normal_radius = 3;           ///< ball radius (voxels) of the normal estimator
         double tolerance = 0.5;              ///< half-spaces keep n·(x − s) ≥ −tolerance (voxels)
-        bool early_test = true;              ///< drop half-spaces containing every boundary voxel
+        bool early_test = false;             ///< drop half-spaces containing every boundary voxel
         int64_t patience = 0;                ///< stop after this many idle half-spaces (0 = all)
     } kernel;
     /// Radial map and SH samples of the star-shaped path (stages/starshaped.h; thesis §3.1).

@@ -237,7 +237,15 @@ const Schema& schema() {
          VS_COL("extract_object_voxels", extract.object_voxels),
          VS_COL("optimize_evaluations", optimize.evaluations),
          VS_COL("initial_flips", optimize.before.flips),
-         VS_ARR("image_size", 3, frame.size)},
+         VS_ARR("image_size", 3, frame.size),
+         VS_COL("kernel_voxels", kernel.voxels),
+         VS_COL("kernel_boundary_voxels", kernel.boundary_voxels),
+         VS_COL("kernel_half_spaces", kernel.half_spaces),
+         VS_COL("kernel_early_removed", kernel.early_removed),
+         VS_COL("kernel_applied", kernel.applied), VS_COL("radial_flips", kernel.radial_flips),
+         VS_COL("radial_repaired_vertices", kernel.repaired_vertices),
+         VS_COL("kernel_run_offset", kernel_run_offset),
+         VS_COL("kernel_run_count", kernel_run_count)},
         {VS_COL("sh_degree", sh_degree), VS_COL("north", north), VS_COL("south", south),
          VS_COL("latitude_iterations", latitude_report.iterations),
          VS_COL("longitude_iterations", longitude_report.iterations),
@@ -261,10 +269,13 @@ const Schema& schema() {
          VS_COL("initial_area_ratio_max", optimize.before.area_ratio_max),
          VS_COL("initial_length_distortion", optimize.before.length_distortion),
          VS_ARR("spacing", 3, frame.spacing), VS_ARR("origin", 3, frame.origin),
-         VS_ARR("direction", 9, frame.direction)},
+         VS_ARR("direction", 9, frame.direction),
+         VS_ARR("kernel_centre_index", 3, kernel.centre_index),
+         VS_ARR("kernel_centre", 3, kernel.centre)},
         {VS_COL("latitude_converged", latitude_report.converged),
          VS_COL("longitude_converged", longitude_report.converged),
-         VS_COL("optimized", optimize.ran)},
+         VS_COL("optimized", optimize.ran), VS_COL("kernel_computed", kernel.computed),
+         VS_COL("star_shaped", kernel.star_shaped)},
     };
     return s;
 }
@@ -297,6 +308,7 @@ enum Ragged : int {
     kReconMaxVoxels,
     kReconVolume,
     kReconVolumeRel,
+    kKernelRuns,
     kRaggedCount
 };
 
@@ -331,6 +343,7 @@ constexpr RaggedSpec kRaggedSpecs[kRaggedCount] = {
     {"/reconstruction/max_voxels", Kind::f64, 1, false},
     {"/reconstruction/volume", Kind::f64, 1, false},
     {"/reconstruction/volume_rel_error", Kind::f64, 1, false},
+    {"/kernel/runs", Kind::i32, 4, true},
 };
 constexpr const char* kTimingStage = "/timings/stage";
 
@@ -700,6 +713,7 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     check_width(path, rec.id, "surface.quads", sf.quads, 4);
     check_width(path, rec.id, "sphere", rec.sphere, 3);
     check_width(path, rec.id, "coefficients", rec.coefficients, 3);
+    check_width(path, rec.id, "kernel_runs", rec.kernel_runs, 4);
     if (!sf.ring_edge.empty() && sf.ring_edge.size() != sf.ring.neighbors.size()) {
         throw engine::InvalidInput(path + ": object '" + rec.id + "': surface.ring_edge has " +
                                    std::to_string(sf.ring_edge.size()) +
@@ -726,6 +740,7 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     row.longitude_report = rec.longitude_report;
     row.optimize = rec.optimize;
     row.frame = rec.frame;
+    row.kernel = rec.kernel;
     for (const auto& t : rec.timings) row.total_seconds += t.seconds;
 
     auto& rg = s.ragged;
@@ -757,6 +772,8 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     row.timing_count = static_cast<int64_t>(rec.timings.size());
     row.recon_offset = off(kReconDegree);
     row.recon_count = static_cast<int64_t>(rec.reconstruction.size());
+    row.kernel_run_offset = off(kKernelRuns);
+    row.kernel_run_count = n3(rec.kernel_runs.size(), 4);
 
     // From here on a failure leaves datasets of unknown length: the writer becomes unusable.
     s.broken = true;
@@ -811,6 +828,7 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     put(kReconMaxVoxels, max_vox, row.recon_count);
     put(kReconVolume, volume, row.recon_count);
     put(kReconVolumeRel, vol_rel, row.recon_count);
+    put(kKernelRuns, rec.kernel_runs, row.kernel_run_count);
 
     // The index row last: a row present in every index column means the object is whole.
     const Schema& sc = schema();
@@ -1016,6 +1034,7 @@ engine::ObjectRecord StoreReader::read_object(const std::string& id, bool with_a
     rec.reconstruction = r.reconstruction;
     rec.surface.split_vertices = r.split_vertices;
     rec.surface.midpoint_vertices = r.midpoint_vertices;
+    rec.kernel = r.kernel;
 
     auto slice = [&]<class T>(std::vector<T>& out, Ragged k, int64_t offset, int64_t count) {
         if (offset < 0 || count < 0) {
@@ -1040,6 +1059,7 @@ engine::ObjectRecord StoreReader::read_object(const std::string& id, bool with_a
         slice(rec.theta, kTheta, r.theta_offset, r.theta_count);
         slice(rec.phi, kPhi, r.phi_offset, r.phi_count);
         slice(rec.coefficients, kCoefficients, r.coefficient_offset, r.coefficient_count);
+        slice(rec.kernel_runs, kKernelRuns, r.kernel_run_offset, r.kernel_run_count);
     }
 
     if (r.timing_count > 0) {

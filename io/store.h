@@ -44,6 +44,8 @@ struct IndexRow {
     engine::SolveReport latitude_report, longitude_report;
     engine::OptimizeReport optimize;
     engine::ImageFrame frame;
+    engine::KernelReport kernel;                           ///< star-shaped path
+    int64_t kernel_run_offset = 0, kernel_run_count = 0;  ///< /kernel/runs
     /// Rows recon_offset .. recon_offset + recon_count of /reconstruction (loaded with the index).
     std::vector<engine::ReconstructionError> reconstruction;
 };

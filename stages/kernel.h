@@ -26,8 +26,10 @@ struct KernelOptions {
     /// surfaces; axis-aligned planes (box faces) stay exact.
     double tolerance = 0.5;
     /// Early test of Alg. 2: half-spaces that contain every boundary voxel are dropped before
-    /// they are applied to the candidates.
-    bool early_test = true;
+    /// they are applied to the candidates. Off by default: applying a half-space to the run/tile
+    /// candidates costs less than the test (benchmarks/kernel_bench: 1.29 s with, 0.96 s without
+    /// on a ball with 152k boundary voxels; 0.68 s vs 0.44 s on a bumpy blob). Same kernel.
+    bool early_test = false;
     /// Convergence criterion: stop after this many consecutive half-spaces that removed no
     /// candidate (0 = apply every half-space: the exact intersection).
     int64_t patience = 0;

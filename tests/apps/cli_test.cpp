@@ -110,6 +110,61 @@ TEST(CliTest, export_gives_matching_surface_and_sphere) {
     EXPECT_NE(bad.out.find("nosuch"), std::string::npos) << bad.out;
 }
 
+TEST(CliTest, starshaped_run_stores_and_exports_the_kernel) {
+    const auto dir = temp_dir("starshaped");
+    ASSERT_NE(run("demo --quiet --out " + dir.string()).code, 1);
+    const auto phantoms = dir / "phantoms";
+    const auto store = (dir / "star.h5").string();
+    const auto r = run("run " + (phantoms / "ellipsoid.nii.gz").string() + " " +
+                       (phantoms / "cube_concavity.nii.gz").string() + " --out " + store +
+                       " --quiet --set param.method=starshaped --set optimize.enabled=false");
+    EXPECT_NE(r.code, 1) << r.out;
+    const auto rows = inspect(store);
+    const auto& e = rows.at("ellipsoid");
+    EXPECT_EQ(e["status"], "done") << e.dump();
+    EXPECT_EQ(e["method"], "starshaped");
+    EXPECT_EQ(e["star_shaped"], true);
+    EXPECT_EQ(e["flips"], 0);
+    EXPECT_EQ(e["radial_flips"], 0);
+    const auto kernel_voxels = e["kernel_voxels"].get<int64_t>();
+    EXPECT_GT(kernel_voxels, 0);
+    // The demo's cube has a pit with parallel walls in a face: no kernel (Theorem 1).
+    const auto& c = rows.at("cube_concavity");
+    EXPECT_EQ(c["status"], "failed");
+    EXPECT_EQ(c["star_shaped"], false);
+    EXPECT_NE(c["reason"].get<std::string>().find("not star-shaped"), std::string::npos);
+
+    const auto out = dir / "export";
+    const auto x = run("export " + store + " ellipsoid --what kernel --out-dir " + out.string());
+    ASSERT_EQ(x.code, 0) << x.out;
+    std::ifstream csv(out / "ellipsoid.kernel.csv");
+    std::string line;
+    std::getline(csv, line);
+    EXPECT_EQ(line, "i,j,k");
+    int64_t lines = 0;
+    double mean[3] = {0, 0, 0};
+    int lo[3] = {1 << 30, 1 << 30, 1 << 30};
+    while (std::getline(csv, line)) {
+        int v[3] = {0, 0, 0};
+        ASSERT_EQ(std::sscanf(line.c_str(), "%d,%d,%d", &v[0], &v[1], &v[2]), 3) << line;
+        for (int a = 0; a < 3; ++a) mean[a] += v[a], lo[a] = std::min(lo[a], v[a]);
+        ++lines;
+    }
+    EXPECT_EQ(lines, kernel_voxels);
+    for (int a = 0; a < 3; ++a)
+        EXPECT_NEAR(mean[a] / static_cast<double>(lines),
+                    e["kernel_centre_index"][a].get<double>(), 1e-9);
+    const auto mask = voxsphere::io::read_label_image((out / "ellipsoid.kernel.nii.gz").string());
+    EXPECT_EQ(std::count(mask.labels.begin(), mask.labels.end(), 1), kernel_voxels);
+    // The phantom has spacing 1, origin 0: the cropped mask's origin is its lowest index.
+    for (int a = 0; a < 3; ++a) EXPECT_NEAR(mask.frame.origin[a], lo[a], 1e-9);
+    // A harmonic object has no kernel to export.
+    const auto h = run("export " + (dir / "demo.h5").string() + " ellipsoid --what kernel --out-dir " +
+                       out.string());
+    EXPECT_EQ(h.code, 1);
+    EXPECT_NE(h.out.find("no kernel"), std::string::npos) << h.out;
+}
+
 TEST(CliTest, run_level_errors_exit_1_with_one_line) {
     const auto dir = temp_dir("errors");
     auto r = run("run /nonexistent/case01.nii.gz --out " + (dir / "s.h5").string());

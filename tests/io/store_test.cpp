@@ -122,6 +122,19 @@ ObjectRecord done_record(const std::string& id, int32_t nv, int32_t degree, uint
     }
     r.timings = {{"load", 0.01, 1000, 1 << 20}, {"surface", 0.25, 200000, 3 << 20},
                  {"optimize", 1.5, 300000, 5 << 20}};
+    r.kernel.computed = true;
+    r.kernel.star_shaped = seed % 2 == 0;
+    r.kernel.voxels = 1000 + static_cast<int64_t>(seed);
+    r.kernel.boundary_voxels = 400;
+    r.kernel.half_spaces = 399;
+    r.kernel.early_removed = 17;
+    r.kernel.applied = 382;
+    r.kernel.radial_flips = 3;
+    r.kernel.repaired_vertices = 21;
+    r.kernel.centre_index = {10.25, 11.5, 12.0 + 1.0 / 3.0};
+    r.kernel.centre = {-1.5, 2.0 / 7.0, 1e-12};
+    const auto runs = random_vector<int32_t>(rng, 4 * (5 + seed % 7), 0, 1000);
+    r.kernel_runs.assign(runs.begin(), runs.end());
     return r;
 }
 
@@ -237,6 +250,20 @@ void expect_same(const ObjectRecord& a, const ObjectRecord& b) {
         expect_bits(x.volume, y.volume, w + "volume");
         expect_bits(x.volume_rel_error, y.volume_rel_error, w + "volume_rel_error");
     }
+    EXPECT_EQ(a.kernel.computed, b.kernel.computed) << w;
+    EXPECT_EQ(a.kernel.star_shaped, b.kernel.star_shaped) << w;
+    EXPECT_EQ(a.kernel.voxels, b.kernel.voxels) << w;
+    EXPECT_EQ(a.kernel.boundary_voxels, b.kernel.boundary_voxels) << w;
+    EXPECT_EQ(a.kernel.half_spaces, b.kernel.half_spaces) << w;
+    EXPECT_EQ(a.kernel.early_removed, b.kernel.early_removed) << w;
+    EXPECT_EQ(a.kernel.applied, b.kernel.applied) << w;
+    EXPECT_EQ(a.kernel.radial_flips, b.kernel.radial_flips) << w;
+    EXPECT_EQ(a.kernel.repaired_vertices, b.kernel.repaired_vertices) << w;
+    for (int k = 0; k < 3; ++k) {
+        expect_bits(a.kernel.centre_index[k], b.kernel.centre_index[k], w + "centre_index");
+        expect_bits(a.kernel.centre[k], b.kernel.centre[k], w + "centre");
+    }
+    EXPECT_EQ(a.kernel_runs, b.kernel_runs) << w;
     ASSERT_EQ(a.timings.size(), b.timings.size()) << w;
     for (size_t i = 0; i < a.timings.size(); ++i) {
         EXPECT_EQ(a.timings[i].stage, b.timings[i].stage) << w;

@@ -98,7 +98,9 @@ TEST(KernelTest, ball_kernel_is_the_ball_minus_at_most_its_boundary_layer) {
         SCOPED_TRACE(r);
         const vt::Ball ball{r};
         const auto mask = mask_from(ball.size(), ball);
-        const auto k = stages::compute_kernel(mask);
+        stages::KernelOptions o;
+        o.early_test = true;
+        const auto k = stages::compute_kernel(mask, o);
         expect_convex_kernel(ball, mask, k);
         // The barycentre of a symmetric kernel is the centre.
         for (int a = 0; a < 3; ++a)
@@ -173,11 +175,13 @@ TEST(KernelTest, kernel_does_not_depend_on_seed_or_early_test_and_repeats_exactl
     o.seed = 12345;
     const auto b = stages::compute_kernel(mask, o);  // an intersection: order-free
     EXPECT_EQ(b.runs, a.runs);
-    o.early_test = false;
+    EXPECT_EQ(b.early_removed, 0);
+    EXPECT_EQ(b.applied, b.half_spaces);
+    o.early_test = true;
     const auto c = stages::compute_kernel(mask, o);
     EXPECT_EQ(c.runs, a.runs);
-    EXPECT_EQ(c.early_removed, 0);
-    EXPECT_EQ(c.applied, c.half_spaces);
+    EXPECT_GT(c.early_removed, 0);
+    EXPECT_EQ(c.applied + c.early_removed, c.half_spaces);
     EXPECT_LT(a.voxels, std::count(mask.data.begin(), mask.data.end(), 1));
 }
 
