@@ -1,6 +1,7 @@
 // Issue #6 (Paper I): kernel computation and the whole star-shaped path on one thread, for a
-// voxel ball (radius 121: a radius-110 ball has 126k face-boundary voxels) and a bumpy star-shaped blob (engine::star_blob) with about 150k
-// boundary voxels each (the thesis' largest objects; it reports up to two minutes).
+// voxel ball (radius 121: a radius-110 ball has 126k face-boundary voxels) and a bumpy star-shaped
+// blob (engine::star_blob) with about 150k boundary voxels each (the thesis' largest objects; it
+// reports up to two minutes).
 //   build/benchmarks/kernel_bench --benchmark_repetitions=3 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 #include <tbb/global_control.h>

@@ -78,7 +78,8 @@ public:
                 tile.begin = static_cast<int32_t>(runs_.size());
                 for (int32_t k = tk; k < std::min(nk, tk + kTile); ++k)
                     for (int32_t j = tj; j < std::min(nj, tj + kTile); ++j) {
-                        const uint8_t* row = &mask.data[static_cast<size_t>(mask.frame.linear(0, j, k))];
+                        const uint8_t* row =
+                            &mask.data[static_cast<size_t>(mask.frame.linear(0, j, k))];
                         for (int32_t i = 0; i < ni;) {
                             if (row[i] == 0) {
                                 ++i;
@@ -133,7 +134,8 @@ public:
     /// Live runs, in mask indices.
     [[nodiscard]] std::vector<Run> runs() const {
         std::vector<Run> out;
-        for (const Tile& t : tiles_) out.insert(out.end(), runs_.begin() + t.begin, runs_.begin() + t.end);
+        for (const Tile& t : tiles_)
+            out.insert(out.end(), runs_.begin() + t.begin, runs_.begin() + t.end);
         return out;
     }
 
@@ -266,8 +268,7 @@ KernelResult compute_kernel(const engine::VoxelMask& mask, const KernelOptions& 
     if (mask.data.size() != static_cast<size_t>(frame.voxel_count()))
         throw engine::InvalidInput("kernel: mask has " + std::to_string(mask.data.size()) +
                                    " voxels, its frame " + std::to_string(frame.voxel_count()));
-    if (options.normal_radius < 1)
-        throw engine::InvalidInput("kernel: normal_radius must be >= 1");
+    if (options.normal_radius < 1) throw engine::InvalidInput("kernel: normal_radius must be >= 1");
     const auto& sz = frame.size;
     auto inside = [&](int64_t i, int64_t j, int64_t k) {
         return i >= 0 && j >= 0 && k >= 0 && i < sz[0] && j < sz[1] && k < sz[2] &&
@@ -361,9 +362,10 @@ KernelResult compute_kernel(const engine::VoxelMask& mask, const KernelOptions& 
         sum[0] += 0.5 * static_cast<double>(run.i0 + run.i1) * static_cast<double>(n);
         sum[1] += static_cast<double>(run.j) * static_cast<double>(n);
         sum[2] += static_cast<double>(run.k) * static_cast<double>(n);
-        result.runs.insert(result.runs.end(),
-                           {static_cast<int32_t>(run.i0 + off[0]), static_cast<int32_t>(run.i1 + off[0]),
-                            static_cast<int32_t>(run.j + off[1]), static_cast<int32_t>(run.k + off[2])});
+        result.runs.insert(
+            result.runs.end(),
+            {static_cast<int32_t>(run.i0 + off[0]), static_cast<int32_t>(run.i1 + off[0]),
+             static_cast<int32_t>(run.j + off[1]), static_cast<int32_t>(run.k + off[2])});
     }
     result.star_shaped = result.voxels > 0;
     if (result.star_shaped) {

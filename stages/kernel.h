@@ -37,7 +37,7 @@ struct KernelOptions {
 
 struct KernelResult {
     bool star_shaped = false;
-    int64_t voxels = 0;                ///< kernel voxels
+    int64_t voxels = 0;  ///< kernel voxels
     /// Kernel as runs along the first index: #R×4 (i_first, i_last, j, k), voxel indices of
     /// the source image (mask index + index_offset), sorted by (k, j, i).
     std::vector<int32_t> runs;

@@ -175,11 +175,10 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
     if (starshaped) {
         if (!try_starshaped(mask, config, record))
             throw engine::InvalidInput(
-                "not star-shaped: the kernel is empty (" +
-                std::to_string(record.kernel.applied) + " of " +
-                std::to_string(record.kernel.half_spaces) +
-                " half-spaces applied, kernel.tolerance " + std::to_string(config.kernel.tolerance) +
-                ")");
+                "not star-shaped: the kernel is empty (" + std::to_string(record.kernel.applied) +
+                " of " + std::to_string(record.kernel.half_spaces) +
+                " half-spaces applied, kernel.tolerance " +
+                std::to_string(config.kernel.tolerance) + ")");
         mask = {};
     } else {
         // Only the harmonic initial map exists so far; `auto` uses it and says so.

@@ -102,7 +102,8 @@ private:
         const double* c = vertex(t, 2);
         return det3(a, b, g) >= 0.0 && det3(b, c, g) >= 0.0 && det3(c, a, g) >= 0.0 &&
                g[0] * (a[0] + b[0] + c[0]) + g[1] * (a[1] + b[1] + c[1]) +
-                       g[2] * (a[2] + b[2] + c[2]) > 0.0;
+                       g[2] * (a[2] + b[2] + c[2]) >
+                   0.0;
     }
 
     int32_t start(const double* g) const {
@@ -114,8 +115,7 @@ private:
                 for (int32_t dy = -radius; dy <= radius; ++dy)
                     for (int32_t dx = -radius; dx <= radius; ++dx) {
                         const int32_t x = c[0] + dx, y = c[1] + dy, z = c[2] + dz;
-                        if (x < 0 || y < 0 || z < 0 || x >= kLookup || y >= kLookup ||
-                            z >= kLookup)
+                        if (x < 0 || y < 0 || z < 0 || x >= kLookup || y >= kLookup || z >= kLookup)
                             continue;
                         const int32_t t = cells_[x + kLookup * (y + kLookup * z)];
                         if (t >= 0) return t;

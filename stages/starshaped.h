@@ -72,7 +72,7 @@ enum class Resample {
 /// The fit samples for `mode` with a Fibonacci grid of `grid_points` directions.
 [[nodiscard]] SphereSamples starshaped_fit_samples(std::span<const double> vertices,
                                                    std::span<const int32_t> triangles,
-                                                   std::span<const double> sphere,
-                                                   Resample mode, int32_t grid_points);
+                                                   std::span<const double> sphere, Resample mode,
+                                                   int32_t grid_points);
 
 }  // namespace voxsphere::stages

@@ -13,10 +13,12 @@ namespace voxsphere::testing {
 struct Ball {
     double r;
     [[nodiscard]] int64_t c() const { return static_cast<int64_t>(std::ceil(r)) + 3; }
-    [[nodiscard]] std::array<int64_t, 3> size() const { return {2 * c() + 1, 2 * c() + 1, 2 * c() + 1}; }
+    [[nodiscard]] std::array<int64_t, 3> size() const {
+        return {2 * c() + 1, 2 * c() + 1, 2 * c() + 1};
+    }
     bool operator()(int64_t x, int64_t y, int64_t z) const {
         const auto dx = static_cast<double>(x - c()), dy = static_cast<double>(y - c()),
-                    dz = static_cast<double>(z - c());
+                   dz = static_cast<double>(z - c());
         return dx * dx + dy * dy + dz * dz <= r * r;
     }
 };

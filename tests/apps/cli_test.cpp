@@ -159,8 +159,8 @@ TEST(CliTest, starshaped_run_stores_and_exports_the_kernel) {
     // The phantom has spacing 1, origin 0: the cropped mask's origin is its lowest index.
     for (int a = 0; a < 3; ++a) EXPECT_NEAR(mask.frame.origin[a], lo[a], 1e-9);
     // A harmonic object has no kernel to export.
-    const auto h = run("export " + (dir / "demo.h5").string() + " ellipsoid --what kernel --out-dir " +
-                       out.string());
+    const auto h = run("export " + (dir / "demo.h5").string() +
+                       " ellipsoid --what kernel --out-dir " + out.string());
     EXPECT_EQ(h.code, 1);
     EXPECT_NE(h.out.find("no kernel"), std::string::npos) << h.out;
 }

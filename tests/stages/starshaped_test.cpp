@@ -77,7 +77,8 @@ TEST(StarshapedTest, interpolation_reproduces_vertices_and_stays_on_flat_faces) 
         for (int a = 0; a < 3; ++a) {
             EXPECT_GE(s.values[p + a], lo[a] - 1e-9);
             EXPECT_LE(s.values[p + a], hi[a] + 1e-9);
-            face = std::min({face, std::abs(s.values[p + a] - lo[a]), std::abs(s.values[p + a] - hi[a])});
+            face = std::min(
+                {face, std::abs(s.values[p + a] - lo[a]), std::abs(s.values[p + a] - hi[a])});
         }
         EXPECT_LT(face, 1e-9);
     }
@@ -93,7 +94,8 @@ TEST(StarshapedTest, sparse_resampling_adds_grid_points_only_in_coarse_triangles
                                                        stages::Resample::sparse, grid);
     EXPECT_GT(sparse.interpolated, 0);
     EXPECT_LT(sparse.interpolated, grid);
-    EXPECT_EQ(sparse.points.size(), surface.vertices.size() + 3 * static_cast<size_t>(sparse.interpolated));
+    EXPECT_EQ(sparse.points.size(),
+              surface.vertices.size() + 3 * static_cast<size_t>(sparse.interpolated));
     const auto none = stages::starshaped_fit_samples(surface.vertices, surface.triangles, sphere,
                                                      stages::Resample::none, grid);
     EXPECT_EQ(none.points, sphere);
@@ -109,7 +111,8 @@ TEST(StarshapedTest, flip_repair_untangles_a_local_tangle) {
     const size_t v = 3 * 100;
     const double* far = &sphere[3 * 140];
     for (int a = 0; a < 3; ++a) sphere[v + a] = far[a] * 0.9 + sphere[v + a] * 0.1;
-    const double len = std::sqrt(sphere[v] * sphere[v] + sphere[v + 1] * sphere[v + 1] + sphere[v + 2] * sphere[v + 2]);
+    const double len = std::sqrt(sphere[v] * sphere[v] + sphere[v + 1] * sphere[v + 1] +
+                                 sphere[v + 2] * sphere[v + 2]);
     for (int a = 0; a < 3; ++a) sphere[v + a] /= len;
     const auto before = stages::compute_map_metrics(surface.vertices, surface.triangles, sphere);
     ASSERT_GT(before.flips, 0);
@@ -162,9 +165,9 @@ TEST(StarshapedTest, radial_maps_of_star_shaped_phantoms_are_bijective_and_fit_w
         EXPECT_EQ(r.reconstruction.back().degree, 20);
         EXPECT_LT(r.reconstruction.back().rms_voxels, 1.0);
         for (const char* stage : {"kernel", "radial", "metrics", "sh_fit"})
-            EXPECT_TRUE(std::any_of(r.timings.begin(), r.timings.end(),
-                                    [&](const auto& t) { return t.stage == stage; }))
-                << stage;
+            EXPECT_TRUE(std::any_of(r.timings.begin(), r.timings.end(), [&](const auto& t) {
+                return t.stage == stage;
+            })) << stage;
     }
 }
 
