@@ -142,6 +142,14 @@ TEST(StarshapedTest, radial_maps_of_star_shaped_phantoms_are_bijective_and_fit_w
     cases.push_back({"notched_cube", image_of(vt::NotchedCube{}), true});
     cases.push_back({"ellipsoid", engine::demo_phantom("ellipsoid").image, true});
     cases.push_back({"star_blob", engine::star_blob(16.0, 0.3), false});
+    {
+        // Anisotropic, mirrored frame: star-shapedness and the kernel are affine invariants.
+        auto image = image_of(vt::Ball{12.0});
+        image.frame.spacing = {0.8, 1.0, 2.0};
+        image.frame.direction = {1, 0, 0, 0, -1, 0, 0, 0, 1};
+        image.frame.origin = {-5.0, 3.0, 10.0};
+        cases.push_back({"ball_anisotropic_mirrored", std::move(image), true});
+    }
     for (const auto& c : cases) {
         SCOPED_TRACE(c.id);
         engine::ObjectRecord r;
