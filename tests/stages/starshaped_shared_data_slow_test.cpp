@@ -8,6 +8,8 @@
 #include "engine/errors.h"
 #include "io/image_io.h"
 #include "stages/pipeline.h"
+#include "stages/sh_fit.h"
+#include "stages/starshaped.h"
 #include "tests/helpers.h"
 
 using namespace voxsphere;
@@ -23,6 +25,10 @@ TEST(StarshapedSharedDataTest, platynereis_nuclei_are_star_shaped_and_fit_within
     config.param.method = "starshaped";
     config.optimize.enabled = false;
     int done = 0, radial_flipped = 0;
+    // Between the vertices too: the degree-20 expansion against the surface (interpolated along
+    // the map) on a dense grid. Fitting at the vertices only (resample = none) diverges there
+    // (measured grid RMS up to 2.8e9 voxels on one nucleus, median max error 6.3 voxels).
+    const auto grid = stages::fibonacci_sphere(40'000);
     for (int32_t label : labels) {
         SCOPED_TRACE(label);
         engine::ObjectRecord r;
@@ -37,7 +43,15 @@ TEST(StarshapedSharedDataTest, platynereis_nuclei_are_star_shaped_and_fit_within
         EXPECT_NEAR(r.metrics.spherical_area_sum, 4 * M_PI, 1e-9);
         if (r.kernel.radial_flips > 0) ++radial_flipped;
         ASSERT_FALSE(r.reconstruction.empty());
-        EXPECT_LT(r.reconstruction.back().rms_voxels, 1.0);  // measured max 0.86
+        EXPECT_LT(r.reconstruction.back().rms_voxels, 1.0);  // measured max 0.70
+        const auto truth = stages::interpolate_on_sphere(r.surface.vertices, r.surface.triangles,
+                                                         r.sphere, grid);
+        const auto fit =
+            stages::evaluate_sh_expansion(r.coefficients, r.sh_degree, r.sh_degree, grid);
+        double sum = 0.0;
+        for (size_t p = 0; p < grid.size(); ++p) sum += std::pow(fit[p] - truth.values[p], 2);
+        const double grid_rms = std::sqrt(sum / static_cast<double>(grid.size() / 3));
+        EXPECT_LT(grid_rms, 0.5);  // spacing 1; measured median 0.24, max 0.36
     }
     EXPECT_EQ(done, 34);
     // Voxel faces on the nuclei's oblique flanks put planes on the wrong side of the centre:
