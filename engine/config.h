@@ -59,7 +59,7 @@ struct Config {
     } kernel;
     /// Radial map and SH samples of the star-shaped path (stages/starshaped.h; thesis §3.1).
     struct Starshaped {
-        std::string resample = "sparse";     ///< none | sparse | sphere (grid for the SH fit)
+        std::string resample = "sphere";     ///< none | sparse | sphere (grid for the SH fit)
         int32_t grid_points = 0;             ///< Fibonacci grid size; 0 = 10 × (sh.degree + 1)²
         int32_t repair_rounds = 20;          ///< untangling rounds for radial flips (0 = off)
     } starshaped;

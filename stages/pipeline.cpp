@@ -97,7 +97,7 @@ ShFitResult fit_starshaped(const engine::ObjectRecord& record, const engine::Con
                              : 10 * sh_count(o.degree);
     const auto samples = starshaped_fit_samples(
         record.surface.vertices, record.surface.triangles, record.sphere,
-        resample_from_string(config.starshaped.resample).value_or(Resample::sparse), grid);
+        resample_from_string(config.starshaped.resample).value_or(Resample::sphere), grid);
     return fit_sh(samples.points, samples.values, o);
 }
 

@@ -43,7 +43,7 @@ TEST(StarshapedSharedDataTest, platynereis_nuclei_are_star_shaped_and_fit_within
         EXPECT_NEAR(r.metrics.spherical_area_sum, 4 * M_PI, 1e-9);
         if (r.kernel.radial_flips > 0) ++radial_flipped;
         ASSERT_FALSE(r.reconstruction.empty());
-        EXPECT_LT(r.reconstruction.back().rms_voxels, 1.0);  // measured max 0.70
+        EXPECT_LT(r.reconstruction.back().rms_voxels, 1.0);  // measured max 0.86
         const auto truth = stages::interpolate_on_sphere(r.surface.vertices, r.surface.triangles,
                                                          r.sphere, grid);
         const auto fit =
