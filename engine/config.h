@@ -23,7 +23,7 @@ struct Config {
         int64_t max_vertices = 2'000'000;    ///< objects with more surface vertices fail
     } surface;
     struct Param {
-        std::string method = "auto";  ///< auto | harmonic | cluster_resolve | convex (more later)
+        std::string method = "auto";  ///< auto | harmonic | cluster_resolve | convex | starshaped
         std::string graph = "triangles";    ///< neighbours of the harmonic map: triangles | quads
         /// auto (cholesky below 200k vertices, cholmod above: measured crossover) | cholesky
         /// (Eigen sparse LDLT) | cholmod (CHOLMOD supernodal LLT) | cg
@@ -65,6 +65,20 @@ struct Config {
         double area_bound = 0.05;            ///< area objective after combined while D_A > this
         int32_t area_bound_iterations = 500;
     } optimize;
+    /// Kernel of the object for param.method=starshaped (stages/kernel.h; thesis §3.1, Alg. 2).
+    struct Kernel {
+        int64_t seed = 1;                    ///< random order of the half-spaces
+        int32_t normal_radius = 3;           ///< ball radius (voxels) of the normal estimator
+        double tolerance = 0.5;              ///< half-spaces keep n·(x − s) ≥ −tolerance (voxels)
+        bool early_test = false;             ///< drop half-spaces containing every boundary voxel
+        int64_t patience = 0;                ///< stop after this many idle half-spaces (0 = all)
+    } kernel;
+    /// Radial map and SH samples of the star-shaped path (stages/starshaped.h; thesis §3.1).
+    struct Starshaped {
+        std::string resample = "sphere";     ///< none | sparse | sphere (grid for the SH fit)
+        int32_t grid_points = 0;             ///< Fibonacci grid size; 0 = 10 × (sh.degree + 1)²
+        int32_t repair_rounds = 20;          ///< untangling rounds for radial flips (0 = off)
+    } starshaped;
     struct Sh {
         int32_t degree = 20;                ///< fitted degree N
         std::vector<int64_t> error_degrees{5, 10, 20};  ///< reconstruction errors reported

@@ -244,7 +244,15 @@ const Schema& schema() {
          VS_COL("initial_flips", optimize.before.flips),
          VS_COL("cluster_flips_before", clusters.flips_before),
          VS_COL("cluster_flips_after", clusters.flips_after),
-         VS_ARR("image_size", 3, frame.size)},
+         VS_ARR("image_size", 3, frame.size),
+         VS_COL("kernel_voxels", kernel.voxels),
+         VS_COL("kernel_boundary_voxels", kernel.boundary_voxels),
+         VS_COL("kernel_half_spaces", kernel.half_spaces),
+         VS_COL("kernel_early_removed", kernel.early_removed),
+         VS_COL("kernel_applied", kernel.applied), VS_COL("radial_flips", kernel.radial_flips),
+         VS_COL("radial_repaired_vertices", kernel.repaired_vertices),
+         VS_COL("kernel_run_offset", kernel_run_offset),
+         VS_COL("kernel_run_count", kernel_run_count)},
         {VS_COL("sh_degree", sh_degree), VS_COL("north", north), VS_COL("south", south),
          VS_COL("latitude_iterations", latitude_report.iterations),
          VS_COL("longitude_iterations", longitude_report.iterations),
@@ -283,10 +291,13 @@ const Schema& schema() {
          VS_ARR("normalize_translation", 3, normalize_translation),
          VS_ARR("normalize_rotation", 9, normalize_rotation),
          VS_ARR("normalize_parameter_rotation", 9, normalize_parameter_rotation),
-         VS_ARR("ellipsoid_axes", 3, ellipsoid_axes), VS_COL("shape_scale", shape_scale)},
+         VS_ARR("ellipsoid_axes", 3, ellipsoid_axes), VS_COL("shape_scale", shape_scale),
+         VS_ARR("kernel_centre_index", 3, kernel.centre_index),
+         VS_ARR("kernel_centre", 3, kernel.centre)},
         {VS_COL("latitude_converged", latitude_report.converged),
          VS_COL("longitude_converged", longitude_report.converged),
-         VS_COL("optimized", optimize.ran), VS_COL("clusters_ran", clusters.ran)},
+         VS_COL("optimized", optimize.ran), VS_COL("clusters_ran", clusters.ran),
+         VS_COL("kernel_computed", kernel.computed), VS_COL("star_shaped", kernel.star_shaped)},
     };
     return s;
 }
@@ -323,6 +334,7 @@ enum Ragged : int {
     kReconMeshArea,
     kReconMeshVolumeRel,
     kNormalizedCoefficients,
+    kKernelRuns,
     kRaggedCount
 };
 
@@ -361,6 +373,7 @@ constexpr RaggedSpec kRaggedSpecs[kRaggedCount] = {
     {"/reconstruction/mesh_area", Kind::f64, 1, false},
     {"/reconstruction/mesh_volume_rel_error", Kind::f64, 1, false},
     {"/sh/normalized_coefficients", Kind::f64, 3, true},
+    {"/kernel/runs", Kind::i32, 4, true},
 };
 constexpr const char* kDescriptorMatrix = "/descriptors/matrix";
 /// Descriptor matrix chunks: ~256 KiB (the query streams whole chunks), uncompressed (search
@@ -739,6 +752,7 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     check_width(path, rec.id, "surface.quads", sf.quads, 4);
     check_width(path, rec.id, "sphere", rec.sphere, 3);
     check_width(path, rec.id, "coefficients", rec.coefficients, 3);
+    check_width(path, rec.id, "kernel_runs", rec.kernel_runs, 4);
     if (!sf.ring_edge.empty() && sf.ring_edge.size() != sf.ring.neighbors.size()) {
         throw engine::InvalidInput(path + ": object '" + rec.id + "': surface.ring_edge has " +
                                    std::to_string(sf.ring_edge.size()) +
@@ -770,6 +784,7 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
         row.cluster_sizes += std::to_string(size);
     }
     row.frame = rec.frame;
+    row.kernel = rec.kernel;
     for (const auto& t : rec.timings) row.total_seconds += t.seconds;
 
     auto& rg = s.ragged;
@@ -801,6 +816,8 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     row.timing_count = static_cast<int64_t>(rec.timings.size());
     row.recon_offset = off(kReconDegree);
     row.recon_count = static_cast<int64_t>(rec.reconstruction.size());
+    row.kernel_run_offset = off(kKernelRuns);
+    row.kernel_run_count = n3(rec.kernel_runs.size(), 4);
 
     const auto dim = static_cast<hsize_t>(rec.descriptors.size());
     if (dim > 0 && s.descriptors.ds.valid() && dim != s.descriptors.width)
@@ -894,6 +911,7 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
             append_rows(c, s.dxpl.get(), s.descriptors, nan_row.data(), 1);
         }
     }
+    put(kKernelRuns, rec.kernel_runs, row.kernel_run_count);
 
     // The index row last: a row present in every index column means the object is whole.
     const Schema& sc = schema();
@@ -1111,6 +1129,7 @@ engine::ObjectRecord StoreReader::read_object(const std::string& id, bool with_a
     rec.reconstruction = r.reconstruction;
     rec.surface.split_vertices = r.split_vertices;
     rec.surface.midpoint_vertices = r.midpoint_vertices;
+    rec.kernel = r.kernel;
 
     auto slice = [&]<class T>(std::vector<T>& out, Ragged k, int64_t offset, int64_t count) {
         if (offset < 0 || count < 0) {
@@ -1143,6 +1162,7 @@ engine::ObjectRecord StoreReader::read_object(const std::string& id, bool with_a
             matrix.read(i, 1, rec.descriptors.data());
             if (std::isnan(rec.descriptors[0])) rec.descriptors.clear();
         }
+        slice(rec.kernel_runs, kKernelRuns, r.kernel_run_offset, r.kernel_run_count);
     }
     rec.normalize_translation = r.normalize_translation;
     rec.normalize_rotation = r.normalize_rotation;

@@ -55,6 +55,8 @@ struct IndexRow {
     std::array<double, 9> normalize_parameter_rotation{};
     std::array<double, 3> ellipsoid_axes{};
     double shape_scale = engine::kNaN;
+    engine::KernelReport kernel;                           ///< star-shaped path
+    int64_t kernel_run_offset = 0, kernel_run_count = 0;  ///< /kernel/runs
     /// Rows recon_offset .. recon_offset + recon_count of /reconstruction (loaded with the index).
     std::vector<engine::ReconstructionError> reconstruction;
 };

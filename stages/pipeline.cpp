@@ -11,6 +11,7 @@
 #include "stages/convex.h"
 #include "stages/descriptors.h"
 #include "stages/extract.h"
+#include "stages/kernel.h"
 #include "stages/latitude.h"
 #include "stages/longitude.h"
 #include "stages/metrics.h"
@@ -18,6 +19,7 @@
 #include "stages/poles.h"
 #include "stages/reconstruct.h"
 #include "stages/sh_fit.h"
+#include "stages/starshaped.h"
 #include "stages/surface.h"
 #include "stages/topology.h"
 
@@ -93,38 +95,65 @@ void require_converged(const engine::SolveReport& report, const char* what) {
                                      std::to_string(report.residual) + ")");
 }
 
+/// SH fit of the star-shaped path on the samples starshaped.resample asks for.
+ShFitResult fit_starshaped(const engine::ObjectRecord& record, const engine::Config& config,
+                           const ShFitOptions& o) {
+    const int32_t grid = config.starshaped.grid_points > 0
+                             ? config.starshaped.grid_points
+                             : 10 * sh_count(o.degree);
+    const auto samples = starshaped_fit_samples(
+        record.surface.vertices, record.surface.triangles, record.sphere,
+        resample_from_string(config.starshaped.resample).value_or(Resample::sphere), grid);
+    return fit_sh(samples.points, samples.values, o);
+}
+
 }  // namespace
 
-void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::Config& config,
-                  engine::ObjectRecord& record, const LabelBox* box) {
-    record.frame = image.frame;
-    engine::VoxelMask mask;
-    timed(record, "extract", [&] {
-        ExtractOptions o;
-        o.connectivity = config.input.connectivity;
-        o.largest_component = config.extract.largest_component;
-        o.fill_cavities = config.extract.fill_cavities;
-        auto result = extract_object(image, label, o, box);
-        mask = std::move(result.mask);
-        record.extract = result.report;
+bool try_starshaped(const engine::VoxelMask& mask, const engine::Config& config,
+                    engine::ObjectRecord& record) {
+    KernelResult kernel;
+    timed(record, "kernel", [&] {
+        KernelOptions o;
+        o.seed = static_cast<uint64_t>(config.kernel.seed);
+        o.normal_radius = config.kernel.normal_radius;
+        o.tolerance = config.kernel.tolerance;
+        o.early_test = config.kernel.early_test;
+        o.patience = config.kernel.patience;
+        kernel = compute_kernel(mask, o);
+        auto& k = record.kernel;
+        k.computed = true;
+        k.star_shaped = kernel.star_shaped;
+        k.voxels = kernel.voxels;
+        k.boundary_voxels = kernel.boundary_voxels;
+        k.half_spaces = kernel.half_spaces;
+        k.early_removed = kernel.early_removed;
+        k.applied = kernel.applied;
+        k.centre_index = kernel.centre_index;
+        k.centre = kernel.centre;
+        record.kernel_runs = std::move(kernel.runs);
     });
-    timed(record, "surface", [&] {
-        SurfaceOptions o;
-        o.connectivity = config.input.connectivity;
-        o.diagonal = config.surface.diagonal == "alternate" ? Diagonal::alternate
-                                                            : Diagonal::parallel;
-        o.max_vertices = config.surface.max_vertices;
-        record.surface = build_surface(mask, o);
-        mask = {};
+    if (!kernel.star_shaped) return false;
+    timed(record, "radial", [&] {
+        record.method = "starshaped";
+        record.sphere = radial_projection(record.surface.vertices, kernel.centre);
+        const FlipRepair repair = repair_flips(record.surface.triangles, record.sphere,
+                                               config.starshaped.repair_rounds);
+        record.kernel.radial_flips = repair.flips_before;
+        record.kernel.repaired_vertices = repair.flips_before > 0 ? repair.moved_vertices : 0;
+        spherical_from_cartesian(record);
+        record.metrics =
+            compute_map_metrics(record.surface.vertices, record.surface.triangles, record.sphere);
     });
+    return true;
+}
+
+namespace {
+
+/// The initial map of the non-star-shaped methods: poles, (Paper III weights), latitude,
+/// longitude, (Paper II cluster resolving).
+void initial_map(const engine::Adjacency& graph, const engine::Config& config,
+                 engine::ObjectRecord& record) {
     const auto& surface = record.surface;
-    engine::Adjacency graph;
-    timed(record, "topology", [&] {
-        check_sphere_topology(surface.triangles, surface.vertex_count());
-        graph = config.param.graph == "quads"
-                    ? engine::edge_adjacency_from_ring(surface.ring, surface.ring_edge)
-                    : engine::adjacency_from_triangles(surface.triangles, surface.vertex_count());
-    });
     // `auto` is the harmonic initial map for now (it will choose among the methods).
     record.method = config.param.method == "auto" ? "harmonic" : config.param.method;
     timed(record, "poles", [&] {
@@ -193,6 +222,52 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
             spherical_from_cartesian(record);
         });
     }
+}
+
+}  // namespace
+
+void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::Config& config,
+                  engine::ObjectRecord& record, const LabelBox* box) {
+    record.frame = image.frame;
+    engine::VoxelMask mask;
+    timed(record, "extract", [&] {
+        ExtractOptions o;
+        o.connectivity = config.input.connectivity;
+        o.largest_component = config.extract.largest_component;
+        o.fill_cavities = config.extract.fill_cavities;
+        auto result = extract_object(image, label, o, box);
+        mask = std::move(result.mask);
+        record.extract = result.report;
+    });
+    timed(record, "surface", [&] {
+        SurfaceOptions o;
+        o.connectivity = config.input.connectivity;
+        o.diagonal = config.surface.diagonal == "alternate" ? Diagonal::alternate
+                                                            : Diagonal::parallel;
+        o.max_vertices = config.surface.max_vertices;
+        record.surface = build_surface(mask, o);
+        if (config.param.method != "starshaped") mask = {};  // the kernel needs it
+    });
+    const auto& surface = record.surface;
+    engine::Adjacency graph;
+    timed(record, "topology", [&] {
+        check_sphere_topology(surface.triangles, surface.vertex_count());
+        graph = config.param.graph == "quads"
+                    ? engine::edge_adjacency_from_ring(surface.ring, surface.ring_edge)
+                    : engine::adjacency_from_triangles(surface.triangles, surface.vertex_count());
+    });
+    const bool starshaped = config.param.method == "starshaped";
+    if (starshaped) {
+        if (!try_starshaped(mask, config, record))
+            throw engine::InvalidInput(
+                "not star-shaped: the kernel is empty (" + std::to_string(record.kernel.applied) +
+                " of " + std::to_string(record.kernel.half_spaces) +
+                " half-spaces applied, kernel.tolerance " +
+                std::to_string(config.kernel.tolerance) + ")");
+        mask = {};
+    } else {
+        initial_map(graph, config, record);
+    }
     if (config.optimize.enabled) {
         timed(record, "optimize", [&] {
             record.optimize = optimize_map(surface.vertices, surface.triangles, record.sphere,
@@ -202,10 +277,12 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
     }
     timed(record, "metrics", [&] {
         // optimize_map already measured its result; the harmonic map is measured here.
-        record.metrics = record.optimize.ran
-                             ? record.optimize.after
-                             : compute_map_metrics(surface.vertices, surface.triangles,
-                                                   record.sphere);
+        // The radial map was measured by try_starshaped.
+        if (record.optimize.ran)
+            record.metrics = record.optimize.after;
+        else if (!starshaped)
+            record.metrics =
+                compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
         // A map with a flipped triangle is not a bijection: never a success.
         if (record.metrics.flips > 0)
             throw engine::NumericalError(
@@ -220,7 +297,8 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
             1;
         ShFitOptions o;
         o.degree = std::max(0, std::min(config.sh.degree, max_degree));
-        auto fit = fit_sh(record.sphere, surface.vertices, o);
+        auto fit = starshaped ? fit_starshaped(record, config, o)
+                              : fit_sh(record.sphere, surface.vertices, o);
         record.sh_degree = fit.degree;
         record.coefficients = std::move(fit.coefficients);
     });
