@@ -127,8 +127,9 @@ TEST(SharedDataSlowTest, every_object_has_a_result_or_a_reason) {
     EXPECT_EQ(checked, 2787);
     EXPECT_LE(pinched, 8);
     EXPECT_LE(tangled, 2);  // measured 0
-    EXPECT_GE(static_cast<double>(clean_in_bounds), 0.8 * static_cast<double>(clean));  // measured 888 of 1,063
-    EXPECT_LE(clean_worst_da, 0.45);  // measured 0.36
+    // measured 1,053 of 1,063 with the area-bound finish (888 without it)
+    EXPECT_GE(static_cast<double>(clean_in_bounds), 0.95 * static_cast<double>(clean));
+    EXPECT_LE(clean_worst_da, 0.45);  // measured 0.36 (0.52 when a loaded machine hit the time budget)
     std::printf("[ shared   ] %lld objects checked, %lld parameterized, %lld genus-0 pinched, "
                 "%lld still tangled; %lld of %lld clean harmonic maps within the bounds, worst "
                 "D_A %.3f\n",
