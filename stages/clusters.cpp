@@ -56,8 +56,9 @@ double max_shift(std::span<const double> sphere, std::span<const int32_t> triang
         const double n[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
                              e1[0] * e2[1] - e1[1] * e2[0]};
         const double nc = n[0] * c[0] + n[1] * c[1] + n[2] * c[2];
-        if (!(nc > 0.0)) continue;
-        const double q = (n[0] * a[0] + n[1] * a[1] + n[2] * a[2]) / nc;
+        const double h = n[0] * a[0] + n[1] * a[1] + n[2] * a[2];
+        if (!(nc > 0.0) || !(h > 0.0)) continue;  // flipped already: the flip count guards it
+        const double q = h / nc;
         best = std::min(best, q);
     }
     return std::max(best, 0.0);
