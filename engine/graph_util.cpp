@@ -81,4 +81,28 @@ Adjacency edge_adjacency_from_ring(const Adjacency& ring, std::span<const uint8_
     return adj;
 }
 
+std::vector<int32_t> graph_distance(const Adjacency& graph, int32_t source, const char* what) {
+    const int32_t n = graph.vertex_count();
+    if (source < 0 || source >= n)
+        throw InvalidInput(std::string(what) + ": source " + std::to_string(source) +
+                           " out of range");
+    std::vector<int32_t> dist(static_cast<size_t>(n), -1);
+    std::vector<int32_t> queue;
+    queue.reserve(static_cast<size_t>(n));
+    dist[source] = 0;
+    queue.push_back(source);
+    for (size_t head = 0; head < queue.size(); ++head) {
+        const int32_t v = queue[head];
+        for (const int32_t u : graph.of(v)) {
+            if (u < 0 || u >= n)
+                throw InvalidInput(std::string(what) + ": neighbour " + std::to_string(u) +
+                                   " of vertex " + std::to_string(v) + " out of range");
+            if (dist[u] >= 0) continue;
+            dist[u] = dist[v] + 1;
+            queue.push_back(u);
+        }
+    }
+    return dist;
+}
+
 }  // namespace voxsphere::engine

@@ -4,6 +4,7 @@
 #include <string>
 
 #include "engine/errors.h"
+#include "engine/graph_util.h"
 
 namespace voxsphere::stages {
 namespace {
@@ -31,29 +32,13 @@ std::vector<int32_t> layer_components(const engine::Adjacency& graph,
 
 }  // namespace
 
-std::vector<int32_t> graph_distance(const engine::Adjacency& graph, int32_t source) {
-    const int32_t n = graph.vertex_count();
-    if (source < 0 || source >= n)
-        throw engine::InvalidInput("graph_distance: source " + std::to_string(source) +
-                                   " out of range");
-    std::vector<int32_t> dist(static_cast<size_t>(n), -1), queue{source};
-    dist[source] = 0;
-    for (size_t q = 0; q < queue.size(); ++q)
-        for (const int32_t u : graph.of(queue[q]))
-            if (dist[u] < 0) {
-                dist[u] = dist[queue[q]] + 1;
-                queue.push_back(u);
-            }
-    return dist;
-}
-
 ConvexWeights convex_weights(const engine::Adjacency& graph, int32_t north, int32_t south,
                              const ConvexOptions& options) {
     const int32_t n = graph.vertex_count();
     if (north < 0 || north >= n || south < 0 || south >= n || north == south)
         throw engine::InvalidInput("convex: invalid poles " + std::to_string(north) + ", " +
                                    std::to_string(south));
-    const auto dist = graph_distance(graph, south);
+    const auto dist = engine::graph_distance(graph, south, "convex");
     for (const int32_t d : dist)
         if (d < 0) throw engine::InvalidInput("convex: graph is not connected");
     int32_t ncomp = 0;
@@ -118,7 +103,7 @@ ConvexWeights convex_weights(const engine::Adjacency& graph, int32_t north, int3
         int32_t tip = branches[b].front();
         for (const int32_t v : branches[b])
             if (dist[v] > dist[tip]) tip = v;
-        const auto tau = graph_distance(graph, tip);
+        const auto tau = engine::graph_distance(graph, tip, "convex");
         int32_t last = 0;  // rings 0..last are in the region
         for (const int32_t v : branches[b]) last = std::max(last, tau[v]);
         if (options.symmetry) {

@@ -9,9 +9,6 @@
 
 namespace voxsphere::stages {
 
-/// Breadth-first graph distance (edges) from `source` to every vertex (−1 if unreachable).
-[[nodiscard]] std::vector<int32_t> graph_distance(const engine::Adjacency& graph, int32_t source);
-
 struct ConvexOptions {
     /// Dead-end branches of fewer distance layers are left harmonic (each layer of a tube shrinks
     /// a harmonic map by ~(2 − √3) ≈ 0.27, Fig. 3.4: 3 layers already lose a factor 50).

@@ -69,7 +69,8 @@ void check_components(const engine::Adjacency& graph, const std::vector<int32_t>
     }
 }
 
-double relative_residual(const SparseMatrix& a, const Vector& x, const Vector& b) {
+template <class Matrix>
+double relative_residual(const Matrix& a, const Vector& x, const Vector& b) {
     const double nb = b.norm();
     const double nr = (b - a * x).norm();
     return nb > 0.0 ? nr / nb : nr;
@@ -352,8 +353,7 @@ std::vector<double> solve_convex_system(const engine::Adjacency& graph,
         local.iterations = 1;
         local.converged = lu.info() == Eigen::Success;
     }
-    const double nb = b.norm();
-    local.residual = nb > 0.0 ? (b - a * x).norm() / nb : (b - a * x).norm();
+    local.residual = relative_residual(a, x, b);
     if (!std::isfinite(local.residual)) local.converged = false;
     for (int32_t i = 0; i < nf; ++i) f[free_vertices[i]] = x[i];
     if (report) *report = local;

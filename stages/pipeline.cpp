@@ -215,8 +215,13 @@ void initial_map(const engine::Adjacency& graph, const engine::Config& config,
             o.min_size = config.clusters.min_size;
             o.max_rounds = config.clusters.max_rounds;
             o.fair_share = config.clusters.fair_share;
-            const engine::Adjacency edges =
-                engine::adjacency_from_triangles(surface.triangles, surface.vertex_count());
+            // The triangles' edge graph: the harmonic systems' graph unless param.graph=quads.
+            engine::Adjacency triangle_graph;
+            if (config.param.graph != "triangles")
+                triangle_graph =
+                    engine::adjacency_from_triangles(surface.triangles, surface.vertex_count());
+            const engine::Adjacency& edges =
+                config.param.graph == "triangles" ? graph : triangle_graph;
             record.clusters = resolve_clusters(edges, surface.vertices, surface.triangles,
                                                record.sphere, o);
             spherical_from_cartesian(record);

@@ -1,9 +1,11 @@
 #include "stages/poles.h"
 
+#include <algorithm>
 #include <string>
 #include <vector>
 
 #include "engine/errors.h"
+#include "engine/graph_util.h"
 
 namespace voxsphere::stages {
 namespace {
@@ -12,25 +14,11 @@ namespace {
 // distance. Throws if some vertex is unreachable.
 std::pair<int32_t, int32_t> farthest_from(const engine::Adjacency& graph, int32_t source) {
     const int32_t n = graph.vertex_count();
-    std::vector<int32_t> dist(static_cast<size_t>(n), -1);
-    std::vector<int32_t> queue;
-    queue.reserve(static_cast<size_t>(n));
-    dist[source] = 0;
-    queue.push_back(source);
-    for (size_t head = 0; head < queue.size(); ++head) {
-        const int32_t v = queue[head];
-        for (const int32_t u : graph.of(v)) {
-            if (u < 0 || u >= n)
-                throw engine::InvalidInput("poles: neighbour " + std::to_string(u) +
-                                           " of vertex " + std::to_string(v) + " out of range");
-            if (dist[u] >= 0) continue;
-            dist[u] = dist[v] + 1;
-            queue.push_back(u);
-        }
-    }
-    if (queue.size() != static_cast<size_t>(n))
+    const auto dist = engine::graph_distance(graph, source, "poles");
+    const auto unreachable = std::count(dist.begin(), dist.end(), -1);
+    if (unreachable > 0)
         throw engine::InvalidInput("poles: graph is disconnected (" +
-                                   std::to_string(n - static_cast<int32_t>(queue.size())) +
+                                   std::to_string(unreachable) +
                                    " vertices unreachable from vertex " +
                                    std::to_string(source) + ")");
     int32_t best = source;

@@ -8,8 +8,10 @@
 #include <system_error>
 #include <unistd.h>
 
+#include "engine/config.h"
 #include "engine/image.h"
 #include "engine/phantoms.h"
+#include "stages/pipeline.h"
 
 namespace voxsphere::testing {
 
@@ -59,6 +61,20 @@ inline std::filesystem::path scratch_dir(const std::string& name) {
 inline std::string shared_data(const std::string& relative) {
     const std::filesystem::path p = std::filesystem::path(VOXSPHERE_SHARED_DATA) / relative;
     return std::filesystem::exists(p) ? p.string() : std::string();
+}
+
+/// A demo phantom through the pipeline with `param.method = method`, the optimizer on or off,
+/// and a degree-1 fit (the tests here look at the sphere map, not the expansion).
+inline engine::ObjectRecord map_record(const std::string& id, const std::string& method,
+                                       bool optimize) {
+    engine::Config config;
+    config.param.method = method;
+    config.optimize.enabled = optimize;
+    config.sh.degree = 1;
+    config.sh.error_degrees = {1};
+    engine::ObjectRecord r;
+    stages::run_pipeline(engine::demo_phantom(id).image, 0, config, r);
+    return r;
 }
 
 }  // namespace voxsphere::testing

@@ -12,6 +12,7 @@
 #include "stages/metrics.h"
 #include "stages/optimize.h"
 #include "stages/pipeline.h"
+#include "tests/helpers.h"
 #include "tests/test_meshes.h"
 
 using namespace voxsphere;
@@ -135,20 +136,11 @@ TEST(ClustersTest, protrusions_clusters_are_found_and_transformed_within_the_emb
     // global T_v can magnify them only as far as v stays inside the map's polyhedron (beyond,
     // the large triangles around the funnel whose circumcircles hold the cluster flip), which
     // gains ~10× here (README); the 10⁴ of issue #4 is Paper III's job.
-    const auto image = engine::demo_phantom("protrusions").image;
-    engine::Config harmonic;
-    harmonic.optimize.enabled = false;
-    harmonic.sh.degree = 1;
-    harmonic.sh.error_degrees = {1};
-    engine::ObjectRecord h;
-    stages::run_pipeline(image, 0, harmonic, h);
+    const auto h = voxsphere::testing::map_record("protrusions", "harmonic", false);
     ASSERT_TRUE(h.failed_stage.empty()) << h.reason;
     ASSERT_LT(h.metrics.area_ratio_min, 1e-6);
 
-    engine::Config resolve = harmonic;
-    resolve.param.method = "cluster_resolve";
-    engine::ObjectRecord r;
-    stages::run_pipeline(image, 0, resolve, r);
+    const auto r = voxsphere::testing::map_record("protrusions", "cluster_resolve", false);
     ASSERT_TRUE(r.failed_stage.empty()) << r.reason;
     const auto& c = r.clusters;
     EXPECT_TRUE(c.ran);

@@ -15,22 +15,12 @@
 #include "stages/latitude.h"
 #include "stages/longitude.h"
 #include "stages/pipeline.h"
+#include "tests/helpers.h"
 #include "tests/test_meshes.h"
 
 using namespace voxsphere;
 
 namespace {
-
-engine::ObjectRecord run(const char* id, const std::string& method, bool optimize) {
-    engine::Config config;
-    config.param.method = method;
-    config.optimize.enabled = optimize;
-    config.sh.degree = 1;
-    config.sh.error_degrees = {1};
-    engine::ObjectRecord r;
-    stages::run_pipeline(engine::demo_phantom(id).image, 0, config, r);
-    return r;
-}
 
 stages::HarmonicOptions krylov() {
     stages::HarmonicOptions o;
@@ -99,7 +89,7 @@ TEST(ConvexTest, non_symmetric_weights_keep_the_maximum_principle) {
 TEST(ConvexTest, graph_distance_counts_edges) {
     const auto mesh = test::octahedron();
     const auto g = engine::adjacency_from_triangles(mesh.triangles, 6);
-    const auto d = stages::graph_distance(g, 0);
+    const auto d = engine::graph_distance(g, 0);
     EXPECT_EQ(d[0], 0);
     EXPECT_EQ(*std::max_element(d.begin(), d.end()), 2);
     EXPECT_EQ(std::count(d.begin(), d.end(), 1), 4);
@@ -108,10 +98,10 @@ TEST(ConvexTest, graph_distance_counts_edges) {
 TEST(ConvexTest, compact_objects_have_no_regions) {
     for (const char* id : {"ellipsoid", "cube_concavity"}) {
         SCOPED_TRACE(id);
-        const auto c = run(id, "convex", false);
+        const auto c = voxsphere::testing::map_record(id, "convex", false);
         ASSERT_TRUE(c.failed_stage.empty()) << c.reason;
         EXPECT_EQ(c.clusters.clusters, 0);
-        const auto h = run(id, "harmonic", false);
+        const auto h = voxsphere::testing::map_record(id, "harmonic", false);
         EXPECT_NEAR(c.metrics.area_ratio_min, h.metrics.area_ratio_min,
                     1e-6 * h.metrics.area_ratio_min);
     }
@@ -121,8 +111,8 @@ TEST(ConvexTest, protrusion_regions_are_found_and_their_cluster_is_reduced) {
     // The two protrusions along x without a pole are dead ends (~281 vertices each are in
     // Paper II's clusters); the weights lift the map's min area ratio from ~6e-15 by > 10⁴
     // (measured 1.1×10⁵ with η = β = 0.3) and the map stays an embedding.
-    const auto h = run("protrusions", "harmonic", false);
-    const auto c = run("protrusions", "convex", false);
+    const auto h = voxsphere::testing::map_record("protrusions", "harmonic", false);
+    const auto c = voxsphere::testing::map_record("protrusions", "convex", false);
     ASSERT_TRUE(c.failed_stage.empty()) << c.reason;
     EXPECT_EQ(c.method, "convex");
     ASSERT_EQ(c.clusters.clusters, 2);
@@ -150,7 +140,7 @@ TEST(ConvexTest, protrusion_regions_are_found_and_their_cluster_is_reduced) {
         EXPECT_LE(b.clusters.sizes[k], c.clusters.sizes[k]);
 
     // Then the optimizer: 0 flips, D_A ≤ 0.1.
-    const auto o = run("protrusions", "convex", true);
+    const auto o = voxsphere::testing::map_record("protrusions", "convex", true);
     ASSERT_TRUE(o.failed_stage.empty()) << o.reason;
     EXPECT_EQ(o.metrics.flips, 0);
     EXPECT_LE(o.metrics.area_distortion, 0.1) << o.optimize.termination;

@@ -13,6 +13,7 @@
 #include "stages/metrics.h"
 #include "stages/pipeline.h"
 #include "stages/sh_fit.h"
+#include "tests/helpers.h"
 #include "tests/test_meshes.h"
 
 using namespace voxsphere;
@@ -69,17 +70,6 @@ double gradient_error(const MapEnergy& energy, std::vector<double> x) {
         err = std::max(err, std::abs(g[k] - (fp - fm) / (2 * h)));
     }
     return err / gmax;
-}
-
-/// A demo phantom through the pipeline with the optimizer off: its harmonic map.
-engine::ObjectRecord harmonic_record(const char* id) {
-    engine::Config config;
-    config.optimize.enabled = false;
-    config.sh.degree = 1;
-    config.sh.error_degrees = {1};
-    engine::ObjectRecord r;
-    stages::run_pipeline(engine::demo_phantom(id).image, 0, config, r);
-    return r;
 }
 
 OptimizeOptions with(Objective objective) {
@@ -243,7 +233,7 @@ TEST(OptimizeTest, results_do_not_depend_on_the_thread_count) {
 TEST(OptimizeTest, every_variant_keeps_a_flip_free_map_flip_free) {
     // Spherical coordinates, unpreconditioned L-BFGS, Ceres and the pure isometric objective
     // must all end flip-free from a flip-free start and not increase the objective.
-    const engine::ObjectRecord r = harmonic_record("ellipsoid");
+    const engine::ObjectRecord r = voxsphere::testing::map_record("ellipsoid", "harmonic", false);
     struct Variant {
         const char* name;
         OptimizeOptions o;
@@ -298,7 +288,7 @@ TEST(OptimizeTest, stopping_rules) {
 TEST(OptimizeTest, area_bound_finish_caps_the_area_distortion_of_a_length_objective) {
     // The isometric objective alone leaves the area distortion of an elongated object well above
     // 0.05; the finish continues with the area objective until D_A ≤ bound, still flip-free.
-    const engine::ObjectRecord r = harmonic_record("bar");
+    const engine::ObjectRecord r = voxsphere::testing::map_record("bar", "harmonic", false);
     ASSERT_TRUE(r.failed_stage.empty()) << r.reason;
     OptimizeOptions o;
     o.objective = Objective::isometric;
