@@ -95,8 +95,9 @@ TEST(ConvexTest, graph_distance_counts_edges) {
     EXPECT_EQ(std::count(d.begin(), d.end(), 1), 4);
 }
 
-TEST(ConvexTest, compact_objects_have_no_regions) {
-    for (const char* id : {"ellipsoid", "cube_concavity"}) {
+TEST(ConvexTest, objects_without_dead_ends_have_no_regions) {
+    // The 6×6×60 bar too: with the poles at its ends it has no dead end (harmonic min r 0.081).
+    for (const char* id : {"ellipsoid", "cube_concavity", "bar"}) {
         SCOPED_TRACE(id);
         const auto c = voxsphere::testing::map_record(id, "convex", false);
         ASSERT_TRUE(c.failed_stage.empty()) << c.reason;
