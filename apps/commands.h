@@ -29,7 +29,8 @@ int run_command(const RunRequest& request);
 
 /// `voxsphere demo`: writes the phantoms to DIR/phantoms/<id>.nii.gz, runs them into
 /// DIR/demo.h5 and prints the metrics table.
-int demo_command(const std::string& dir, engine::Config config, bool quiet);
+/// `stress`: the hierarchy's stress set (engine::stress_phantoms) instead of the demo phantoms.
+int demo_command(const std::string& dir, engine::Config config, bool quiet, bool stress = false);
 
 /// `voxsphere inspect STORE [ID] [--json]`.
 int inspect_command(const std::string& store, const std::string& id, bool json);

@@ -69,6 +69,21 @@ nlohmann::json row_json(const io::IndexRow& r,
         j["cluster_uniform_edge_length"] = number(c.uniform_edge_length);
         j["cluster_edge_length"] = number(c.cluster_edge_length);
     }
+    if (!r.method_reason.empty()) j["method_reason"] = r.method_reason;
+    const auto& h = r.hierarchy;
+    if (h.ran) {
+        j["hierarchy_levels"] = h.levels;
+        j["hierarchy_cluster_vertices"] = h.cluster_vertices;
+        j["hierarchy_clusters_left"] = h.clusters_left;
+        j["hierarchy_refused"] = h.refused;
+        j["hierarchy_build_seconds"] = number(h.build_seconds);
+        j["hierarchy_vertices"] = r.hierarchy_vertices;
+        j["hierarchy_flips_inserted"] = r.hierarchy_flips_inserted;
+        j["hierarchy_flips"] = r.hierarchy_flips;
+        j["hierarchy_area_distortion"] = r.hierarchy_area_distortion;
+        j["hierarchy_iterations"] = r.hierarchy_iterations;
+        j["hierarchy_seconds"] = r.hierarchy_seconds;
+    }
     const auto& e = r.extract;
     j["voxels"] = e.object_voxels;
     j["voxel_volume"] = number(e.voxel_volume);

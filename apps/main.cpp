@@ -91,6 +91,10 @@ int main(int argc, char** argv) {
                 "protrusions) and print their metrics");
     demo_cmd->add_option("--out,-o", demo_dir, "Output folder (phantoms/ and demo.h5)")
         ->capture_default_str();
+    bool demo_stress = false;
+    demo_cmd->add_flag("--stress", demo_stress,
+                       "The hierarchy's stress set instead (bars 1:20 and 1:40, U, spiral ramp, "
+                       "eight arms, thin plate, hand)");
     add_config_options(demo_cmd, demo_cfg);
     demo_cmd->footer(kExitCodes);
 
@@ -195,7 +199,8 @@ int main(int argc, char** argv) {
             run.quiet = quiet;
             return apps::run_command(run);
         }
-        if (*demo_cmd) return apps::demo_command(demo_dir, make_config(demo_cfg), quiet);
+        if (*demo_cmd)
+            return apps::demo_command(demo_dir, make_config(demo_cfg), quiet, demo_stress);
         if (*inspect_cmd) return apps::inspect_command(inspect_store, inspect_id, inspect_json);
         if (*query_cmd) {
             if (query.id.empty() && query.input.empty()) {

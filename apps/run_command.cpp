@@ -172,12 +172,13 @@ int run_command(const RunRequest& request) {
     return summary.failed > 0 ? kExitObjectsFailed : kExitOk;
 }
 
-int demo_command(const std::string& dir, engine::Config config, bool quiet) {
+int demo_command(const std::string& dir, engine::Config config, bool quiet, bool stress) {
     namespace fs = std::filesystem;
     RunRequest request;
     try {
         fs::create_directories(fs::path(dir) / "phantoms");
-        for (const auto& phantom : engine::demo_phantoms()) {
+        for (const auto& phantom :
+             stress ? engine::stress_phantoms() : engine::demo_phantoms()) {
             const std::string path = (fs::path(dir) / "phantoms" / (phantom.id + ".nii.gz")).string();
             io::write_label_image(phantom.image, path);
             request.inputs.push_back(path);

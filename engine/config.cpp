@@ -43,6 +43,19 @@ std::vector<Field> fields(Config& c) {
         {"convex.lateral_weight", &c.convex.lateral_weight},
         {"convex.tipward_weight", &c.convex.tipward_weight},
         {"convex.symmetry", &c.convex.symmetry},
+        {"hierarchy.clusters", &c.hierarchy.clusters},
+        {"hierarchy.base_vertices", &c.hierarchy.base_vertices},
+        {"hierarchy.level_fraction", &c.hierarchy.level_fraction},
+        {"hierarchy.max_degree", &c.hierarchy.max_degree},
+        {"hierarchy.max_levels", &c.hierarchy.max_levels},
+        {"hierarchy.level_objective", &c.hierarchy.level_objective},
+        {"hierarchy.level_iterations", &c.hierarchy.level_iterations},
+        {"hierarchy.level_target_area_distortion", &c.hierarchy.level_target_area_distortion},
+        {"hierarchy.time_budget", &c.hierarchy.time_budget},
+        {"hierarchy.final_objective", &c.hierarchy.final_objective},
+        {"auto.cluster_ratio", &c.automatic.cluster_ratio},
+        {"auto.area_bound", &c.automatic.area_bound},
+        {"auto.starshaped", &c.automatic.starshaped},
         {"optimize.enabled", &c.optimize.enabled},
         {"optimize.objective", &c.optimize.objective},
         {"optimize.area_weight", &c.optimize.area_weight},
@@ -215,12 +228,27 @@ void validate(const Config& c) {
     if (c.surface.max_vertices <= 0) bad("surface.max_vertices", "must be positive");
     const std::string& m = c.param.method;
     if (m != "auto" && m != "harmonic" && m != "cluster_resolve" && m != "convex" &&
-        m != "starshaped") {
-        if (m == "hierarchy")
-            bad("param.method", "'" + m + "' is not implemented yet in this version");
-        bad("param.method",
-            "unknown method '" + m + "' (auto, harmonic, cluster_resolve, convex, starshaped)");
-    }
+        m != "hierarchy" && m != "starshaped")
+        bad("param.method", "unknown method '" + m +
+                                "' (auto, harmonic, cluster_resolve, convex, hierarchy, starshaped)");
+    const auto& h = c.hierarchy;
+    if (h.base_vertices < 8) bad("hierarchy.base_vertices", "must be >= 8");
+    if (!(h.level_fraction > 0.0 && h.level_fraction <= 1.0))
+        bad("hierarchy.level_fraction", "must be in (0, 1]");
+    if (h.max_degree < 3) bad("hierarchy.max_degree", "must be >= 3");
+    if (h.max_levels < 0) bad("hierarchy.max_levels", "must be >= 0");
+    for (const auto* obj : {&h.level_objective, &h.final_objective})
+        if (*obj != "area" && *obj != "isometric" && *obj != "combined")
+            bad(obj == &h.level_objective ? "hierarchy.level_objective"
+                                          : "hierarchy.final_objective",
+                "must be area, isometric or combined");
+    if (h.level_iterations < 0) bad("hierarchy.level_iterations", "must be >= 0");
+    if (!(h.level_target_area_distortion >= 0.0))
+        bad("hierarchy.level_target_area_distortion", "must be >= 0");
+    if (!(h.time_budget > 0.0)) bad("hierarchy.time_budget", "must be positive");
+    if (!(c.automatic.cluster_ratio >= 0.0 && c.automatic.cluster_ratio < 1.0))
+        bad("auto.cluster_ratio", "must be in [0, 1)");
+    if (!(c.automatic.area_bound > 0.0)) bad("auto.area_bound", "must be positive");
     const auto& cl = c.clusters;
     if (!(cl.probability > 0.0 && cl.probability < 1.0))
         bad("clusters.probability", "must be in (0, 1)");

@@ -23,7 +23,8 @@ struct Config {
         int64_t max_vertices = 2'000'000;    ///< objects with more surface vertices fail
     } surface;
     struct Param {
-        std::string method = "auto";  ///< auto | harmonic | cluster_resolve | convex | starshaped
+        /// auto | harmonic | cluster_resolve | convex | hierarchy | starshaped
+        std::string method = "auto";
         std::string graph = "triangles";    ///< neighbours of the harmonic map: triangles | quads
         /// auto (cholesky below 200k vertices, cholmod above: measured crossover) | cholesky
         /// (Eigen sparse LDLT) | cholmod (CHOLMOD supernodal LLT) | cg
@@ -45,6 +46,25 @@ struct Config {
         double tipward_weight = 0.3;   ///< β: weight of a neighbour nearer the region's tip
         bool symmetry = true;          ///< the rotational-symmetry search (Fig. 3.6)
     } convex;
+    /// Coarse-to-fine hierarchy of Paper IV (stages/hierarchy.h; thesis §3.4).
+    struct HierarchyCfg {
+        bool clusters = true;              ///< pre-detected cluster vertices are removed first
+        int32_t base_vertices = 1000;      ///< other vertices are removed while a level is larger
+        double level_fraction = 0.2;       ///< at most this fraction removed per level
+        int32_t max_degree = 12;           ///< vertices with larger crowns stay
+        int32_t max_levels = 200;
+        std::string level_objective = "area";     ///< objective of M0 … MN−1
+        int32_t level_iterations = 100;           ///< optimizer iterations per level
+        double level_target_area_distortion = 0.0;  ///< a level stops once D_A ≤ this (0 = off)
+        double time_budget = 300.0;               ///< seconds for M0 … MN−1
+        std::string final_objective = "isometric";  ///< objective on M (optimize.* otherwise)
+    } hierarchy;
+    /// param.method=auto: predictors and the bound that sends an object to the hierarchy.
+    struct Auto {
+        double cluster_ratio = 1e-6;   ///< harmonic min area ratio below this: cluster method
+        double area_bound = 0.1;       ///< a result with D_A above this goes to the hierarchy
+        bool starshaped = false;       ///< try the star-shaped path first (needs the kernel)
+    } automatic;
     /// Optimization of the sphere map (stages/optimize.h; thesis §2.2.3, §3.2, §3.4).
     struct Optimize {
         bool enabled = true;

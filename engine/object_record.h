@@ -108,6 +108,24 @@ struct ClusterReport {
     double area_ratio_max_after = kNaN;
 };
 
+/// The coarse-to-fine hierarchy of Paper IV (stages/hierarchy.h, param.method=hierarchy).
+/// Per-level vectors run from M0 to M; D_A of a coarse level is measured against the surface
+/// area its triangles stand for.
+struct HierarchyReport {
+    bool ran = false;
+    int32_t levels = 0;                  ///< N + 1 (M0 … MN)
+    int32_t cluster_vertices = 0;        ///< pre-detected (distance layers, no symmetry step)
+    int32_t clusters_left = 0;           ///< of them still in M0
+    int32_t refused = 0;                 ///< removals refused by the planarity safeguards
+    double build_seconds = 0.0;          ///< decimation
+    std::vector<int32_t> vertices;       ///< per level
+    std::vector<int64_t> flips_inserted; ///< after reinsertion, before optimization (M0: harmonic)
+    std::vector<int64_t> flips;          ///< after the level's optimization
+    std::vector<double> area_distortion; ///< D_A after the level's optimization
+    std::vector<int32_t> iterations;     ///< optimizer iterations per level
+    std::vector<double> seconds;         ///< per level (map or reinsertion + optimization)
+};
+
 /// The kernel of the object and its radial map (stages/kernel.h, param.method=starshaped).
 struct KernelReport {
     bool computed = false;           ///< the kernel stage ran
@@ -149,6 +167,8 @@ struct ObjectRecord {
     MapMetrics metrics;               ///< of the final map
     ClusterReport clusters;           ///< Paper II / III figures when they ran
     OptimizeReport optimize;          ///< before/after figures when the map was optimized
+    HierarchyReport hierarchy;        ///< Paper IV levels when the hierarchy ran
+    std::string method_reason;        ///< why param.method=auto chose `method`
 
     // spherical harmonics: (degree+1)² rows × 3 columns (x, y, z), row index l² + l + m
     int32_t sh_degree = -1;

@@ -49,6 +49,59 @@ std::vector<Phantom> demo_phantoms() {
     return out;
 }
 
+std::vector<Phantom> stress_phantoms() {
+    std::vector<Phantom> out;
+    out.push_back({"bar_1x20", make_binary_image({9, 9, 104}, [](auto x, auto y, auto z) {
+                       return in_box(x, y, z, 2, 2, 2, 5, 5, 100);
+                   })});
+    out.push_back({"bar_1x40", make_binary_image({8, 8, 164}, [](auto x, auto y, auto z) {
+                       return in_box(x, y, z, 2, 2, 2, 4, 4, 160);
+                   })});
+    out.push_back({"u_shape", make_binary_image({34, 9, 44}, [](auto x, auto y, auto z) {
+                       return in_box(x, y, z, 2, 2, 2, 5, 5, 40) ||
+                              in_box(x, y, z, 27, 2, 2, 5, 5, 40) ||
+                              in_box(x, y, z, 2, 2, 2, 30, 5, 5);
+                   })});
+    out.push_back({"spiral_ramp", make_binary_image({37, 37, 32}, [](auto x, auto y, auto z) {
+                       const double dx = static_cast<double>(x) - 18.0;
+                       const double dy = static_cast<double>(y) - 18.0;
+                       const double r = std::sqrt(dx * dx + dy * dy);
+                       if (r < 8.0 || r > 16.0) return false;
+                       double a = std::atan2(dy, dx);
+                       if (a < 0.0) a += 2.0 * M_PI;
+                       for (int turn = 0; turn < 2; ++turn) {
+                           const double h = 2.0 + 12.0 * (a + 2.0 * M_PI * turn) / (2.0 * M_PI);
+                           const auto zz = static_cast<double>(z);
+                           if (zz >= h && zz < h + 3.0) return true;
+                       }
+                       return false;
+                   })});
+    out.push_back({"eight_arms", make_binary_image({67, 67, 19}, [](auto x, auto y, auto z) {
+                       const double dx = static_cast<double>(x) - 33.0;
+                       const double dy = static_cast<double>(y) - 33.0;
+                       const double dz = static_cast<double>(z) - 9.0;
+                       if (dx * dx + dy * dy + dz * dz <= 49.0) return true;
+                       for (int k = 0; k < 8; ++k) {
+                           const double c = std::cos(k * M_PI / 4.0), s = std::sin(k * M_PI / 4.0);
+                           const double t = dx * c + dy * s;  // along the arm
+                           const double q = -dx * s + dy * c;
+                           if (t >= 0.0 && t <= 31.0 && q * q + dz * dz <= 1.6 * 1.6) return true;
+                       }
+                       return false;
+                   })});
+    out.push_back({"thin_plate", make_binary_image({44, 34, 7}, [](auto x, auto y, auto z) {
+                       return in_box(x, y, z, 2, 2, 2, 40, 30, 3);
+                   })});
+    out.push_back({"hand", make_binary_image({38, 42, 10}, [](auto x, auto y, auto z) {
+                       if (in_box(x, y, z, 14, 2, 2, 20, 16, 6)) return true;  // palm
+                       for (int f = 0; f < 4; ++f)                            // fingers
+                           if (in_box(x, y, z, 14 + 5 * f + (f > 0 ? 1 : 0), 18, 3, 4, 20, 4))
+                               return true;
+                       return in_box(x, y, z, 2, 8, 3, 12, 4, 4);  // thumb
+                   })});
+    return out;
+}
+
 Phantom demo_phantom(const std::string& id) {
     for (auto& p : demo_phantoms())
         if (p.id == id) return p;

@@ -20,6 +20,13 @@ struct Phantom {
 /// length 24 along ±x and ±y).
 [[nodiscard]] std::vector<Phantom> demo_phantoms();
 
+/// The hierarchy's stress set (issue #5): bar_1x20 (5×5×100), bar_1x40 (4×4×160), u_shape (two
+/// 5×5×40 bars joined by a 5×5×30 one), spiral_ramp (a helical strip: radii 8..16, 3 voxels
+/// thick, two turns rising 12 voxels each), eight_arms (a ball of radius 7 with eight arms of
+/// radius 1.6 and length 24 at 45° steps in one plane), thin_plate (40×30×3) and hand (a
+/// 20×16×6 palm with four 4×4 fingers of length 20 and a 4×4 thumb of length 12).
+[[nodiscard]] std::vector<Phantom> stress_phantoms();
+
 /// One of demo_phantoms() by id. \throws InvalidInput for an unknown id.
 [[nodiscard]] Phantom demo_phantom(const std::string& id);
 

@@ -185,6 +185,40 @@ hid_t file_type<int8_t>() { return H5T_STD_I8LE; }
 template <class T>
 using Stored = std::conditional_t<std::is_same_v<T, bool>, int8_t, T>;
 
+// ---- lists in text columns ("281,281") -----------------------------------------------------
+
+template <class T>
+std::string join_list(const std::vector<T>& values) {
+    std::string out;
+    for (const T& v : values) {
+        if (!out.empty()) out += ',';
+        if constexpr (std::is_floating_point_v<T>) {
+            char buffer[32];
+            std::snprintf(buffer, sizeof buffer, "%.6g", v);
+            out += buffer;
+        } else {
+            out += std::to_string(v);
+        }
+    }
+    return out;
+}
+
+template <class T>
+std::vector<T> split_list(const std::string& text) {
+    std::vector<T> out;
+    for (size_t p = 0; p < text.size();) {
+        size_t end = text.find(',', p);
+        if (end == std::string::npos) end = text.size();
+        const std::string item = text.substr(p, end - p);
+        if constexpr (std::is_floating_point_v<T>)
+            out.push_back(static_cast<T>(std::strtod(item.c_str(), nullptr)));
+        else
+            out.push_back(static_cast<T>(std::stoll(item)));
+        p = end + 1;
+    }
+    return out;
+}
+
 // ---- index schema --------------------------------------------------------------------------
 
 template <class T>
@@ -215,7 +249,14 @@ const Schema& schema() {
          VS_COL("optimize_variables", optimize.variables),
          VS_COL("optimize_solver", optimize.solver),
          VS_COL("optimize_termination", optimize.termination),
-         VS_COL("cluster_method", clusters.method), VS_COL("cluster_sizes", cluster_sizes)},
+         VS_COL("cluster_method", clusters.method), VS_COL("cluster_sizes", cluster_sizes),
+         VS_COL("method_reason", method_reason),
+         VS_COL("hierarchy_vertices", hierarchy_vertices),
+         VS_COL("hierarchy_flips_inserted", hierarchy_flips_inserted),
+         VS_COL("hierarchy_flips", hierarchy_flips),
+         VS_COL("hierarchy_area_distortion", hierarchy_area_distortion),
+         VS_COL("hierarchy_iterations", hierarchy_iterations),
+         VS_COL("hierarchy_seconds", hierarchy_seconds)},
         {VS_COL("label", label), VS_COL("vertices", vertices), VS_COL("triangles", triangles),
          VS_COL("vertex_offset", vertex_offset), VS_COL("triangle_offset", triangle_offset),
          VS_COL("coefficient_offset", coefficient_offset),
@@ -262,7 +303,11 @@ const Schema& schema() {
          VS_COL("clusters", clusters.clusters), VS_COL("clusters_after", clusters.clusters_after),
          VS_COL("cluster_rounds", clusters.rounds),
          VS_COL("cluster_transforms", clusters.transforms),
-         VS_COL("cluster_rejected", clusters.rejected)},
+         VS_COL("cluster_rejected", clusters.rejected),
+         VS_COL("hierarchy_levels", hierarchy.levels),
+         VS_COL("hierarchy_cluster_vertices", hierarchy.cluster_vertices),
+         VS_COL("hierarchy_clusters_left", hierarchy.clusters_left),
+         VS_COL("hierarchy_refused", hierarchy.refused)},
         {VS_COL("area_distortion", metrics.area_distortion),
          VS_COL("area_ratio_min", metrics.area_ratio_min),
          VS_COL("area_ratio_max", metrics.area_ratio_max),
@@ -286,6 +331,7 @@ const Schema& schema() {
          VS_COL("cluster_area_ratio_min_after", clusters.area_ratio_min_after),
          VS_COL("cluster_area_ratio_max_before", clusters.area_ratio_max_before),
          VS_COL("cluster_area_ratio_max_after", clusters.area_ratio_max_after),
+         VS_COL("hierarchy_build_seconds", hierarchy.build_seconds),
          VS_ARR("spacing", 3, frame.spacing), VS_ARR("origin", 3, frame.origin),
          VS_ARR("direction", 9, frame.direction),
          VS_ARR("normalize_translation", 3, normalize_translation),
@@ -297,6 +343,7 @@ const Schema& schema() {
         {VS_COL("latitude_converged", latitude_report.converged),
          VS_COL("longitude_converged", longitude_report.converged),
          VS_COL("optimized", optimize.ran), VS_COL("clusters_ran", clusters.ran),
+         VS_COL("hierarchy_ran", hierarchy.ran),
          VS_COL("kernel_computed", kernel.computed), VS_COL("star_shaped", kernel.star_shaped)},
     };
     return s;
@@ -779,10 +826,16 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     row.longitude_report = rec.longitude_report;
     row.optimize = rec.optimize;
     row.clusters = rec.clusters;
-    for (const int32_t size : rec.clusters.sizes) {
-        if (!row.cluster_sizes.empty()) row.cluster_sizes += ',';
-        row.cluster_sizes += std::to_string(size);
-    }
+    row.cluster_sizes = join_list(rec.clusters.sizes);
+    row.method_reason = rec.method_reason;
+    row.hierarchy = rec.hierarchy;
+    const auto& h = rec.hierarchy;
+    row.hierarchy_vertices = join_list(h.vertices);
+    row.hierarchy_flips_inserted = join_list(h.flips_inserted);
+    row.hierarchy_flips = join_list(h.flips);
+    row.hierarchy_area_distortion = join_list(h.area_distortion);
+    row.hierarchy_iterations = join_list(h.iterations);
+    row.hierarchy_seconds = join_list(h.seconds);
     row.frame = rec.frame;
     row.kernel = rec.kernel;
     for (const auto& t : rec.timings) row.total_seconds += t.seconds;
@@ -1116,13 +1169,15 @@ engine::ObjectRecord StoreReader::read_object(const std::string& id, bool with_a
     rec.longitude_report = r.longitude_report;
     rec.optimize = r.optimize;
     rec.clusters = r.clusters;
-    rec.clusters.sizes.clear();
-    for (size_t p = 0; p < r.cluster_sizes.size();) {
-        size_t end = r.cluster_sizes.find(',', p);
-        if (end == std::string::npos) end = r.cluster_sizes.size();
-        rec.clusters.sizes.push_back(std::stoi(r.cluster_sizes.substr(p, end - p)));
-        p = end + 1;
-    }
+    rec.clusters.sizes = split_list<int32_t>(r.cluster_sizes);
+    rec.method_reason = r.method_reason;
+    rec.hierarchy = r.hierarchy;
+    rec.hierarchy.vertices = split_list<int32_t>(r.hierarchy_vertices);
+    rec.hierarchy.flips_inserted = split_list<int64_t>(r.hierarchy_flips_inserted);
+    rec.hierarchy.flips = split_list<int64_t>(r.hierarchy_flips);
+    rec.hierarchy.area_distortion = split_list<double>(r.hierarchy_area_distortion);
+    rec.hierarchy.iterations = split_list<int32_t>(r.hierarchy_iterations);
+    rec.hierarchy.seconds = split_list<double>(r.hierarchy_seconds);
     if (rec.optimize.ran) rec.optimize.after = r.metrics;  // the final map's metrics
     rec.metrics = r.metrics;
     rec.sh_degree = r.sh_degree;

@@ -12,7 +12,7 @@
 
 namespace voxsphere::io {
 
-inline constexpr int32_t kStoreFormatVersion = 3;  ///< 2: optimization columns; 3: area-bound finish and later columns
+inline constexpr int32_t kStoreFormatVersion = 4;  ///< 2: optimization columns; 3: area-bound finish; 4: hierarchy and auto columns
 
 /// One row of the object index table.
 struct IndexRow {
@@ -48,6 +48,10 @@ struct IndexRow {
     engine::OptimizeReport optimize;
     engine::ClusterReport clusters;  ///< `sizes` travels as the text column cluster_sizes
     std::string cluster_sizes;       ///< "281,281": ClusterReport::sizes
+    std::string method_reason;       ///< why param.method=auto chose the method
+    engine::HierarchyReport hierarchy;  ///< per-level vectors travel as the text columns below
+    std::string hierarchy_vertices, hierarchy_flips_inserted, hierarchy_flips,
+        hierarchy_area_distortion, hierarchy_iterations, hierarchy_seconds;
     engine::ImageFrame frame;
     // Normalization of the coefficients (engine::ObjectRecord's fields of the same names).
     std::array<double, 3> normalize_translation{};

@@ -97,6 +97,7 @@ ConvexWeights convex_weights(const engine::Adjacency& graph, int32_t north, int3
     }
 
     // Symmetry search and weights per region, by rings of distance from the branch's tip.
+    result.branch = member;
     result.weights.assign(graph.neighbors.size(), 1.0);
     std::vector<int32_t> ring(static_cast<size_t>(n), -1);
     for (size_t b = 0; b < branches.size(); ++b) {
@@ -106,6 +107,7 @@ ConvexWeights convex_weights(const engine::Adjacency& graph, int32_t north, int3
         const auto tau = engine::graph_distance(graph, tip, "convex");
         int32_t last = 0;  // rings 0..last are in the region
         for (const int32_t v : branches[b]) last = std::max(last, tau[v]);
+        const int32_t branch_last = last;
         if (options.symmetry) {
             // Extend while the next ring is one connected ring of equal south distance (±1).
             std::vector<std::vector<int32_t>> rings;
@@ -135,7 +137,7 @@ ConvexWeights convex_weights(const engine::Adjacency& graph, int32_t north, int3
         const auto id = static_cast<int32_t>(result.sizes.size());
         int32_t size = 0;
         for (int32_t v = 0; v < n; ++v)
-            if ((tau[v] <= last || member[v] == static_cast<int32_t>(b)) &&
+            if ((member[v] == static_cast<int32_t>(b) || (tau[v] > branch_last && tau[v] <= last)) &&
                 result.region[v] < 0 && v != north && v != south) {
                 result.region[v] = id;
                 ring[v] = tau[v];

@@ -32,6 +32,7 @@ struct ConvexWeights {
     std::vector<int32_t> region;
     std::vector<int32_t> sizes;
     std::vector<int32_t> branches;
+    std::vector<int32_t> branch;  ///< #V: the pre-detected branch of each vertex (−1 outside)
 };
 
 /// Pre-detection (thesis §3.3): graph distance to the south pole; the connected components of
@@ -40,7 +41,8 @@ struct ConvexWeights {
 /// Each maximal dead-end branch of ≥ min_depth layers is a region; the symmetry search then
 /// walks the rings of graph distance from the branch's tip while they stay rotationally
 /// symmetric about the axis (one connected ring whose south distances differ by ≤ 1) and adds
-/// them. Inside a region, weights follow the distance from the tip (Fig. 3.7): 1 to a neighbour
+/// them (the rings beyond the branch only: rings nearer the tip than the branch reaches may
+/// also pass outside it, where the branch is not a tube). Inside a region, weights follow the distance from the tip (Fig. 3.7): 1 to a neighbour
 /// in the ring nearer the root, η in the same ring, β in the ring nearer the tip.
 /// \throws engine::InvalidInput for poles out of range or equal.
 [[nodiscard]] ConvexWeights convex_weights(const engine::Adjacency& graph, int32_t north,

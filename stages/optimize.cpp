@@ -124,7 +124,11 @@ MapEnergy::MapEnergy(std::span<const double> vertices, std::span<const int32_t> 
     barrier_weight_ = options.barrier_weight;
     barrier_margin_ = options.barrier_margin;
 
-    // T_t = 4π·A_t/A from the physical surface (anisotropic spacing gives unequal A_t).
+    // T_t = 4π·A_t/A from the physical surface (anisotropic spacing gives unequal A_t), or
+    // from the given targets.
+    if (!options.target_areas.empty() && options.target_areas.size() != faces)
+        throw engine::InvalidInput("optimize: " + std::to_string(options.target_areas.size()) +
+                                   " target areas for " + std::to_string(faces) + " triangles");
     target_area_.resize(faces);
     double total = 0.0;
     for (size_t t = 0; t < faces; ++t) {
@@ -139,6 +143,17 @@ MapEnergy::MapEnergy(std::span<const double> vertices, std::span<const int32_t> 
     if (!(total > 0.0)) throw engine::InvalidInput("optimize: the surface has zero area");
     const double mean = kFourPi / f;
     inv_mean_target_ = 1.0 / mean;
+    const double surface_total = total;  // the isometric term scales the surface itself
+    if (!options.target_areas.empty()) {
+        total = 0.0;
+        for (size_t t = 0; t < faces; ++t) {
+            if (!(options.target_areas[t] >= 0.0))
+                throw engine::InvalidInput("optimize: negative or NaN target area");
+            target_area_[t] = options.target_areas[t];
+            total += target_area_[t];
+        }
+        if (!(total > 0.0)) throw engine::InvalidInput("optimize: the target areas sum to 0");
+    }
     for (double& a : target_area_) a = std::max(kFourPi * a / total, 1e-6 * mean);
     tri_value_.resize(faces);
     tri_grad_.resize(faces * 9);
@@ -158,7 +173,7 @@ MapEnergy::MapEnergy(std::span<const double> vertices, std::span<const int32_t> 
         e.erase(std::unique(e.begin(), e.end()), e.end());
         edges_.resize(2 * e.size());
         target_length_.resize(e.size());
-        const double scale = std::sqrt(kFourPi / total);
+        const double scale = std::sqrt(kFourPi / surface_total);
         double norm = 0.0;
         for (size_t k = 0; k < e.size(); ++k) {
             edges_[2 * k] = e[k].first;

@@ -71,6 +71,10 @@ struct OptimizeOptions {
     /// term trades area for edge lengths; this caps the trade where the area bound matters more.
     double area_bound = 0.0;
     int32_t area_bound_iterations = 500;  ///< iteration budget of the finish (within the time budget)
+    /// Target areas of the area term per triangle, any positive scale (normalized to sum 4π);
+    /// empty = the surface's triangle areas. The hierarchy (Paper IV) passes the surface area
+    /// each coarse triangle stands for. Not owned: must outlive the call.
+    std::span<const double> target_areas;
 };
 
 [[nodiscard]] const char* to_string(Objective objective);

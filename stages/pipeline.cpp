@@ -11,6 +11,7 @@
 #include "stages/convex.h"
 #include "stages/descriptors.h"
 #include "stages/extract.h"
+#include "stages/hierarchy.h"
 #include "stages/kernel.h"
 #include "stages/latitude.h"
 #include "stages/longitude.h"
@@ -149,39 +150,53 @@ bool try_starshaped(const engine::VoxelMask& mask, const engine::Config& config,
 
 namespace {
 
-/// The initial map of the non-star-shaped methods: poles, (Paper III weights), latitude,
-/// longitude, (Paper II cluster resolving).
-void initial_map(const engine::Adjacency& graph, const engine::Config& config,
-                 engine::ObjectRecord& record) {
-    const auto& surface = record.surface;
-    // `auto` is the harmonic initial map for now (it will choose among the methods).
-    record.method = config.param.method == "auto" ? "harmonic" : config.param.method;
+ConvexOptions convex_options(const engine::Config& config, bool symmetry) {
+    ConvexOptions o;
+    o.min_depth = config.convex.min_depth;
+    o.lateral_weight = config.convex.lateral_weight;
+    o.tipward_weight = config.convex.tipward_weight;
+    o.symmetry = symmetry;
+    return o;
+}
+
+void find_record_poles(const engine::Adjacency& graph, engine::ObjectRecord& record) {
     timed(record, "poles", [&] {
         const Poles poles = find_poles(graph);
         record.north = poles.north;
         record.south = poles.south;
     });
+}
+
+/// The initial map of the non-star-shaped methods after the poles: (Paper III weights),
+/// latitude, longitude, (Paper II cluster resolving). `convex` may hold the weights already
+/// (param.method=auto computed them) and `harmonic` the metrics of the harmonic map.
+void initial_map(const engine::Adjacency& graph, const engine::Config& config,
+                 const std::string& method, engine::ObjectRecord& record,
+                 ConvexWeights convex = {}, const engine::MapMetrics* harmonic = nullptr) {
+    const auto& surface = record.surface;
+    record.method = method;
     const HarmonicOptions solve = harmonic_options(config, surface.vertex_count());
-    ConvexWeights convex;
     if (record.method == "convex") {
         timed(record, "clusters", [&] {
-            ConvexOptions o;
-            o.min_depth = config.convex.min_depth;
-            o.lateral_weight = config.convex.lateral_weight;
-            o.tipward_weight = config.convex.tipward_weight;
-            o.symmetry = config.convex.symmetry;
-            convex = convex_weights(graph, record.north, record.south, o);
+            if (convex.weights.empty())
+                convex = convex_weights(graph, record.north, record.south,
+                                        convex_options(config, config.convex.symmetry));
             auto& c = record.clusters;
             c.ran = true;
             c.method = "convex";
             c.clusters = static_cast<int32_t>(convex.sizes.size());
             c.sizes = convex.sizes;
             // "before": the harmonic map the weights replace (for the comparison).
-            const auto lat = solve_latitude(graph, record.north, record.south, solve);
-            const auto lon =
-                solve_longitude(graph, lat.theta, record.north, record.south, solve);
-            const auto m = compute_map_metrics(surface.vertices, surface.triangles,
-                                               spherical_to_cartesian(lat.theta, lon.phi));
+            engine::MapMetrics m;
+            if (harmonic != nullptr) {
+                m = *harmonic;
+            } else {
+                const auto lat = solve_latitude(graph, record.north, record.south, solve);
+                const auto lon =
+                    solve_longitude(graph, lat.theta, record.north, record.south, solve);
+                m = compute_map_metrics(surface.vertices, surface.triangles,
+                                        spherical_to_cartesian(lat.theta, lon.phi));
+            }
             c.flips_before = m.flips;
             c.area_ratio_min_before = m.area_ratio_min;
             c.area_ratio_max_before = m.area_ratio_max;
@@ -229,6 +244,131 @@ void initial_map(const engine::Adjacency& graph, const engine::Config& config,
     }
 }
 
+void optimize_stage(const engine::Config& config, engine::ObjectRecord& record) {
+    if (!config.optimize.enabled) return;
+    timed(record, "optimize", [&] {
+        record.optimize = optimize_map(record.surface.vertices, record.surface.triangles,
+                                       record.sphere, optimize_options(config.optimize));
+        spherical_from_cartesian(record);
+    });
+}
+
+/// Paper IV: pre-detected cluster vertices (no symmetry step), the hierarchy, its map.
+void hierarchy_map(const engine::Adjacency& graph, const engine::Config& config,
+                   engine::ObjectRecord& record) {
+    const auto& surface = record.surface;
+    const auto& hc = config.hierarchy;
+    record.method = "hierarchy";
+    Hierarchy hierarchy;
+    record.hierarchy = {};
+    timed(record, "hierarchy", [&] {
+        const auto start = std::chrono::steady_clock::now();
+        const auto cluster =
+            hc.clusters ? detect_cluster_vertices(graph, record.north, record.south,
+                                                  config.convex.min_depth)
+                        : std::vector<uint8_t>{};
+        HierarchyOptions o;
+        o.base_vertices = hc.base_vertices;
+        o.level_fraction = hc.level_fraction;
+        o.max_degree = hc.max_degree;
+        o.max_levels = hc.max_levels;
+        const std::array<int32_t, 2> poles{record.north, record.south};
+        hierarchy = build_hierarchy(surface.vertices, surface.triangles, cluster, poles, o);
+        record.hierarchy.build_seconds =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    });
+    timed(record, "hierarchy_map", [&] {
+        HierarchyMapOptions o;
+        o.harmonic = harmonic_options(config, surface.vertex_count());
+        o.level = optimize_options(config.optimize);
+        objective_from_string(hc.level_objective, o.level.objective);
+        o.level.max_iterations = hc.level_iterations;
+        o.level.target_area_distortion = hc.level_target_area_distortion;
+        o.level.area_bound = 0.0;  // levels: the level objective alone
+        o.final = optimize_options(config.optimize);
+        objective_from_string(hc.final_objective, o.final.objective);
+        o.time_budget = hc.time_budget;
+        const double build = record.hierarchy.build_seconds;
+        map_hierarchy(surface.vertices, surface.triangles, hierarchy, record.north, record.south,
+                      o, record.sphere, record.hierarchy, record.optimize);
+        record.hierarchy.build_seconds = build;
+        spherical_from_cartesian(record);
+    });
+}
+
+/// The figures a result is judged by: the optimized map's, else the map's own.
+engine::MapMetrics result_metrics(const engine::ObjectRecord& record) {
+    if (record.optimize.ran) return record.optimize.after;
+    return compute_map_metrics(record.surface.vertices, record.surface.triangles, record.sphere);
+}
+
+std::string short_number(double x) {
+    char buffer[32];
+    std::snprintf(buffer, sizeof buffer, "%.3g", x);
+    return buffer;
+}
+
+/// param.method=auto (issue #5): Paper III weights when the pre-detection finds cluster
+/// regions, Paper II cluster resolving when the harmonic map has clusters anyway, the harmonic
+/// map otherwise; each optimized, and redone with the hierarchy when the result has flips or
+/// D_A above auto.area_bound (the better of the two is kept).
+void auto_map(const engine::Adjacency& graph, const engine::Config& config,
+              engine::ObjectRecord& record) {
+    const auto& surface = record.surface;
+    ConvexWeights regions;
+    timed(record, "predict", [&] {
+        regions = convex_weights(graph, record.north, record.south,
+                                 convex_options(config, config.convex.symmetry));
+    });
+    std::string reason;
+    if (!regions.sizes.empty()) {
+        reason = std::to_string(regions.sizes.size()) + " cluster region" +
+                 (regions.sizes.size() == 1 ? "" : "s") + " pre-detected: convex";
+        initial_map(graph, config, "convex", record, std::move(regions));
+    } else {
+        initial_map(graph, config, "harmonic", record);
+        const auto m = compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
+        if (m.flips > 0 || m.area_ratio_min < config.automatic.cluster_ratio) {
+            reason = "no cluster region pre-detected, harmonic min area ratio " +
+                     short_number(m.area_ratio_min) + ": cluster_resolve";
+            initial_map(graph, config, "cluster_resolve", record);
+        } else {
+            reason = "no cluster region pre-detected, harmonic min area ratio " +
+                     short_number(m.area_ratio_min) + ": harmonic";
+        }
+    }
+    optimize_stage(config, record);
+    const engine::MapMetrics first = result_metrics(record);
+    // optimize.enabled = false asks for the initial map itself: no hierarchy then.
+    if (!config.optimize.enabled ||
+        (first.flips == 0 && first.area_distortion <= config.automatic.area_bound)) {
+        record.method_reason = reason;
+        return;
+    }
+    reason += " + optimize gave " +
+              (first.flips > 0 ? std::to_string(first.flips) + " flips"
+                               : "D_A " + short_number(first.area_distortion)) +
+              ": hierarchy";
+    // Keep the first result in case the hierarchy does worse.
+    const std::string first_method = record.method;
+    std::vector<double> first_sphere = record.sphere;
+    engine::OptimizeReport first_optimize = record.optimize;
+    hierarchy_map(graph, config, record);
+    const engine::MapMetrics second = result_metrics(record);
+    const bool better = second.flips < first.flips ||
+                        (second.flips == first.flips &&
+                         second.area_distortion <= first.area_distortion);
+    if (!better) {
+        reason += " (D_A " + short_number(second.area_distortion) + ", " +
+                  std::to_string(second.flips) + " flips: kept " + first_method + ")";
+        record.method = first_method;
+        record.sphere = std::move(first_sphere);
+        record.optimize = std::move(first_optimize);
+        spherical_from_cartesian(record);
+    }
+    record.method_reason = reason;
+}
+
 }  // namespace
 
 void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::Config& config,
@@ -270,15 +410,18 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
                 " half-spaces applied, kernel.tolerance " +
                 std::to_string(config.kernel.tolerance) + ")");
         mask = {};
+        optimize_stage(config, record);
     } else {
-        initial_map(graph, config, record);
-    }
-    if (config.optimize.enabled) {
-        timed(record, "optimize", [&] {
-            record.optimize = optimize_map(surface.vertices, surface.triangles, record.sphere,
-                                           optimize_options(config.optimize));
-            spherical_from_cartesian(record);
-        });
+        find_record_poles(graph, record);
+        const std::string& method = config.param.method;
+        if (method == "auto") {
+            auto_map(graph, config, record);
+        } else if (method == "hierarchy") {
+            hierarchy_map(graph, config, record);
+        } else {
+            initial_map(graph, config, method, record);
+            optimize_stage(config, record);
+        }
     }
     timed(record, "metrics", [&] {
         // optimize_map already measured its result; the harmonic map is measured here.

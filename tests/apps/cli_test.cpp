@@ -1,5 +1,6 @@
 // End-to-end tests of the voxsphere executable: demo, run, inspect --json, export, exit codes.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <array>
 #include <cstdio>
@@ -51,7 +52,9 @@ std::map<std::string, nlohmann::json> inspect(const std::string& store) {
 }
 
 fs::path temp_dir(const std::string& name) {
-    const fs::path d = fs::temp_directory_path() / ("voxsphere_cli_test_" + name);
+    // The pid keeps concurrent runs of the suite (other checkouts, CI) out of each other's way.
+    const fs::path d = fs::temp_directory_path() /
+                       ("voxsphere_cli_test_" + std::to_string(::getpid()) + "_" + name);
     fs::remove_all(d);
     fs::create_directories(d);
     return d;
@@ -351,7 +354,16 @@ TEST(CliTest, query_finds_the_object_itself_and_export_writes_icosphere_reconstr
     EXPECT_NEAR(groups.at("ellipsoid")["mean_volume"].get<double>(), volume, 1e-4 * volume);
     EXPECT_TRUE(fs::exists(stats_dir / "source_ellipsoid.mean_L20.ply"));
     EXPECT_TRUE(fs::exists(stats_dir / "source_ellipsoid.mean.coefficients.csv"));
+    // By method: auto's choices (harmonic, convex, ...) partition the objects.
     r = run("stats " + store + " --group-by method --json");
     ASSERT_EQ(r.code, 0) << r.out;
-    EXPECT_NE(r.out.find("\"objects\":" + std::to_string(done)), std::string::npos) << r.out;
+    std::istringstream mlines(r.out);
+    size_t grouped = 0;
+    for (std::string line; std::getline(mlines, line);)
+        if (!line.empty() && line[0] == '{') {
+            const auto j = nlohmann::json::parse(line);
+            EXPECT_EQ(j["group"], rows.at(j["ids"][0].get<std::string>())["method"]);
+            grouped += j["objects"].get<size_t>();
+        }
+    EXPECT_EQ(grouped, done) << r.out;
 }

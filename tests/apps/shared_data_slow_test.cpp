@@ -47,7 +47,7 @@ TEST(SharedDataSlowTest, every_object_has_a_result_or_a_reason) {
     const auto data = voxsphere::testing::shared_data("");
     const auto stats_path = voxsphere::testing::shared_data("STATS.tsv");
     if (data.empty() || stats_path.empty()) GTEST_SKIP() << "../shared/data absent";
-    const fs::path dir = fs::temp_directory_path() / "voxsphere_shared_data_test";
+    const fs::path dir = fs::temp_directory_path() / ("voxsphere_shared_data_test_" + std::to_string(::getpid()));
     fs::remove_all(dir);
     fs::create_directories(dir);
     const auto store = (dir / "all.h5").string();

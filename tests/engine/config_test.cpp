@@ -60,8 +60,12 @@ TEST(ConfigTest, overrides_are_checked) {
     EXPECT_NE(expect_config_error([&] { apply_override(c, "input.connectivity=18"); })
                   .find("must be 6 or 26"),
               std::string::npos);
-    EXPECT_NE(expect_config_error([&] { apply_override(c, "param.method=hierarchy"); })
-                  .find("not implemented"),
+    EXPECT_NO_THROW(apply_override(c, "param.method=hierarchy"));
+    EXPECT_NE(expect_config_error([&] { apply_override(c, "hierarchy.level_fraction=0"); })
+                  .find("hierarchy.level_fraction"),
+              std::string::npos);
+    EXPECT_NE(expect_config_error([&] { apply_override(c, "hierarchy.final_objective=x"); })
+                  .find("hierarchy.final_objective"),
               std::string::npos);
     EXPECT_NE(expect_config_error([&] { apply_override(c, "param.method=bogus"); })
                   .find("unknown method"),
