@@ -54,14 +54,18 @@ struct Config {
         int32_t max_degree = 12;           ///< vertices with larger crowns stay
         int32_t max_levels = 200;
         std::string level_objective = "area";     ///< objective of M0 … MN−1
-        int32_t level_iterations = 100;           ///< optimizer iterations per level
-        double level_target_area_distortion = 0.0;  ///< a level stops once D_A ≤ this (0 = off)
+        int32_t level_iterations = 300;           ///< optimizer iterations per level
+        double level_target_area_distortion = 0.05;  ///< a level stops once D_A ≤ this (0 = off)
         double time_budget = 300.0;               ///< seconds for M0 … MN−1
-        std::string final_objective = "isometric";  ///< objective on M (optimize.* otherwise)
+        /// objective on M (optimize.* otherwise); combined: measured 3–9× faster than isometric
+        /// on the stress set with D_A 0.02–0.05 instead of 0.05–0.1 (README)
+        std::string final_objective = "combined";
     } hierarchy;
     /// param.method=auto: predictors and the bound that sends an object to the hierarchy.
     struct Auto {
-        double cluster_ratio = 1e-6;   ///< harmonic min area ratio below this: cluster method
+        /// A flip-free harmonic map with min area ratio below this (and no pre-detected region):
+        /// Paper II cluster resolving before the optimizer.
+        double cluster_ratio = 1e-6;
         double area_bound = 0.1;       ///< a result with D_A above this goes to the hierarchy
         bool starshaped = false;       ///< try the star-shaped path first (needs the kernel)
     } automatic;

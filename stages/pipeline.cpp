@@ -328,13 +328,15 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
     } else {
         initial_map(graph, config, "harmonic", record);
         const auto m = compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
-        if (m.flips > 0 || m.area_ratio_min < config.automatic.cluster_ratio) {
-            reason = "no cluster region pre-detected, harmonic min area ratio " +
-                     short_number(m.area_ratio_min) + ": cluster_resolve";
+        // Flipped triangles (min ratio ≤ 0) are the optimizer's to untangle, not clusters.
+        reason = "no cluster region pre-detected, harmonic " +
+                 (m.flips > 0 ? std::to_string(m.flips) + " flips"
+                              : "min area ratio " + short_number(m.area_ratio_min));
+        if (m.flips == 0 && m.area_ratio_min < config.automatic.cluster_ratio) {
+            reason += ": cluster_resolve";
             initial_map(graph, config, "cluster_resolve", record);
         } else {
-            reason = "no cluster region pre-detected, harmonic min area ratio " +
-                     short_number(m.area_ratio_min) + ": harmonic";
+            reason += ": harmonic";
         }
     }
     optimize_stage(config, record);
@@ -391,7 +393,9 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
                                                             : Diagonal::parallel;
         o.max_vertices = config.surface.max_vertices;
         record.surface = build_surface(mask, o);
-        if (config.param.method != "starshaped") mask = {};  // the kernel needs it
+        const bool kernel = config.param.method == "starshaped" ||
+                            (config.param.method == "auto" && config.automatic.starshaped);
+        if (!kernel) mask = {};  // the kernel needs it
     });
     const auto& surface = record.surface;
     engine::Adjacency graph;
@@ -401,9 +405,15 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
                     ? engine::edge_adjacency_from_ring(surface.ring, surface.ring_edge)
                     : engine::adjacency_from_triangles(surface.triangles, surface.vertex_count());
     });
-    const bool starshaped = config.param.method == "starshaped";
+    // auto with auto.starshaped: the star-shaped path when the kernel is not empty.
+    const bool auto_starshaped = config.param.method == "auto" && config.automatic.starshaped &&
+                                 try_starshaped(mask, config, record);
+    if (auto_starshaped)
+        record.method_reason = "star-shaped: kernel of " + std::to_string(record.kernel.voxels) +
+                               " voxels";
+    const bool starshaped = config.param.method == "starshaped" || auto_starshaped;
     if (starshaped) {
-        if (!try_starshaped(mask, config, record))
+        if (!auto_starshaped && !try_starshaped(mask, config, record))
             throw engine::InvalidInput(
                 "not star-shaped: the kernel is empty (" + std::to_string(record.kernel.applied) +
                 " of " + std::to_string(record.kernel.half_spaces) +
@@ -412,6 +422,7 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
         mask = {};
         optimize_stage(config, record);
     } else {
+        mask = {};
         find_record_poles(graph, record);
         const std::string& method = config.param.method;
         if (method == "auto") {

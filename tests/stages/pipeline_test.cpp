@@ -100,3 +100,26 @@ TEST(PipelineTest, real_spharm_pdm_blob) {
                 r.metrics.area_distortion, r.metrics.area_ratio_min, r.metrics.length_distortion,
                 r.reconstruction.back().rms_voxels);
 }
+
+TEST(PipelineTest, auto_chooses_by_the_predictors_and_says_why) {
+    engine::Config config;
+    engine::ObjectRecord star, bar, protrusions;
+    config.automatic.starshaped = true;
+    stages::run_pipeline(engine::demo_phantom("ellipsoid").image, 0, config, star);
+    EXPECT_EQ(star.method, "starshaped");
+    EXPECT_NE(star.method_reason.find("star-shaped: kernel of"), std::string::npos);
+    config.automatic.starshaped = false;
+    stages::run_pipeline(engine::demo_phantom("bar").image, 0, config, bar);
+    EXPECT_EQ(bar.method, "harmonic");
+    EXPECT_NE(bar.method_reason.find("no cluster region pre-detected"), std::string::npos);
+    // An area bound no optimized map meets sends the object to the hierarchy, and the better
+    // result of the two is kept with the reason.
+    config.automatic.area_bound = 1e-6;
+    stages::run_pipeline(engine::demo_phantom("protrusions").image, 0, config, protrusions);
+    EXPECT_NE(protrusions.method_reason.find("cluster regions pre-detected: convex"),
+              std::string::npos);
+    EXPECT_NE(protrusions.method_reason.find(": hierarchy"), std::string::npos)
+        << protrusions.method_reason;
+    EXPECT_TRUE(protrusions.hierarchy.ran);
+    EXPECT_EQ(protrusions.metrics.flips, 0);
+}
