@@ -16,6 +16,8 @@
 #include "stages/poles.h"
 #include "stages/surface.h"
 #include "stages/topology.h"
+#include "io/image_io.h"
+#include "tests/helpers.h"
 #include "tests/test_meshes.h"
 
 using namespace voxsphere;
@@ -87,6 +89,26 @@ TEST(HierarchyTest, every_level_of_the_phantoms_is_a_sphere_and_reinsertion_is_e
                                            .vertices.size()),
                   1000);
         EXPECT_EQ(h.clusters_left, 0);
+        expect_valid_levels(s, h);
+    }
+}
+
+TEST(HierarchyTest, every_level_of_real_objects_is_a_sphere_and_reinsertion_is_exact) {
+    // The SPHARM-PDM blob, the niivue hippocampus and two TotalSegmentator-like torso labels whose
+    // harmonic maps have extreme clusters (README: harmonic + optimize ends at D_A up to 1.7).
+    const std::pair<const char*, int64_t> objects[] = {
+        {"spharm-pdm-testing/InputImageTestForGen.nrrd", 0},
+        {"niivue-demo-images/hippo.nii.gz", 0},
+        {"niivue-demo-images/torsoLabel.nii.gz", 2},
+        {"niivue-demo-images/torsoLabel.nii.gz", 9}};
+    for (const auto& [file, label] : objects) {
+        SCOPED_TRACE(std::string(file) + " label " + std::to_string(label));
+        const auto path = voxsphere::testing::shared_data(file);
+        if (path.empty()) GTEST_SKIP() << "../shared/data absent";
+        const auto image = io::read_label_image(path);
+        const auto s = stages::build_surface(stages::extract_object(image, label).mask, {});
+        const auto h = pipeline_hierarchy(s);
+        if (s.vertex_count() > 1000 || h.cluster_vertices > 0) EXPECT_GE(h.level_count(), 2);
         expect_valid_levels(s, h);
     }
 }
