@@ -136,10 +136,7 @@ public:
         LevelMesh m;
         std::vector<uint8_t> seen(faces_.size(), 0);
         for (const auto& fs : vface_)
-            for (const int32_t f : fs) {
-                if (seen[f]) continue;
-                seen[f] = 1;
-            }
+            for (const int32_t f : fs) seen[f] = 1;
         for (size_t f = 0; f < faces_.size(); ++f)
             if (seen[f]) {
                 m.triangles.insert(m.triangles.end(), faces_[f].begin(), faces_[f].end());
