@@ -74,6 +74,8 @@ target_compile_definitions(voxsphere_io PRIVATE ${HDF5_C_DEFINITIONS})
 file(GLOB VOXSPHERE_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/apps/*.cpp)
 add_executable(voxsphere ${VOXSPHERE_APP_SOURCES})
 target_link_libraries(voxsphere PRIVATE voxsphere_io voxsphere_stages CLI11::CLI11)
+# `report` runs scripts/report.py from the source tree (or a folder next to the executable).
+target_compile_definitions(voxsphere PRIVATE VOXSPHERE_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
 # --- tests: one executable per tests/**/<name>_test.cpp ---------------------------------------
 if(VOXSPHERE_BUILD_TESTS)

@@ -28,8 +28,9 @@ struct RunRequest {
 int run_command(const RunRequest& request);
 
 /// `voxsphere demo`: writes the phantoms to DIR/phantoms/<id>.nii.gz, runs them into
-/// DIR/demo.h5 and prints the metrics table.
-int demo_command(const std::string& dir, engine::Config config, bool quiet);
+/// DIR/demo.h5, prints the metrics table and (unless !report) writes the run's HTML report to
+/// DIR/report/index.html (report_command) and prints its path.
+int demo_command(const std::string& dir, engine::Config config, bool quiet, bool report = true);
 
 /// `voxsphere inspect STORE [ID] [--json]`.
 int inspect_command(const std::string& store, const std::string& id, bool json);
@@ -70,6 +71,21 @@ struct StatsRequest {
 /// `voxsphere stats STORE --group-by label|source|method [--out-dir DIR]`: mean normalized
 /// coefficients per group, the mean shapes' volume and area, and their reconstructions.
 int stats_command(const StatsRequest& request);
+
+struct ReportRequest {
+    std::string store, out_dir;
+    std::vector<std::string> ids;  ///< empty: every object
+    int32_t level = 4;             ///< icosphere level of the reconstructions shown
+    bool initial_map = true;       ///< also draw the harmonic map when the stored map is not it
+    bool quiet = false;
+};
+/// `voxsphere report STORE --out DIR [--ids A,B]`: DIR/index.html with the run's table and the
+/// pictures of every object (scripts/report.py, matplotlib); prints the page's path.
+int report_command(const ReportRequest& request);
+
+/// Degrees of the reconstructions shown for an object fitted up to `fitted`: 5, 10, 20, or
+/// fitted/4, fitted/2, fitted when it was fitted lower (distinct, ≥ 1).
+[[nodiscard]] std::vector<int32_t> report_degrees(int32_t fitted);
 
 /// Prints the per-object metrics table of a store (used by demo and inspect).
 void print_metrics_table(const std::string& store);

@@ -3,6 +3,7 @@
 #include <nlohmann/json.hpp>
 
 #include "apps/commands.h"
+#include "apps/row_json.h"
 #include "io/store.h"
 
 namespace voxsphere::apps {
@@ -11,7 +12,8 @@ namespace {
 
 nlohmann::json number(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
 
-/// The --json fields of DESIGN §5: identity, status, counts and every §6 metric by name.
+}  // namespace
+
 nlohmann::json row_json(const io::IndexRow& r,
                         const std::vector<engine::StageTiming>& timings) {
     nlohmann::json j;
@@ -117,6 +119,8 @@ nlohmann::json row_json(const io::IndexRow& r,
     }
     return j;
 }
+
+namespace {
 
 std::string fmt(double v, const char* f = "%.3g") {
     if (!std::isfinite(v)) return "-";

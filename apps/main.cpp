@@ -89,8 +89,11 @@ int main(int argc, char** argv) {
     auto* demo_cmd = app.add_subcommand(
         "demo", "Run the built-in phantoms (ellipsoid, cube_concavity, bar, bent_bar, "
                 "protrusions) and print their metrics");
-    demo_cmd->add_option("--out,-o", demo_dir, "Output folder (phantoms/ and demo.h5)")
+    demo_cmd->add_option("--out,-o", demo_dir, "Output folder (phantoms/, demo.h5, report/)")
         ->capture_default_str();
+    bool demo_report = true;
+    demo_cmd->add_flag("--no-report{false}", demo_report,
+                       "Do not write the HTML report (DIR/report/index.html)");
     add_config_options(demo_cmd, demo_cfg);
     demo_cmd->footer(kExitCodes);
 
@@ -176,6 +179,22 @@ int main(int argc, char** argv) {
     stats_cmd->add_flag("--json", stats.json, "One JSON object per group and line");
     stats_cmd->footer(kExitCodes);
 
+    apps::ReportRequest report;
+    auto* report_cmd = app.add_subcommand(
+        "report", "HTML report of a store: the run's table, maps, area plots, reconstructions");
+    report_cmd->add_option("store", report.store, "HDF5 store")->required();
+    report_cmd->add_option("--out,-o", report.out_dir, "Output folder (index.html, img/)")
+        ->required();
+    report_cmd->add_option("--ids", report.ids, "Only these objects, e.g. --ids a,b")
+        ->delimiter(',');
+    report_cmd->add_option("--level", report.level,
+                           "Icosphere level of the reconstructions shown")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 6));
+    report_cmd->add_flag("--no-initial-map{false}", report.initial_map,
+                         "Do not compute and draw the harmonic initial map");
+    report_cmd->footer(kExitCodes);
+
     try {
         app.parse(argc, argv);
     } catch (const CLI::CallForHelp& e) {
@@ -195,7 +214,8 @@ int main(int argc, char** argv) {
             run.quiet = quiet;
             return apps::run_command(run);
         }
-        if (*demo_cmd) return apps::demo_command(demo_dir, make_config(demo_cfg), quiet);
+        if (*demo_cmd) return apps::demo_command(demo_dir, make_config(demo_cfg), quiet,
+                                                   demo_report);
         if (*inspect_cmd) return apps::inspect_command(inspect_store, inspect_id, inspect_json);
         if (*query_cmd) {
             if (query.id.empty() && query.input.empty()) {
@@ -204,6 +224,10 @@ int main(int argc, char** argv) {
             }
             query.quiet = quiet;
             return apps::query_command(query);
+        }
+        if (*report_cmd) {
+            report.quiet = quiet;
+            return apps::report_command(report);
         }
         if (*stats_cmd) return apps::stats_command(stats);
         if (*index_cmd) return apps::index_command(index_store, index_nlist, quiet);

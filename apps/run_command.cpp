@@ -172,7 +172,7 @@ int run_command(const RunRequest& request) {
     return summary.failed > 0 ? kExitObjectsFailed : kExitOk;
 }
 
-int demo_command(const std::string& dir, engine::Config config, bool quiet) {
+int demo_command(const std::string& dir, engine::Config config, bool quiet, bool report) {
     namespace fs = std::filesystem;
     RunRequest request;
     try {
@@ -194,6 +194,18 @@ int demo_command(const std::string& dir, engine::Config config, bool quiet) {
     if (code == kExitError) return code;
     print_metrics_table(request.store);
     std::printf("store: %s\n", request.store.c_str());
+    if (report) {
+        ReportRequest r;
+        r.store = request.store;
+        r.out_dir = (fs::path(dir) / "report").string();
+        r.quiet = quiet;
+        std::fflush(stdout);
+        // The store is whole either way: a report that cannot be drawn (say, matplotlib is
+        // missing) is reported on stderr but does not change the demo's exit code.
+        if (report_command(r) != kExitOk)
+            std::fprintf(stderr, "voxsphere: demo: no report (see above); the store is %s\n",
+                         request.store.c_str());
+    }
     return code;
 }
 

@@ -27,6 +27,25 @@ except ImportError as e:  # pragma: no cover
              "and run with /usr/bin/python3")
 
 
+def object_arrays(f, i):
+    """Arrays of index row i of an open store: surface vertices and triangles, the sphere map
+    (points, theta, phi) and the method, as a dict (docs/store_format.md)."""
+    ix = f["index"]
+
+    def part(name, offset, count):
+        o, c = int(ix[offset][i]), int(ix[count][i])
+        return f[name][o:o + c]
+
+    return {
+        "vertices": part("surface/vertices", "vertex_offset", "vertices"),
+        "triangles": part("surface/triangles", "triangle_offset", "triangles"),
+        "sphere": part("sphere/points", "sphere_offset", "sphere_count"),
+        "theta": part("sphere/theta", "theta_offset", "theta_count"),
+        "phi": part("sphere/phi", "phi_offset", "phi_count"),
+        "method": ix["method"].asstr()[i],
+    }
+
+
 def load(path, object_id):
     with h5py.File(path, "r") as f:
         ix = f["index"]
@@ -37,17 +56,8 @@ def load(path, object_id):
         i = ids.index(object_id)
         if ix["status"].asstr()[i] != "done":
             sys.exit(f"plot_maps: {path}: object '{object_id}' failed: {ix['reason'].asstr()[i]}")
-
-        def part(name, offset, count):
-            o, c = int(ix[offset][i]), int(ix[count][i])
-            return f[name][o:o + c]
-
-        tri = part("surface/triangles", "triangle_offset", "triangles")
-        u = part("sphere/points", "sphere_offset", "sphere_count")
-        theta = part("sphere/theta", "theta_offset", "theta_count")
-        phi = part("sphere/phi", "phi_offset", "phi_count")
-        method = ix["method"].asstr()[i]
-    return tri, u, theta, phi, method
+        a = object_arrays(f, i)
+    return a["triangles"], a["sphere"], a["theta"], a["phi"], a["method"]
 
 
 def spherical_areas(u, tri):
@@ -57,19 +67,30 @@ def spherical_areas(u, tri):
     return 2 * np.arctan2(np.abs(det), den), det
 
 
-def plot_map(tri, theta, phi, title, path):
+def draw_map(ax, tri, theta, phi, linewidth=0.2):
+    """The map's edges in the (phi, theta) plane (Fig. 2.3b): dense clusters show as dark."""
     edges = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
     edges = edges[edges[:, 0] < edges[:, 1]]
     seg = np.stack([np.stack([phi[edges[:, 0]], theta[edges[:, 0]]], 1),
                     np.stack([phi[edges[:, 1]], theta[edges[:, 1]]], 1)], 1)
     # Edges across the date line would span the plot: leave them out, as Fig. 2.3b does.
     seg = seg[np.abs(seg[:, 0, 0] - seg[:, 1, 0]) < np.pi]
-    fig, ax = plt.subplots(figsize=(10, 5))
-    ax.add_collection(LineCollection(seg, linewidths=0.2, colors="k"))
+    ax.add_collection(LineCollection(seg, linewidths=linewidth, colors="k"))
     ax.set_xlim(0, 2 * np.pi)
     ax.set_ylim(np.pi, 0)
     ax.set_xlabel("φ")
     ax.set_ylabel("θ")
+
+
+def sorted_relative_areas(u, tri):
+    """Spherical triangle areas relative to 4 pi / F, sorted (Fig. 3.3c), and the flip count."""
+    e, det = spherical_areas(u, tri)
+    return np.sort(e / (4 * np.pi / len(tri))), int((det <= 0).sum())
+
+
+def plot_map(tri, theta, phi, title, path):
+    fig, ax = plt.subplots(figsize=(10, 5))
+    draw_map(ax, tri, theta, phi)
     ax.set_title(title)
     fig.tight_layout()
     fig.savefig(path, dpi=150)
@@ -89,9 +110,7 @@ def main():
         if not path:
             sys.exit(f"plot_maps: '{spec}' is not LABEL=STORE.h5")
         tri, u, theta, phi, method = load(path, args.id)
-        e, det = spherical_areas(u, tri)
-        rel = np.sort(e / (4 * np.pi / len(tri)))
-        flips = int((det <= 0).sum())
+        rel, flips = sorted_relative_areas(u, tri)
         ax.plot(np.log10(np.maximum(rel, 1e-300)),
                 label=f"{label} ({method}; min {rel[0]:.1e}, {flips} flips)")
         plot_map(tri, theta, phi, f"{args.id}: {label} ({method})",

@@ -2,10 +2,12 @@
 /// Procedural voxel fixtures for the tests (STYLE: tests/helpers.h).
 #include <array>
 #include <cstdint>
+#include <cstdio>
 #include <filesystem>
 #include <initializer_list>
 #include <string>
 #include <system_error>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include "engine/config.h"
@@ -14,6 +16,23 @@
 #include "stages/pipeline.h"
 
 namespace voxsphere::testing {
+
+/// Exit code and output (stdout and stderr together) of a shell command.
+struct ShellResult {
+    int code = -1;
+    std::string out;
+};
+inline ShellResult shell(const std::string& command) {
+    ShellResult r;
+    FILE* p = popen((command + " 2>&1").c_str(), "r");
+    if (p == nullptr) return r;
+    std::array<char, 4096> buf{};
+    size_t n;
+    while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
+    const int status = pclose(p);
+    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    return r;
+}
 
 /// A mask of `size` voxels (with the caller's margin) holding the listed voxels.
 inline engine::VoxelMask mask_of(std::array<int64_t, 3> size,

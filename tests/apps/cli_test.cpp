@@ -18,22 +18,10 @@ namespace fs = std::filesystem;
 
 namespace {
 
-struct Result {
-    int code = -1;
-    std::string out;
-};
+using Result = voxsphere::testing::ShellResult;
 
 Result run(const std::string& args) {
-    const std::string cmd = std::string(VOXSPHERE_BINARY) + " " + args + " 2>&1";
-    Result r;
-    FILE* p = popen(cmd.c_str(), "r");
-    if (p == nullptr) return r;
-    std::array<char, 4096> buf{};
-    size_t n;
-    while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-    const int status = pclose(p);
-    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    return r;
+    return voxsphere::testing::shell(std::string(VOXSPHERE_BINARY) + " " + args);
 }
 
 std::map<std::string, nlohmann::json> inspect(const std::string& store) {
@@ -61,8 +49,10 @@ fs::path temp_dir(const std::string& name) {
 
 TEST(CliTest, demo_runs_every_phantom) {
     const auto dir = temp_dir("demo");
-    const auto r = run("demo --quiet --out " + dir.string());
+    // The demo's report is tested in report_slow_test (pictures take a while); here it is off.
+    const auto r = run("demo --quiet --no-report --out " + dir.string());
     ASSERT_TRUE(r.code == 0 || r.code == 3) << r.out;
+    EXPECT_FALSE(fs::exists(dir / "report"));
     for (const char* id : {"ellipsoid", "cube_concavity", "bar", "bent_bar", "protrusions"})
         EXPECT_TRUE(fs::exists(dir / "phantoms" / (std::string(id) + ".nii.gz"))) << id;
     const auto rows = inspect((dir / "demo.h5").string());
@@ -87,7 +77,7 @@ TEST(CliTest, demo_runs_every_phantom) {
 
 TEST(CliTest, export_gives_matching_surface_and_sphere) {
     const auto dir = temp_dir("export");
-    ASSERT_EQ(run("demo --quiet --out " + dir.string()).code == 1, false);
+    ASSERT_EQ(run("demo --quiet --no-report --out " + dir.string()).code == 1, false);
     const auto store = (dir / "demo.h5").string();
     for (const char* format : {"ply", "obj"}) {
         const auto out = dir / format;
@@ -112,7 +102,7 @@ TEST(CliTest, export_gives_matching_surface_and_sphere) {
 
 TEST(CliTest, starshaped_run_stores_and_exports_the_kernel) {
     const auto dir = temp_dir("starshaped");
-    ASSERT_NE(run("demo --quiet --out " + dir.string()).code, 1);
+    ASSERT_NE(run("demo --quiet --no-report --out " + dir.string()).code, 1);
     const auto phantoms = dir / "phantoms";
     const auto store = (dir / "star.h5").string();
     const auto r = run("run " + (phantoms / "ellipsoid.nii.gz").string() + " " +
@@ -183,7 +173,7 @@ TEST(CliTest, bad_objects_become_failure_records) {
     const auto dir = temp_dir("objects");
     // An unreadable file and a good phantom in one run: one failure record, one result.
     const auto good = dir / "good";
-    ASSERT_EQ(run("demo --quiet --out " + good.string()).code == 1, false);
+    ASSERT_EQ(run("demo --quiet --no-report --out " + good.string()).code == 1, false);
     { std::ofstream(dir / "broken.nii.gz") << "this is not an image"; }
     const auto store = (dir / "s.h5").string();
     const auto r = run("run --quiet " + (dir / "broken.nii.gz").string() + " " +
@@ -264,7 +254,7 @@ TEST(CliTest, label_maps_binary_labels_and_manifests) {
 
 TEST(CliTest, query_finds_the_object_itself_and_export_writes_icosphere_reconstructions) {
     const auto dir = temp_dir("query");
-    ASSERT_NE(run("demo --quiet --out " + dir.string()).code, 1);
+    ASSERT_NE(run("demo --quiet --no-report --out " + dir.string()).code, 1);
     const auto store = (dir / "demo.h5").string();
     const auto rows = inspect(store);
     size_t done = 0;

@@ -1,0 +1,230 @@
+// `voxsphere report STORE --out DIR`: the HTML report of a run (issue #10). The C++ side reads
+// the store, evaluates what only it can (the SH reconstructions at three degrees with
+// stages/reconstruct, the harmonic initial map with the latitude/longitude stages) into
+// DIR/meshes/, writes the manifest DIR/report.json (the `inspect --json` rows plus those files)
+// and runs scripts/report.py (matplotlib) which draws the pictures and writes DIR/index.html.
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <set>
+
+#include "apps/commands.h"
+#include "apps/row_json.h"
+#include "engine/errors.h"
+#include "engine/graph_util.h"
+#include "io/mesh_io.h"
+#include "io/store.h"
+#include "stages/latitude.h"
+#include "stages/longitude.h"
+#include "stages/poles.h"
+#include "stages/reconstruct.h"
+
+extern char** environ;
+
+namespace voxsphere::apps {
+
+namespace fs = std::filesystem;
+
+std::vector<int32_t> report_degrees(int32_t fitted) {
+    if (fitted < 0) return {};
+    std::vector<int32_t> d;
+    if (fitted >= 20)
+        d = {5, 10, 20};
+    else
+        d = {std::max(1, fitted / 4), std::max(1, fitted / 2), fitted};
+    for (auto& L : d) L = std::min(L, fitted);
+    d.erase(std::unique(d.begin(), d.end()), d.end());
+    return d;
+}
+
+namespace {
+
+constexpr int kScriptMissingModules = 4;  ///< report.py's exit code for a failed import
+
+/// A file-name prefix for an object id (ids may hold any character).
+std::string file_safe(const std::string& id) {
+    std::string s = id;
+    for (char& c : s)
+        if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' || c == '.'))
+            c = '_';
+    return s.empty() || s[0] == '.' ? "_" + s : s;
+}
+
+/// The report script: $VOXSPHERE_SCRIPTS_DIR, the source tree this binary was built from, or a
+/// folder next to the executable (build/../scripts, bin/../share/voxsphere/scripts).
+fs::path find_script(const char* name) {
+    std::vector<fs::path> candidates;
+    if (const char* env = std::getenv("VOXSPHERE_SCRIPTS_DIR")) candidates.emplace_back(env);
+    candidates.emplace_back(fs::path(VOXSPHERE_SOURCE_DIR) / "scripts");
+    std::error_code ec;
+    const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+    if (!ec) {
+        candidates.push_back(exe.parent_path().parent_path() / "scripts");
+        candidates.push_back(exe.parent_path().parent_path() / "share" / "voxsphere" / "scripts");
+    }
+    for (const auto& dir : candidates)
+        if (fs::is_regular_file(dir / name, ec)) return dir / name;
+    std::string tried;
+    for (const auto& dir : candidates) tried += " " + (dir / name).string();
+    throw engine::IoError(std::string("cannot find the report script ") + name + " (tried" +
+                          tried + "; set VOXSPHERE_SCRIPTS_DIR)");
+}
+
+/// Debian's python (the one with python3-matplotlib), unless $VOXSPHERE_PYTHON says otherwise.
+std::string python() {
+    if (const char* env = std::getenv("VOXSPHERE_PYTHON")) return env;
+    std::error_code ec;
+    return fs::exists("/usr/bin/python3", ec) ? "/usr/bin/python3" : "python3";
+}
+
+/// Runs argv (no shell); returns its exit code (−1 if it could not start or was killed).
+int run_process(const std::vector<std::string>& args) {
+    std::vector<char*> argv;
+    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    pid_t pid = 0;
+    if (posix_spawnp(&pid, argv[0], nullptr, nullptr, argv.data(), environ) != 0) return -1;
+    int status = 0;
+    if (waitpid(pid, &status, 0) < 0) return -1;
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+/// The harmonic initial map (thesis §2.2.2) of a stored surface, from the stored poles, with
+/// the store's graph choice: the map the optimizer (or cluster resolving) started from is not
+/// kept in the store, so it is computed again for the pictures.
+std::vector<double> harmonic_map(const engine::ObjectRecord& record,
+                                 const engine::Config& config) {
+    const auto& s = record.surface;
+    const engine::Adjacency graph =
+        config.param.graph == "quads"
+            ? engine::edge_adjacency_from_ring(s.ring, s.ring_edge)
+            : engine::adjacency_from_triangles(s.triangles, s.vertex_count());
+    int32_t north = record.north, south = record.south;
+    if (north < 0 || south < 0 || north == south) {
+        const auto poles = stages::find_poles(graph);
+        north = poles.north;
+        south = poles.south;
+    }
+    stages::HarmonicOptions o;
+    o.solver = s.vertex_count() >= 200'000 ? stages::LinearSolver::cholmod
+                                           : stages::LinearSolver::cholesky;
+    const auto lat = stages::solve_latitude(graph, north, south, o);
+    const auto lon = stages::solve_longitude(graph, lat.theta, north, south, o);
+    return stages::spherical_to_cartesian(lat.theta, lon.phi);
+}
+
+}  // namespace
+
+int report_command(const ReportRequest& request) {
+    const auto start = std::chrono::steady_clock::now();
+    try {
+        const io::StoreReader store(request.store);
+        const engine::Config config =
+            engine::parse_config(store.config_toml(), request.store + ": config");
+        const auto& index = store.index();
+        std::set<std::string> wanted(request.ids.begin(), request.ids.end());
+        for (const auto& id : wanted)
+            if (store.find(id) < 0)
+                throw engine::InvalidInput(request.store + ": no object '" + id + "'");
+
+        const fs::path out(request.out_dir);
+        std::error_code ec;
+        // img/ and meshes/ are the report's own: no pictures of an earlier report stay behind.
+        fs::remove_all(out / "img", ec);
+        fs::remove_all(out / "meshes", ec);
+        fs::create_directories(out / "meshes", ec);
+        if (ec)
+            throw engine::IoError(request.out_dir + ": cannot create folder (" + ec.message() +
+                                  ")");
+        const stages::SphereMesh sphere = stages::icosphere(request.level);
+
+        nlohmann::json manifest;
+        manifest["store"] = fs::absolute(request.store).string();
+        manifest["software_version"] = store.software_version();
+        manifest["store_created"] = store.created();
+        manifest["icosphere_level"] = request.level;
+        manifest["objects"] = nlohmann::json::array();
+        std::set<std::string> prefixes;
+        for (size_t i = 0; i < index.size(); ++i) {
+            const auto& r = index[i];
+            if (!wanted.empty() && !wanted.count(r.id)) continue;
+            const bool done = r.status == "done";
+            const engine::ObjectRecord record = store.read_object(r.id, done);
+            nlohmann::json o;
+            o["index"] = i;
+            o["row"] = row_json(r, record.timings);
+            std::string prefix = file_safe(r.id);
+            if (!prefixes.insert(prefix).second) prefixes.insert(prefix += "_" + std::to_string(i));
+            o["prefix"] = prefix;
+            o["reconstructions"] = nlohmann::json::array();
+            if (done && record.sh_degree >= 0) {
+                for (const int32_t L : report_degrees(record.sh_degree)) {
+                    const auto rec =
+                        stages::reconstruct(record.coefficients, record.sh_degree, sphere, {L});
+                    const std::string file =
+                        "meshes/" + prefix + ".reconstruction_L" + std::to_string(L) + ".ply";
+                    io::write_mesh((out / file).string(), io::MeshFormat::ply, rec.vertices,
+                                   rec.triangles);
+                    o["reconstructions"].push_back({{"degree", L}, {"file", file}});
+                }
+            }
+            // The harmonic map, unless the stored map is that map.
+            const bool stored_is_harmonic = r.method == "harmonic" && !r.optimize.ran;
+            if (done && request.initial_map && !stored_is_harmonic) {
+                try {
+                    const auto u = harmonic_map(record, config);
+                    const std::string file = "meshes/" + prefix + ".harmonic.sphere.ply";
+                    io::write_mesh((out / file).string(), io::MeshFormat::ply, u,
+                                   record.surface.triangles);
+                    o["harmonic_map"] = file;
+                } catch (const std::exception& e) {
+                    o["harmonic_map_error"] = e.what();
+                }
+            }
+            manifest["objects"].push_back(std::move(o));
+        }
+        const fs::path manifest_path = out / "report.json";
+        {
+            std::ofstream f(manifest_path);
+            f << manifest.dump(1) << '\n';
+            f.close();
+            if (!f) throw engine::IoError(manifest_path.string() + ": write failed");
+        }
+        const fs::path script = find_script("report.py");
+        const int code = run_process({python(), script.string(), manifest_path.string()});
+        if (code == kScriptMissingModules || code < 0) {
+            std::fprintf(stderr,
+                         "voxsphere: report: %s %s %s; the pictures need Debian's "
+                         "python3-numpy, python3-h5py and python3-matplotlib (apt-get install "
+                         "python3-numpy python3-h5py python3-matplotlib)\n",
+                         python().c_str(), script.c_str(),
+                         code < 0 ? "could not run" : "is missing a Python module");
+            return kExitError;
+        }
+        if (code != 0) {
+            std::fprintf(stderr, "voxsphere: report: %s failed (exit %d): see its message\n",
+                         script.c_str(), code);
+            return kExitError;
+        }
+        const double seconds =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        if (!request.quiet)
+            std::fprintf(stderr, "voxsphere: report of %zu objects in %.1f s\n",
+                         manifest["objects"].size(), seconds);
+        std::printf("report: %s\n", (out / "index.html").string().c_str());
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "voxsphere: %s\n", e.what());
+        return kExitError;
+    }
+    return kExitOk;
+}
+
+}  // namespace voxsphere::apps

@@ -1,0 +1,17 @@
+#pragma once
+/// One object's index row as JSON (`inspect --json`, the report's table): shared by the inspect
+/// and report commands so that both name the fields alike.
+#include <nlohmann/json.hpp>
+#include <vector>
+
+#include "io/store.h"
+
+namespace voxsphere::apps {
+
+/// The --json fields of DESIGN §5: identity, status, counts, every §6 metric by name, the
+/// reconstruction errors per degree (`reconstruction_rms_voxels_L<d>`, …) and `stage_seconds`.
+/// Non-finite numbers become null.
+[[nodiscard]] nlohmann::json row_json(const io::IndexRow& r,
+                                      const std::vector<engine::StageTiming>& timings);
+
+}  // namespace voxsphere::apps

@@ -1,0 +1,474 @@
+#!/usr/bin/python3
+"""Draws the pictures of a voxsphere report and writes its HTML page (issue #10).
+
+Called by `voxsphere report STORE --out DIR`, which writes DIR/report.json (the objects'
+`inspect --json` rows, the reconstruction meshes and harmonic maps it evaluated in DIR/meshes/)
+before running this script:
+
+    /usr/bin/python3 scripts/report.py DIR/report.json
+
+Writes DIR/img/<object>.*.png and DIR/index.html (opens from disk: no server, no network).
+Per object and per map it has (the stored map, and the harmonic initial map when the stored one
+is not that map): the surface coloured by the per-triangle area ratio r_t (log10, one colour
+scale per object) beside the sphere map from two opposite sides; the map in the (phi, theta)
+plane (Fig. 2.3b); one chart of the sorted spherical areas of all maps (Fig. 3.3c); the
+original surface beside the reconstructions at three degrees (Fig. 2.1, 3.2).
+Needs Debian's python3-numpy, python3-h5py and python3-matplotlib (run with /usr/bin/python3).
+"""
+import html
+import json
+import math
+import os
+import sys
+import time
+
+try:
+    import h5py
+    import numpy as np
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib import cm, colors
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+except ImportError as e:  # pragma: no cover
+    print(f"report.py: {e}; install Debian's python3-numpy python3-h5py python3-matplotlib "
+          "(apt-get install python3-numpy python3-h5py python3-matplotlib) and run with "
+          "/usr/bin/python3", file=sys.stderr)
+    sys.exit(4)
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import plot_maps  # noqa: E402  (the (phi, theta) map and sorted areas, shared)
+
+DPI = 100
+# Figure sizes in inches at DPI: the page gives every picture its size in pixels.
+SIZE_SURFACE_SPHERE = (13.0, 4.4)
+SIZE_PHI_THETA = (10.0, 5.0)
+SIZE_AREAS = (8.0, 4.5)
+SIZE_RECONSTRUCTIONS = (13.0, 3.6)
+# Triangles drawn per 3D panel at most: larger meshes are decimated for display only.
+DISPLAY_TRIANGLES = 16000
+CMAP = "viridis"  # compressed triangles (clusters, r << 1) dark, expanded ones bright
+ELEV, AZIM = 20.0, -60.0
+ZOOM = 1.45  # mplot3d leaves wide margins around its box
+
+
+def read_ply(path):
+    """The binary little-endian PLY of voxsphere's io::write_mesh (double x y z; uchar 3 +
+    int32 faces): vertices (V, 3) and triangles (F, 3)."""
+    with open(path, "rb") as f:
+        nv = nf = 0
+        while True:
+            line = f.readline()
+            if not line:
+                raise ValueError(f"{path}: no end_header")
+            words = line.decode("ascii").split()
+            if words[:2] == ["element", "vertex"]:
+                nv = int(words[2])
+            elif words[:2] == ["element", "face"]:
+                nf = int(words[2])
+            elif words and words[0] == "format" and words[1] != "binary_little_endian":
+                raise ValueError(f"{path}: not binary little-endian")
+            elif words == ["end_header"]:
+                break
+        v = np.frombuffer(f.read(24 * nv), dtype="<f8").reshape(nv, 3)
+        face = np.frombuffer(f.read(13 * nf), dtype=np.dtype([("n", "u1"), ("i", "<i4", 3)]))
+    if nv and len(v) != nv or len(face) != nf or (nf and (face["n"] != 3).any()):
+        raise ValueError(f"{path}: truncated or not a triangle mesh")
+    return v, face["i"].astype(np.int64)
+
+
+def triangle_areas(v, tri):
+    return 0.5 * np.linalg.norm(np.cross(v[tri[:, 1]] - v[tri[:, 0]],
+                                         v[tri[:, 2]] - v[tri[:, 0]]), axis=1)
+
+
+def log_area_ratio(v, tri, u):
+    """log10 r_t, r_t = (E_t / 4 pi) / (A_t / A) (DESIGN §6); flipped triangles count by |E_t|."""
+    e, _ = plot_maps.spherical_areas(u, tri)
+    a = triangle_areas(v, tri)
+    r = (e / (4 * np.pi)) / np.maximum(a / a.sum(), 1e-300)
+    return np.log10(np.maximum(r, 1e-300))
+
+
+class Display:
+    """A display copy of a mesh: the mesh itself when small, else a vertex clustering on a
+    uniform grid of the surface (matplotlib has no decimation, and VTK's vtkQuadricClustering
+    would pull Debian's large python3-vtk9 in for a picture; this is a few lines of numpy).
+    Per-triangle values are carried by area-weighted vertex means; sphere positions by the
+    normalized mean of the cluster's sphere points."""
+
+    def __init__(self, v, tri, target=DISPLAY_TRIANGLES):
+        self.full = len(tri) <= target
+        self.v, self.tri = v, tri
+        if self.full:
+            return
+        area = triangle_areas(v, tri)
+        h = math.sqrt(2.0 * area.sum() / target)
+        for _ in range(8):
+            keys = np.floor((v - v.min(0)) / h).astype(np.int64)
+            _, inv = np.unique(keys, axis=0, return_inverse=True)
+            inv = inv.reshape(-1)
+            g = inv[tri]
+            keep = (g[:, 0] != g[:, 1]) & (g[:, 1] != g[:, 2]) & (g[:, 2] != g[:, 0])
+            g = g[keep]
+            _, first = np.unique(np.sort(g, axis=1), axis=0, return_index=True)
+            if len(first) <= 1.25 * target:
+                break
+            h *= 1.25
+        self.inv, self.clusters = inv, int(inv.max()) + 1
+        self.dtri = g[np.sort(first)]
+        # Vertex weights: a third of the incident triangles' areas.
+        self.w = np.zeros(len(v))
+        for k in range(3):
+            np.add.at(self.w, tri[:, k], area / 3)
+        self.area = area
+
+    def positions(self, p, unit=False):
+        if self.full:
+            return p
+        s = np.zeros((self.clusters, 3))
+        np.add.at(s, self.inv, p * self.w[:, None])
+        if unit:
+            return s / np.maximum(np.linalg.norm(s, axis=1), 1e-300)[:, None]
+        c = np.zeros(self.clusters)
+        np.add.at(c, self.inv, self.w)
+        return s / np.maximum(c, 1e-300)[:, None]
+
+    def triangles(self):
+        return self.tri if self.full else self.dtri
+
+    def values(self, per_triangle):
+        if self.full:
+            return per_triangle
+        vv = np.zeros(len(self.v))
+        for k in range(3):
+            np.add.at(vv, self.tri[:, k], per_triangle * self.area / 3)
+        s = np.zeros(self.clusters)
+        c = np.zeros(self.clusters)
+        np.add.at(s, self.inv, vv)
+        np.add.at(c, self.inv, self.w)
+        cv = s / np.maximum(c, 1e-300)
+        return cv[self.dtri].mean(axis=1)
+
+
+def view_vector(elev, azim):
+    e, a = math.radians(elev), math.radians(azim)
+    return np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
+
+
+def draw_mesh(ax, v, tri, facecolors, elev, azim, limits):
+    """Shaded triangles seen from (elev, azim); faces turned away are culled (closed,
+    outward-oriented meshes), which also spares mplot3d's painter's sort most of its errors."""
+    n = np.cross(v[tri[:, 1]] - v[tri[:, 0]], v[tri[:, 2]] - v[tri[:, 0]])
+    n /= np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]
+    d = view_vector(elev, azim)
+    front = n @ d > 0
+    # Light from above and to the right of the viewer: voxel faces of every visible
+    # orientation keep half their brightness or more.
+    light = view_vector(elev + 25, azim + 15)
+    shade = 0.4 + 0.6 * np.clip(n[front] @ light, 0, 1)
+    fc = np.asarray(facecolors)
+    fc = fc[front] if fc.ndim == 2 else np.tile(fc, (int(front.sum()), 1))
+    fc = fc.copy()
+    fc[:, :3] *= shade[:, None]
+    coll = Poly3DCollection(v[tri[front]], facecolors=fc, edgecolors="none", linewidths=0,
+                            antialiased=False)
+    ax.add_collection3d(coll)
+    c, r = limits
+    ax.set_xlim(c[0] - r, c[0] + r)
+    ax.set_ylim(c[1] - r, c[1] + r)
+    ax.set_zlim(c[2] - r, c[2] + r)
+    ax.set_box_aspect((1, 1, 1), zoom=ZOOM)
+    ax.view_init(elev=elev, azim=azim)
+    ax.set_axis_off()
+
+
+def limits_of(v):
+    """Centre and half-size of the view box: the bounding box's half diagonal, so that the
+    object stays inside the panel from every side at ZOOM."""
+    lo, hi = v.min(0), v.max(0)
+    return (lo + hi) / 2, 0.5 * float(np.linalg.norm(hi - lo))
+
+
+def save(fig, path):
+    fig.savefig(path, dpi=DPI)  # no bbox_inches: the size stays exactly figsize × DPI
+    plt.close(fig)
+
+
+def picture_surface_sphere(path, disp, v, u, values, norm, title):
+    fig = plt.figure(figsize=SIZE_SURFACE_SPHERE)
+    cmap = plt.get_cmap(CMAP)
+    fcol = cmap(norm(disp.values(values)))
+    tri = disp.triangles()
+    dv = disp.positions(v)
+    du = disp.positions(u, unit=True)
+    panels = [(dv, ELEV, AZIM, "surface, coloured by r_t"),
+              (du, ELEV, AZIM, "sphere map, same side"),
+              (du, -ELEV, AZIM + 180, "sphere map, opposite side")]
+    for k, (p, elev, azim, name) in enumerate(panels):
+        ax = fig.add_axes([0.01 + k * 0.3, 0.02, 0.3, 0.86], projection="3d")
+        draw_mesh(ax, p, tri, fcol, elev, azim,
+                  limits_of(p) if k == 0 else (np.zeros(3), 1.0))
+        ax.set_title(name, fontsize=10)
+    cax = fig.add_axes([0.925, 0.12, 0.015, 0.7])
+    fig.colorbar(cm.ScalarMappable(norm=norm, cmap=cmap), cax=cax,
+                 label="log₁₀ r_t (area ratio)")
+    fig.suptitle(title + ("" if disp.full else
+                          f"  [display: {len(tri)} of {len(values)} triangles]"), fontsize=11)
+    save(fig, path)
+
+
+def picture_phi_theta(path, tri, u, title):
+    theta = np.arccos(np.clip(u[:, 2], -1, 1))
+    phi = np.mod(np.arctan2(u[:, 1], u[:, 0]), 2 * np.pi)
+    fig, ax = plt.subplots(figsize=SIZE_PHI_THETA)
+    plot_maps.draw_map(ax, tri, theta, phi, linewidth=0.15 if len(tri) > 20000 else 0.3)
+    ax.set_title(title)
+    fig.tight_layout()
+    save(fig, path)
+
+
+def picture_areas(path, curves, title):
+    fig, ax = plt.subplots(figsize=SIZE_AREAS)
+    for label, rel, flips in curves:
+        x = np.linspace(0, 1, len(rel))
+        ax.plot(x, np.log10(np.maximum(rel, 1e-300)),
+                label=f"{label}: min {rel[0]:.1e}, max {rel[-1]:.1e}, {flips} flips")
+    ax.axhline(0, color="0.6", linewidth=0.8)
+    ax.set_xlabel("triangles, sorted by spherical area (fraction)")
+    ax.set_ylabel("log₁₀ (E_t / (4π/F))")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    save(fig, path)
+
+
+def picture_reconstructions(path, disp, v, recons, title):
+    fig = plt.figure(figsize=SIZE_RECONSTRUCTIONS)
+    lim = limits_of(v)
+    panels = [("original surface", disp.positions(v), disp.triangles())]
+    panels += [(f"degree {d}", rv, rt) for d, rv, rt in recons]
+    width = 0.98 / max(len(panels), 1)
+    for k, (name, p, tri) in enumerate(panels):
+        ax = fig.add_axes([0.01 + k * width, 0.02, width, 0.86], projection="3d")
+        draw_mesh(ax, p, tri, colors.to_rgba("#8fb4d9"), ELEV, AZIM, lim)
+        ax.set_title(name, fontsize=10)
+    fig.suptitle(title, fontsize=11)
+    save(fig, path)
+
+
+# ---- the page --------------------------------------------------------------------------------
+
+def fmt(v, spec=".3g"):
+    if v is None:
+        return "–"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return format(v, spec) if math.isfinite(v) else "–"
+    return str(v)
+
+
+def columns(rows):
+    """(header, key, format) of the table; reconstruction errors for every degree present."""
+    degrees = sorted({int(k.rsplit("L", 1)[1]) for r in rows for k in r
+                      if k.startswith("reconstruction_rms_voxels_L")})
+    cols = [("id", "id", None), ("method", "method", None), ("status", "status", None),
+            ("reason", "reason", None), ("vertices", "vertices", None),
+            ("flips", "flips", None), ("initial flips", "initial_flips", None),
+            ("D_A", "area_distortion", ".4f"), ("initial D_A", "initial_area_distortion", ".4f"),
+            ("min r", "area_ratio_min", ".2e"), ("max r", "area_ratio_max", ".3g"),
+            ("D_L", "length_distortion", ".4f"), ("SH degree", "sh_degree", None)]
+    cols += [(f"RMS L{d} (vox)", f"reconstruction_rms_voxels_L{d}", ".3f") for d in degrees]
+    cols += [(f"max L{d} (vox)", f"reconstruction_max_voxels_L{d}", ".3f") for d in degrees[-1:]]
+    cols += [(f"vol. err L{d}", f"volume_rel_error_L{d}", "+.4f") for d in degrees[-1:]]
+    cols += [("optimize s", "optimize_seconds", ".2f"), ("total s", "seconds", ".2f")]
+    return cols
+
+
+SORT_JS = """
+document.querySelectorAll('table.sortable th').forEach(function (th, col) {
+  th.addEventListener('click', function () {
+    var table = th.closest('table'), body = table.tBodies[0];
+    var asc = th.getAttribute('data-dir') !== 'asc';
+    table.querySelectorAll('th').forEach(function (h) { h.removeAttribute('data-dir'); });
+    th.setAttribute('data-dir', asc ? 'asc' : 'desc');
+    var rows = Array.prototype.slice.call(body.rows);
+    rows.sort(function (a, b) {
+      var x = a.cells[col].getAttribute('data-v'), y = b.cells[col].getAttribute('data-v');
+      var nx = parseFloat(x), ny = parseFloat(y), r;
+      if (!isNaN(nx) && !isNaN(ny)) r = nx - ny;
+      else if (isNaN(nx) !== isNaN(ny)) r = isNaN(nx) ? 1 : -1;
+      else r = x < y ? -1 : x > y ? 1 : 0;
+      return asc ? r : -r;
+    });
+    rows.forEach(function (r) { body.appendChild(r); });
+  });
+});
+"""
+
+CSS = """
+body { font-family: sans-serif; margin: 1.5em; color: #222; }
+table { border-collapse: collapse; font-size: 12px; }
+th, td { border: 1px solid #ccc; padding: 2px 6px; text-align: right; }
+td.t { text-align: left; max-width: 28em; }
+th { background: #eee; cursor: pointer; user-select: none; }
+th[data-dir=asc]::after { content: " ▲"; } th[data-dir=desc]::after { content: " ▼"; }
+tr.failed td { background: #fdecec; }
+img { display: block; margin: 0.5em 0; max-width: 100%; height: auto; }
+section { border-top: 2px solid #ddd; margin-top: 2em; }
+.note { color: #666; font-size: 13px; }
+"""
+
+
+def page(manifest, objects, out_dir):
+    rows = [o["row"] for o in objects]
+    cols = columns(rows)
+    e = html.escape
+    h = ["<!DOCTYPE html>", "<html lang=\"en\"><head><meta charset=\"utf-8\">",
+         "<link rel=\"icon\" href=\"data:,\">",
+         f"<title>voxsphere report: {e(os.path.basename(manifest['store']))}</title>",
+         f"<style>{CSS}</style></head><body>",
+         f"<h1>voxsphere report: {e(manifest['store'])}</h1>",
+         f"<p class=\"note\">{len(rows)} objects; store written by voxsphere "
+         f"{e(manifest['software_version'])} at {e(manifest['store_created'])}; report made "
+         f"{time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())}. r_t = (E_t/4π)/(A_t/A) is the "
+         "area ratio of triangle t (DESIGN §6); click a column to sort.</p>",
+         "<table class=\"sortable\"><thead><tr>"]
+    h += [f"<th>{e(name)}</th>" for name, _, _ in cols]
+    h.append("</tr></thead><tbody>")
+    for o in objects:
+        r = o["row"]
+        cls = "" if r.get("status") == "done" else " class=\"failed\""
+        h.append(f"<tr{cls}>")
+        for name, key, spec in cols:
+            v = r.get(key)
+            text = fmt(v, spec) if spec else fmt(v)
+            sv = "" if v is None else (str(v) if not isinstance(v, float) or math.isfinite(v)
+                                       else "")
+            if key == "id":
+                text = f"<a href=\"#{e(o['prefix'])}\">{e(text)}</a>"
+            else:
+                text = e(text)
+            tcls = " class=\"t\"" if spec is None and key in ("id", "method", "status",
+                                                              "reason") else ""
+            h.append(f"<td{tcls} data-v=\"{e(sv)}\">{text}</td>")
+        h.append("</tr>")
+    h.append("</tbody></table>")
+    for o in objects:
+        r = o["row"]
+        h.append(f"<section id=\"{e(o['prefix'])}\"><h2>{e(r['id'])}</h2>")
+        h.append(f"<p class=\"note\">{e(r.get('source', ''))} · label {r.get('label')} · "
+                 f"method {e(str(r.get('method')))} · {r.get('vertices')} vertices, "
+                 f"{r.get('triangles')} triangles</p>")
+        if r.get("status") != "done":
+            h.append(f"<p>failed in stage {e(str(r.get('failed_stage')))}: "
+                     f"{e(str(r.get('reason')))}</p></section>")
+            continue
+        if o.get("harmonic_map_error"):
+            h.append(f"<p class=\"note\">harmonic map not drawn: "
+                     f"{e(o['harmonic_map_error'])}</p>")
+        for pic in o["pictures"]:
+            w, hh = pic["size"]
+            h.append(f"<h3>{e(pic['title'])}</h3>")
+            h.append(f"<img src=\"{e(pic['file'])}\" width=\"{w}\" height=\"{hh}\" "
+                     f"alt=\"{e(pic['title'])}\">")
+        h.append("</section>")
+    h.append(f"<script>{SORT_JS}</script></body></html>")
+    with open(os.path.join(out_dir, "index.html"), "w", encoding="utf-8") as f:
+        f.write("\n".join(h) + "\n")
+
+
+def pixels(size):
+    return [int(round(size[0] * DPI)), int(round(size[1] * DPI))]
+
+
+def object_pictures(f, o, out_dir):
+    """Draws one done object's pictures; returns [{file, title, size}]."""
+    r = o["row"]
+    a = plot_maps.object_arrays(f, o["index"])
+    v, tri = a["vertices"], a["triangles"].astype(np.int64)
+    p = o["prefix"]
+    maps = []
+    if o.get("harmonic_map"):
+        u0, t0 = read_ply(os.path.join(out_dir, o["harmonic_map"]))
+        if len(u0) != len(v) or len(t0) != len(tri):
+            raise ValueError(f"{o['harmonic_map']}: not the surface's vertices and triangles")
+        maps.append(("harmonic", "harmonic initial map (recomputed)", u0))
+    final = r.get("method", "")
+    if r.get("optimized"):
+        final += " + optimizer"
+    maps.append(("final", f"stored map ({final})", a["sphere"]))
+    values = [log_area_ratio(v, tri, u) for _, _, u in maps]
+    # One colour scale for all maps of the object: ±the largest |log10 r| seen, within [0.5, 6].
+    m = max(float(np.max(np.abs(x))) for x in values)
+    m = min(max(m, 0.5), 6.0)
+    norm = colors.Normalize(vmin=-m, vmax=m, clip=True)
+    disp = Display(v, tri)
+    pics = []
+    curves = []
+    for (name, label, u), val in zip(maps, values):
+        file = f"img/{p}.{name}.surface_sphere.png"
+        picture_surface_sphere(os.path.join(out_dir, file), disp, v, u, val, norm,
+                               f"{r['id']}: {label}")
+        pics.append({"file": file, "title": f"{label}: surface and sphere, area ratio",
+                     "size": pixels(SIZE_SURFACE_SPHERE)})
+        file = f"img/{p}.{name}.phi_theta.png"
+        picture_phi_theta(os.path.join(out_dir, file), tri, u,
+                          f"{r['id']}: {label} in the (φ, θ) plane")
+        pics.append({"file": file, "title": f"{label}: (φ, θ) plane",
+                     "size": pixels(SIZE_PHI_THETA)})
+        rel, flips = plot_maps.sorted_relative_areas(u, tri)
+        curves.append((label, rel, flips))
+    file = f"img/{p}.areas.png"
+    picture_areas(os.path.join(out_dir, file), curves,
+                  f"{r['id']}: sorted spherical triangle areas")
+    pics.append({"file": file, "title": "sorted spherical triangle areas (log₁₀)",
+                 "size": pixels(SIZE_AREAS)})
+    if o["reconstructions"]:
+        recons = []
+        for rec in o["reconstructions"]:
+            rv, rt = read_ply(os.path.join(out_dir, rec["file"]))
+            recons.append((rec["degree"], rv, rt))
+        file = f"img/{p}.reconstructions.png"
+        picture_reconstructions(os.path.join(out_dir, file), disp, v, recons,
+                                f"{r['id']}: SH reconstructions (icosphere level "
+                                f"{o.get('icosphere_level', '')})".replace(" level )", ")"))
+        pics.append({"file": file, "title": "original surface and SH reconstructions",
+                     "size": pixels(SIZE_RECONSTRUCTIONS)})
+    return pics
+
+
+def main():
+    if len(sys.argv) != 2:
+        sys.exit("usage: report.py DIR/report.json")
+    manifest_path = sys.argv[1]
+    out_dir = os.path.dirname(os.path.abspath(manifest_path))
+    with open(manifest_path, encoding="utf-8") as fh:
+        manifest = json.load(fh)
+    os.makedirs(os.path.join(out_dir, "img"), exist_ok=True)
+    objects = manifest["objects"]
+    with h5py.File(manifest["store"], "r") as f:
+        for o in objects:
+            o["pictures"] = []
+            o["icosphere_level"] = manifest.get("icosphere_level")
+            if o["row"].get("status") != "done":
+                continue
+            try:
+                o["pictures"] = object_pictures(f, o, out_dir)
+            except Exception as ex:  # one object's pictures must not lose the whole report
+                print(f"report.py: object '{o['row']['id']}': {ex}", file=sys.stderr)
+                o["harmonic_map_error"] = f"pictures failed: {ex}"
+                o["pictures_failed"] = True
+    page(manifest, objects, out_dir)
+    failed = [o["row"]["id"] for o in objects if o.get("pictures_failed")]
+    if failed:
+        print(f"report.py: the pictures of {len(failed)} objects failed: {', '.join(failed)}",
+              file=sys.stderr)
+        sys.exit(3)
+
+
+if __name__ == "__main__":
+    main()
