@@ -41,15 +41,17 @@ import plot_maps  # noqa: E402  (the (phi, theta) map and sorted areas, shared)
 
 DPI = 100
 # Figure sizes in inches at DPI: the page gives every picture its size in pixels.
-SIZE_SURFACE_SPHERE = (13.0, 4.4)
+SIZE_SURFACE_SPHERE = (15.0, 4.0)
 SIZE_PHI_THETA = (10.0, 5.0)
 SIZE_AREAS = (8.0, 4.5)
 SIZE_RECONSTRUCTIONS = (13.0, 3.6)
 # Triangles drawn per 3D panel at most: larger meshes are decimated for display only.
 DISPLAY_TRIANGLES = 16000
 CMAP = "viridis"  # compressed triangles (clusters, r << 1) dark, expanded ones bright
-ELEV, AZIM = 20.0, -60.0
-ZOOM = 1.45  # mplot3d leaves wide margins around its box
+# Objects are drawn in their principal frame (longest axis across, second up, the viewer
+# looking almost along the shortest): the view shows the most of the shape.
+ELEV, AZIM = 25.0, -65.0
+ZOOM = 1.3  # mplot3d leaves wide margins around its box
 
 
 def read_ply(path):
@@ -163,10 +165,10 @@ def draw_mesh(ax, v, tri, facecolors, elev, azim, limits):
     n /= np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]
     d = view_vector(elev, azim)
     front = n @ d > 0
-    # Light from above and to the right of the viewer: voxel faces of every visible
-    # orientation keep half their brightness or more.
-    light = view_vector(elev + 25, azim + 15)
-    shade = 0.4 + 0.6 * np.clip(n[front] @ light, 0, 1)
+    # A light near the viewer (a little above, a little right): every visible face is lit,
+    # faces of different orientations stay apart.
+    light = view_vector(elev + 10, azim + 20)
+    shade = 0.35 + 0.65 * np.clip(n[front] @ light, 0, 1)
     fc = np.asarray(facecolors)
     fc = fc[front] if fc.ndim == 2 else np.tile(fc, (int(front.sum()), 1))
     fc = fc.copy()
@@ -183,11 +185,22 @@ def draw_mesh(ax, v, tri, facecolors, elev, azim, limits):
     ax.set_axis_off()
 
 
+def principal_frame(v):
+    """Centre c and rotation R (rows: display x, y, z) with the principal axes of the vertices:
+    the longest along x, the second along z (up), the shortest along y (towards the viewer)."""
+    c = v.mean(0)
+    w, e = np.linalg.eigh(np.cov((v - c).T))
+    e = e[:, np.argsort(w)[::-1]]
+    r = np.stack([e[:, 0], e[:, 2], e[:, 1]])
+    if np.linalg.det(r) < 0:
+        r[1] = -r[1]
+    return c, r
+
+
 def limits_of(v):
-    """Centre and half-size of the view box: the bounding box's half diagonal, so that the
-    object stays inside the panel from every side at ZOOM."""
+    """Centre and half-size of the view box (in the principal frame): the largest half extent."""
     lo, hi = v.min(0), v.max(0)
-    return (lo + hi) / 2, 0.5 * float(np.linalg.norm(hi - lo))
+    return (lo + hi) / 2, 0.55 * float((hi - lo).max())
 
 
 def save(fig, path):
@@ -203,14 +216,16 @@ def picture_surface_sphere(path, disp, v, u, values, norm, title):
     dv = disp.positions(v)
     du = disp.positions(u, unit=True)
     panels = [(dv, ELEV, AZIM, "surface, coloured by r_t"),
-              (du, ELEV, AZIM, "sphere map, same side"),
+              (dv, -ELEV, AZIM + 180, "surface, opposite side"),
+              (du, ELEV, AZIM, "sphere map, as the surface"),
               (du, -ELEV, AZIM + 180, "sphere map, opposite side")]
+    surface_limits = limits_of(dv)
     for k, (p, elev, azim, name) in enumerate(panels):
-        ax = fig.add_axes([0.01 + k * 0.3, 0.02, 0.3, 0.86], projection="3d")
+        ax = fig.add_axes([0.005 + k * 0.228, 0.02, 0.228, 0.86], projection="3d")
         draw_mesh(ax, p, tri, fcol, elev, azim,
-                  limits_of(p) if k == 0 else (np.zeros(3), 1.0))
+                  surface_limits if k < 2 else (np.zeros(3), 1.0))
         ax.set_title(name, fontsize=10)
-    cax = fig.add_axes([0.925, 0.12, 0.015, 0.7])
+    cax = fig.add_axes([0.935, 0.12, 0.012, 0.7])
     fig.colorbar(cm.ScalarMappable(norm=norm, cmap=cmap), cax=cax,
                  label="log₁₀ r_t (area ratio)")
     fig.suptitle(title + ("" if disp.full else
@@ -402,6 +417,11 @@ def object_pictures(f, o, out_dir):
         final += " + optimizer"
     maps.append(("final", f"stored map ({final})", a["sphere"]))
     values = [log_area_ratio(v, tri, u) for _, _, u in maps]
+    # Display coordinates: the principal frame of the surface (the sphere maps turned alike;
+    # a rotation changes no area).
+    centre, rot = principal_frame(v)
+    v = (v - centre) @ rot.T
+    maps = [(name, label, u @ rot.T) for name, label, u in maps]
     # One colour scale for all maps of the object: ±the largest |log10 r| seen, within [0.5, 6].
     m = max(float(np.max(np.abs(x))) for x in values)
     m = min(max(m, 0.5), 6.0)
@@ -431,7 +451,7 @@ def object_pictures(f, o, out_dir):
         recons = []
         for rec in o["reconstructions"]:
             rv, rt = read_ply(os.path.join(out_dir, rec["file"]))
-            recons.append((rec["degree"], rv, rt))
+            recons.append((rec["degree"], (rv - centre) @ rot.T, rt))
         file = f"img/{p}.reconstructions.png"
         picture_reconstructions(os.path.join(out_dir, file), disp, v, recons,
                                 f"{r['id']}: SH reconstructions (icosphere level "
