@@ -75,7 +75,11 @@ file(GLOB VOXSPHERE_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/apps/*.cpp
 add_executable(voxsphere ${VOXSPHERE_APP_SOURCES})
 target_link_libraries(voxsphere PRIVATE voxsphere_io voxsphere_stages CLI11::CLI11)
 # `report` runs scripts/report.py from the source tree (or a folder next to the executable).
-target_compile_definitions(voxsphere PRIVATE VOXSPHERE_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+# three.js (scripts/setup.sh installs it with npm) for the report's optional 3D view.
+set(VOXSPHERE_THREE_JS "${CMAKE_SOURCE_DIR}/third_party/npm/node_modules/three/build/three.min.js"
+  CACHE FILEPATH "three.min.js copied into reports (the 3D view is left out when it is absent)")
+target_compile_definitions(voxsphere PRIVATE VOXSPHERE_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+  VOXSPHERE_THREE_JS="${VOXSPHERE_THREE_JS}")
 
 # --- tests: one executable per tests/**/<name>_test.cpp ---------------------------------------
 if(VOXSPHERE_BUILD_TESTS)

@@ -77,6 +77,7 @@ struct ReportRequest {
     std::vector<std::string> ids;  ///< empty: every object
     int32_t level = 4;             ///< icosphere level of the reconstructions shown
     bool initial_map = true;       ///< also draw the harmonic map when the stored map is not it
+    bool view3d = true;            ///< the interactive 3D view (three.js), when three.js is there
     bool quiet = false;
 };
 /// `voxsphere report STORE --out DIR [--ids A,B]`: DIR/index.html with the run's table and the

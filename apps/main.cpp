@@ -193,6 +193,8 @@ int main(int argc, char** argv) {
         ->check(CLI::Range(1, 6));
     report_cmd->add_flag("--no-initial-map{false}", report.initial_map,
                          "Do not compute and draw the harmonic initial map");
+    report_cmd->add_flag("--no-3d{false}", report.view3d,
+                         "No interactive 3D view (three.js) in the page");
     report_cmd->footer(kExitCodes);
 
     try {

@@ -78,6 +78,16 @@ fs::path find_script(const char* name) {
                           tried + "; set VOXSPHERE_SCRIPTS_DIR)");
 }
 
+/// three.js's classic-script build for the optional 3D view: $VOXSPHERE_THREE_JS, or the copy
+/// scripts/setup.sh installed with npm (the path CMake was given); empty when neither exists.
+fs::path find_three_js() {
+    std::error_code ec;
+    for (const char* p : {static_cast<const char*>(std::getenv("VOXSPHERE_THREE_JS")),
+                          static_cast<const char*>(VOXSPHERE_THREE_JS)})
+        if (p != nullptr && *p != '\0' && fs::is_regular_file(p, ec)) return p;
+    return {};
+}
+
 /// Debian's python (the one with python3-matplotlib), unless $VOXSPHERE_PYTHON says otherwise.
 std::string python() {
     if (const char* env = std::getenv("VOXSPHERE_PYTHON")) return env;
@@ -152,6 +162,19 @@ int report_command(const ReportRequest& request) {
         manifest["store_created"] = store.created();
         manifest["icosphere_level"] = request.level;
         manifest["objects"] = nlohmann::json::array();
+        fs::remove(out / "three.min.js", ec);
+        if (request.view3d) {
+            if (const fs::path three = find_three_js(); !three.empty()) {
+                fs::copy_file(three, out / "three.min.js", ec);
+                if (ec)
+                    throw engine::IoError((out / "three.min.js").string() + ": cannot copy " +
+                                          three.string() + " (" + ec.message() + ")");
+                manifest["three_js"] = "three.min.js";
+            } else if (!request.quiet) {
+                std::fprintf(stderr, "voxsphere: report: no three.min.js (scripts/setup.sh "
+                                     "installs it with npm): no interactive 3D view\n");
+            }
+        }
         std::set<std::string> prefixes;
         for (size_t i = 0; i < index.size(); ++i) {
             const auto& r = index[i];

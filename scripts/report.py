@@ -15,6 +15,7 @@ plane (Fig. 2.3b); one chart of the sorted spherical areas of all maps (Fig. 3.3
 original surface beside the reconstructions at three degrees (Fig. 2.1, 3.2).
 Needs Debian's python3-numpy, python3-h5py and python3-matplotlib (run with /usr/bin/python3).
 """
+import base64
 import html
 import json
 import math
@@ -139,18 +140,26 @@ class Display:
     def triangles(self):
         return self.tri if self.full else self.dtri
 
-    def values(self, per_triangle):
-        if self.full:
-            return per_triangle
+    def vertex_values(self, per_triangle):
+        """Area-weighted means of per-triangle values at the display vertices."""
+        area = self.area if hasattr(self, "area") else triangle_areas(self.v, self.tri)
         vv = np.zeros(len(self.v))
+        w = np.zeros(len(self.v))
         for k in range(3):
-            np.add.at(vv, self.tri[:, k], per_triangle * self.area / 3)
+            np.add.at(vv, self.tri[:, k], per_triangle * area / 3)
+            np.add.at(w, self.tri[:, k], area / 3)
+        if self.full:
+            return vv / np.maximum(w, 1e-300)
         s = np.zeros(self.clusters)
         c = np.zeros(self.clusters)
         np.add.at(s, self.inv, vv)
-        np.add.at(c, self.inv, self.w)
-        cv = s / np.maximum(c, 1e-300)
-        return cv[self.dtri].mean(axis=1)
+        np.add.at(c, self.inv, w)
+        return s / np.maximum(c, 1e-300)
+
+    def values(self, per_triangle):
+        if self.full:
+            return per_triangle
+        return self.vertex_values(per_triangle)[self.dtri].mean(axis=1)
 
 
 def view_vector(elev, azim):
@@ -272,6 +281,26 @@ def picture_reconstructions(path, disp, v, recons, title):
     save(fig, path)
 
 
+def b64(array, dtype):
+    return base64.b64encode(np.ascontiguousarray(array, dtype=dtype).tobytes()).decode("ascii")
+
+
+def write_view3d(path, key, disp, v, u, values, norm, recon):
+    """The 3D view's data as a classic script (file:// pages cannot fetch): base64 typed arrays
+    of the display surface and sphere map (same triangles, per-vertex colours of log10 r_t) and
+    of the reconstruction."""
+    rgb = (plt.get_cmap(CMAP)(norm(disp.vertex_values(values)))[:, :3] * 255).round()
+    data = {"surface": b64(disp.positions(v), "<f4"), "sphere": b64(disp.positions(u, True), "<f4"),
+            "triangles": b64(disp.triangles(), "<u4"), "colours": b64(rgb, "u1")}
+    if recon:
+        degree, rv, rt = recon
+        data.update({"recon_degree": int(degree), "recon": b64(rv, "<f4"),
+                     "recon_triangles": b64(rt, "<u4")})
+    with open(path, "w", encoding="ascii") as f:
+        f.write("window.VOXSPHERE_3D = window.VOXSPHERE_3D || {};\n")
+        f.write(f"window.VOXSPHERE_3D[{json.dumps(key)}] = {json.dumps(data)};\n")
+
+
 # ---- the page --------------------------------------------------------------------------------
 
 def fmt(v, spec=".3g"):
@@ -320,6 +349,93 @@ document.querySelectorAll('table.sortable th').forEach(function (th, col) {
       return asc ? r : -r;
     });
     rows.forEach(function (r) { body.appendChild(r); });
+  });
+});
+"""
+
+VIEW3D_JS = """
+function v3dArray(s, T) {
+  var bin = atob(s), bytes = new Uint8Array(bin.length);
+  for (var i = 0; i < bin.length; i++) bytes[i] = bin.charCodeAt(i);
+  return new T(bytes.buffer);
+}
+function v3dMesh(positions, triangles, colours, material) {
+  var g = new THREE.BufferGeometry();
+  g.setAttribute('position', new THREE.BufferAttribute(positions, 3));
+  if (colours) g.setAttribute('color', new THREE.BufferAttribute(colours, 3, true));
+  g.setIndex(new THREE.BufferAttribute(triangles, 1));
+  g.computeBoundingSphere();
+  var s = g.boundingSphere;
+  g.translate(-s.center.x, -s.center.y, -s.center.z);
+  g.scale(1 / s.radius, 1 / s.radius, 1 / s.radius);
+  g.computeVertexNormals();
+  return new THREE.Mesh(g, material);
+}
+function v3dBuild(box, d) {
+  var w = Math.min(box.parentNode.clientWidth || 1200, 1200), h = Math.round(w / 3);
+  var renderer = new THREE.WebGLRenderer({antialias: true});
+  renderer.setSize(w, h);
+  renderer.setClearColor(0xffffff);
+  var scene = new THREE.Scene(), camera = new THREE.PerspectiveCamera(30, w / h, 0.1, 100);
+  camera.position.set(0, 0, 7.5);
+  scene.add(new THREE.AmbientLight(0xffffff, 0.45));
+  var light = new THREE.DirectionalLight(0xffffff, 0.65);
+  light.position.set(1, 1, 2);
+  scene.add(light);
+  var tri = v3dArray(d.triangles, Uint32Array), col = v3dArray(d.colours, Uint8Array);
+  var coloured = new THREE.MeshLambertMaterial({vertexColors: true, side: THREE.DoubleSide});
+  var meshes = [v3dMesh(v3dArray(d.surface, Float32Array), tri, col, coloured),
+                v3dMesh(v3dArray(d.sphere, Float32Array), tri, col, coloured)];
+  if (d.recon) meshes.push(v3dMesh(v3dArray(d.recon, Float32Array),
+      v3dArray(d.recon_triangles, Uint32Array), null,
+      new THREE.MeshLambertMaterial({color: 0x8fb4d9, side: THREE.DoubleSide})));
+  // The principal frame of the pictures: z (the second axis) up, tilted a little towards the
+  // viewer.
+  meshes.forEach(function (m, i) {
+    m.position.x = (i - 1) * 2.3;
+    m.rotation.x = -Math.PI / 2 + 0.4;
+    scene.add(m);
+  });
+  var draw = function () { renderer.render(scene, camera); };
+  var el = renderer.domElement, last = null;
+  el.addEventListener('pointerdown', function (ev) { last = [ev.clientX, ev.clientY]; });
+  window.addEventListener('pointerup', function () { last = null; });
+  el.addEventListener('pointermove', function (ev) {
+    if (!last) return;
+    var dx = ev.clientX - last[0], dy = ev.clientY - last[1];
+    last = [ev.clientX, ev.clientY];
+    meshes.forEach(function (m) { m.rotation.y += dx * 0.01; m.rotation.x += dy * 0.01; });
+    draw();
+  });
+  el.addEventListener('wheel', function (ev) {
+    ev.preventDefault();
+    camera.position.z = Math.min(30, Math.max(2, camera.position.z * (ev.deltaY > 0 ? 1.1 : 0.9)));
+    draw();
+  }, {passive: false});
+  box.innerHTML = '';
+  box.appendChild(el);
+  var caption = document.createElement('p');
+  caption.className = 'note';
+  caption.textContent = 'surface · sphere map (colour: log10 r_t, as above)' +
+      (d.recon ? ' · reconstruction, degree ' + d.recon_degree : '');
+  box.appendChild(caption);
+  draw();
+}
+document.querySelectorAll('div.v3d button').forEach(function (button) {
+  button.addEventListener('click', function () {
+    var box = button.parentNode, key = button.getAttribute('data-key');
+    var probe = document.createElement('canvas');
+    if (typeof THREE === 'undefined' || !(probe.getContext('webgl2') || probe.getContext('webgl'))) {
+      box.textContent = 'This browser has no WebGL: no 3D view.';
+      return;
+    }
+    var done = function () { v3dBuild(box, window.VOXSPHERE_3D[key]); };
+    if (window.VOXSPHERE_3D && window.VOXSPHERE_3D[key]) { done(); return; }
+    var script = document.createElement('script');
+    script.src = button.getAttribute('data-src');
+    script.onload = done;
+    script.onerror = function () { box.textContent = script.src + ' is missing.'; };
+    document.body.appendChild(script);
   });
 });
 """
@@ -385,12 +501,21 @@ def page(manifest, objects, out_dir):
         if o.get("harmonic_map_error"):
             h.append(f"<p class=\"note\">harmonic map not drawn: "
                      f"{e(o['harmonic_map_error'])}</p>")
+        if o.get("view3d"):
+            h.append("<h3>interactive 3D view: surface, stored sphere map and the highest "
+                     "reconstruction (drag to turn, wheel to zoom)</h3>")
+            h.append(f"<div class=\"v3d\" id=\"v3d-{e(o['prefix'])}\"><button type=\"button\" "
+                     f"data-key=\"{e(o['prefix'])}\" data-src=\"{e(o['view3d'])}\">"
+                     "show the 3D view</button></div>")
         for pic in o["pictures"]:
             w, hh = pic["size"]
             h.append(f"<h3>{e(pic['title'])}</h3>")
             h.append(f"<img src=\"{e(pic['file'])}\" width=\"{w}\" height=\"{hh}\" "
                      f"alt=\"{e(pic['title'])}\">")
         h.append("</section>")
+    if manifest.get("three_js"):
+        h.append(f"<script src=\"{e(manifest['three_js'])}\"></script>")
+        h.append(f"<script>{VIEW3D_JS}</script>")
     h.append(f"<script>{SORT_JS}</script></body></html>")
     with open(os.path.join(out_dir, "index.html"), "w", encoding="utf-8") as f:
         f.write("\n".join(h) + "\n")
@@ -458,6 +583,11 @@ def object_pictures(f, o, out_dir):
                                 f"{o.get('icosphere_level', '')})".replace(" level )", ")"))
         pics.append({"file": file, "title": "original surface and SH reconstructions",
                      "size": pixels(SIZE_RECONSTRUCTIONS)})
+    if o.get("three_js"):
+        file = f"img/{p}.view3d.js"
+        write_view3d(os.path.join(out_dir, file), p, disp, v, maps[-1][2], values[-1], norm,
+                     recons[-1] if o["reconstructions"] else None)
+        o["view3d"] = file
     return pics
 
 
@@ -474,6 +604,7 @@ def main():
         for o in objects:
             o["pictures"] = []
             o["icosphere_level"] = manifest.get("icosphere_level")
+            o["three_js"] = manifest.get("three_js")
             if o["row"].get("status") != "done":
                 continue
             try:

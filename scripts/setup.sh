@@ -30,6 +30,22 @@ if [ ${#missing[@]} -gt 0 ]; then
   $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
 
+# three.js for the report's optional interactive 3D view: voxsphere report copies
+# third_party/npm/node_modules/three/build/three.min.js into the report folder, so the page
+# needs no network. Pinned: r149 is the last release whose classic-script build (which loads
+# from file://, where ES modules do not) prints no deprecation warning.
+if ! command -v npm >/dev/null; then  # a Node.js of its own (e.g. NodeSource's) brings npm
+  ${SUDO:-$([ "$(id -u)" -ne 0 ] && echo sudo)} apt-get install -y -qq --no-install-recommends npm
+fi
+THREE_VERSION=0.149.0
+THREE_DIR=third_party/npm
+if [ ! -f "$THREE_DIR/node_modules/three/build/three.min.js" ] ||
+   ! grep -q "\"version\": \"$THREE_VERSION\"" "$THREE_DIR/node_modules/three/package.json" 2>/dev/null; then
+  echo "setup: npm install three@$THREE_VERSION into $THREE_DIR"
+  npm install --prefix "$THREE_DIR" --no-audit --no-fund --no-save "three@$THREE_VERSION" ||
+    echo "setup: npm install three failed: reports will have no interactive 3D view"
+fi
+
 if [ "${1:-}" != "--no-build" ]; then
   cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release
   cmake --build build

@@ -144,4 +144,39 @@ inline void check_in_chromium(const std::string& browser, const fs::path& dir,
     EXPECT_NE(dom.out.find("<table class=\"sortable\">"), std::string::npos);
 }
 
+/// The interactive 3D view (three.js) of the first object: the page, with a click on its
+/// button, in headless Chromium with software WebGL (SwiftShader): no console message but the
+/// GL driver's own, and a canvas in the DOM afterwards. Returns false when this Chromium has no
+/// WebGL (the page then says so instead of drawing).
+inline bool check_3d_view(const std::string& browser, const fs::path& dir,
+                          const fs::path& scratch) {
+    std::string html = read_text(dir / "index.html");
+    const auto end = html.rfind("</body>");
+    EXPECT_NE(end, std::string::npos);
+    html.insert(end, "<script>document.querySelector('div.v3d button').click();</script>");
+    const fs::path page = dir / "index_click_test.html";
+    { std::ofstream(page) << html; }
+    const fs::path profile = scratch / "chromium-profile-3d";
+    fs::remove_all(profile);
+    fs::create_directories(profile);
+    const auto r = shell(
+        "timeout 120 " + browser +
+        " --headless --no-sandbox --disable-gpu --disable-quic --no-first-run"
+        " --disable-background-networking --disable-component-update --disable-sync"
+        " --enable-unsafe-swiftshader --use-angle=swiftshader --virtual-time-budget=5000"
+        " --user-data-dir='" + profile.string() + "' --enable-logging=stderr --v=0"
+        " --dump-dom 'file://" + fs::absolute(page).string() + "'");
+    fs::remove(page);
+    EXPECT_EQ(r.code, 0) << r.out;
+    std::istringstream in(r.out);
+    std::string line;
+    while (std::getline(in, line))
+        if (line.find(":CONSOLE") != std::string::npos)
+            EXPECT_NE(line.find("GL Driver Message"), std::string::npos) << line;
+    // (the message as the box's text, not in the script's source)
+    if (r.out.find("\">This browser has no WebGL") != std::string::npos) return false;
+    EXPECT_NE(r.out.find("<canvas"), std::string::npos) << "no 3D view drawn";
+    return true;
+}
+
 }  // namespace report_check

@@ -36,6 +36,19 @@ TEST(ReportSlowTest, demo_report_loads_in_chromium) {
 
     const std::string browser = report_check::chromium();
     if (browser.empty()) GTEST_SKIP() << "chromium is not installed (scripts/setup.sh installs it)";
-    report_check::check_in_chromium(browser, out,
-                                    voxsphere::testing::scratch_dir("report_slow_test"));
+    const fs::path scratch = voxsphere::testing::scratch_dir("report_slow_test");
+    report_check::check_in_chromium(browser, out, scratch);
+
+    // The optional 3D view: three.js copied into the folder (scripts/setup.sh installs it with
+    // npm), one button per object, and its drawing.
+    if (!fs::is_regular_file(out / "three.min.js"))
+        GTEST_SKIP() << "no three.js (scripts/setup.sh installs it): no 3D view to test";
+    const std::string html = report_check::read_text(out / "index.html");
+    size_t buttons = 0;
+    for (size_t at = html.find("<div class=\"v3d\""); at != std::string::npos;
+         at = html.find("<div class=\"v3d\"", at + 1))
+        ++buttons;
+    EXPECT_EQ(buttons, 5u);
+    if (!report_check::check_3d_view(browser, out, scratch))
+        GTEST_SKIP() << "this Chromium has no WebGL (SwiftShader): the 3D view is not drawn";
 }
