@@ -144,19 +144,18 @@ inline void check_in_chromium(const std::string& browser, const fs::path& dir,
     EXPECT_NE(dom.out.find("<table class=\"sortable\">"), std::string::npos);
 }
 
-/// The interactive 3D view (three.js) of the first object: the page, with a click on its
-/// button, in headless Chromium with software WebGL (SwiftShader): no console message but the
-/// GL driver's own, and a canvas in the DOM afterwards. Returns false when this Chromium has no
-/// WebGL (the page then says so instead of drawing).
-inline bool check_3d_view(const std::string& browser, const fs::path& dir,
-                          const fs::path& scratch) {
+/// The page in headless Chromium with `script` run at its end (clicks), software WebGL
+/// (SwiftShader) and 5 s of virtual time: Chromium's log and the DOM afterwards. Every console
+/// message but the GL driver's own fails the test.
+inline std::string dom_after(const std::string& browser, const fs::path& dir,
+                             const fs::path& scratch, const std::string& script) {
     std::string html = read_text(dir / "index.html");
     const auto end = html.rfind("</body>");
     EXPECT_NE(end, std::string::npos);
-    html.insert(end, "<script>document.querySelector('div.v3d button').click();</script>");
+    html.insert(end, "<script>" + script + "</script>");
     const fs::path page = dir / "index_click_test.html";
     { std::ofstream(page) << html; }
-    const fs::path profile = scratch / "chromium-profile-3d";
+    const fs::path profile = scratch / "chromium-profile-click";
     fs::remove_all(profile);
     fs::create_directories(profile);
     const auto r = shell(
@@ -173,10 +172,7 @@ inline bool check_3d_view(const std::string& browser, const fs::path& dir,
     while (std::getline(in, line))
         if (line.find(":CONSOLE") != std::string::npos)
             EXPECT_NE(line.find("GL Driver Message"), std::string::npos) << line;
-    // (the message as the box's text, not in the script's source)
-    if (r.out.find("\">This browser has no WebGL") != std::string::npos) return false;
-    EXPECT_NE(r.out.find("<canvas"), std::string::npos) << "no 3D view drawn";
-    return true;
+    return r.out;
 }
 
 }  // namespace report_check

@@ -3,7 +3,10 @@
 // console messages and draws a screenshot that is not blank.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
+#include <map>
+#include <regex>
 #include <fstream>
 #include <nlohmann/json.hpp>
 
@@ -39,6 +42,23 @@ TEST(ReportSlowTest, demo_report_loads_in_chromium) {
     const fs::path scratch = voxsphere::testing::scratch_dir("report_slow_test");
     report_check::check_in_chromium(browser, out, scratch);
 
+    // Sorting: two clicks on "vertices" sort the rows by vertex count, largest first.
+    std::map<std::string, int64_t> vertices;
+    for (const auto& o : manifest["objects"])
+        vertices[o["row"]["id"]] = o["row"]["vertices"].get<int64_t>();
+    const std::string sorted = report_check::dom_after(
+        browser, out, scratch,
+        "var th = Array.prototype.find.call(document.querySelectorAll('th'),"
+        " function (h) { return h.textContent === 'vertices'; }); th.click(); th.click();");
+    const std::string table = sorted.substr(0, sorted.find("</table>"));
+    std::vector<int64_t> order;
+    const std::regex link(R"re(<a href="#([^"]+)">)re");
+    for (auto it = std::sregex_iterator(table.begin(), table.end(), link);
+         it != std::sregex_iterator(); ++it)
+        order.push_back(vertices.at((*it)[1]));
+    EXPECT_EQ(order.size(), vertices.size());
+    EXPECT_TRUE(std::is_sorted(order.rbegin(), order.rend())) << "rows not by vertices, desc.";
+
     // The optional 3D view: three.js copied into the folder (scripts/setup.sh installs it with
     // npm), one button per object, and its drawing.
     if (!fs::is_regular_file(out / "three.min.js"))
@@ -49,6 +69,10 @@ TEST(ReportSlowTest, demo_report_loads_in_chromium) {
          at = html.find("<div class=\"v3d\"", at + 1))
         ++buttons;
     EXPECT_EQ(buttons, 5u);
-    if (!report_check::check_3d_view(browser, out, scratch))
+    const std::string drawn = report_check::dom_after(
+        browser, out, scratch, "document.querySelector('div.v3d button').click();");
+    // (the message as the box's text, not in the script's source)
+    if (drawn.find("\">This browser has no WebGL") != std::string::npos)
         GTEST_SKIP() << "this Chromium has no WebGL (SwiftShader): the 3D view is not drawn";
+    EXPECT_NE(drawn.find("<canvas"), std::string::npos) << "no 3D view drawn";
 }
