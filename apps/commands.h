@@ -30,7 +30,9 @@ int run_command(const RunRequest& request);
 /// `voxsphere demo`: writes the phantoms to DIR/phantoms/<id>.nii.gz, runs them into
 /// DIR/demo.h5, prints the metrics table and (unless !report) writes the run's HTML report to
 /// DIR/report/index.html (report_command) and prints its path.
-int demo_command(const std::string& dir, engine::Config config, bool quiet, bool report = true);
+/// `stress`: the hierarchy's stress set (engine::stress_phantoms) instead of the demo phantoms.
+int demo_command(const std::string& dir, engine::Config config, bool quiet, bool stress = false,
+                 bool report = true);
 
 /// `voxsphere inspect STORE [ID] [--json]`.
 int inspect_command(const std::string& store, const std::string& id, bool json);

@@ -91,6 +91,10 @@ int main(int argc, char** argv) {
                 "protrusions) and print their metrics");
     demo_cmd->add_option("--out,-o", demo_dir, "Output folder (phantoms/, demo.h5, report/)")
         ->capture_default_str();
+    bool demo_stress = false;
+    demo_cmd->add_flag("--stress", demo_stress,
+                       "The hierarchy's stress set instead (bars 1:20 and 1:40, U, spiral ramp, "
+                       "eight arms, thin plate, hand)");
     bool demo_report = true;
     demo_cmd->add_flag("--no-report{false}", demo_report,
                        "Do not write the HTML report (DIR/report/index.html)");
@@ -216,8 +220,9 @@ int main(int argc, char** argv) {
             run.quiet = quiet;
             return apps::run_command(run);
         }
-        if (*demo_cmd) return apps::demo_command(demo_dir, make_config(demo_cfg), quiet,
-                                                   demo_report);
+        if (*demo_cmd)
+            return apps::demo_command(demo_dir, make_config(demo_cfg), quiet, demo_stress,
+                                      demo_report);
         if (*inspect_cmd) return apps::inspect_command(inspect_store, inspect_id, inspect_json);
         if (*query_cmd) {
             if (query.id.empty() && query.input.empty()) {

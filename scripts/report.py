@@ -485,14 +485,17 @@ def page(manifest, objects, out_dir):
                 text = e(text)
             tcls = " class=\"t\"" if spec is None and key in ("id", "method", "status",
                                                               "reason") else ""
-            h.append(f"<td{tcls} data-v=\"{e(sv)}\">{text}</td>")
+            tip = (f" title=\"{e(r['method_reason'])}\"" if key == "method" and
+                   r.get("method_reason") else "")
+            h.append(f"<td{tcls}{tip} data-v=\"{e(sv)}\">{text}</td>")
         h.append("</tr>")
     h.append("</tbody></table>")
     for o in objects:
         r = o["row"]
         h.append(f"<section id=\"{e(o['prefix'])}\"><h2>{e(r['id'])}</h2>")
+        why = f" ({e(r['method_reason'])})" if r.get("method_reason") else ""
         h.append(f"<p class=\"note\">{e(r.get('source', ''))} · label {r.get('label')} · "
-                 f"method {e(str(r.get('method')))} · {r.get('vertices')} vertices, "
+                 f"method {e(str(r.get('method')))}{why} · {r.get('vertices')} vertices, "
                  f"{r.get('triangles')} triangles</p>")
         if r.get("status") != "done":
             h.append(f"<p>failed in stage {e(str(r.get('failed_stage')))}: "
