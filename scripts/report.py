@@ -270,13 +270,21 @@ def picture_areas(path, curves, title):
 def picture_reconstructions(path, disp, v, recons, title):
     fig = plt.figure(figsize=SIZE_RECONSTRUCTIONS)
     lim = limits_of(v)
-    panels = [("original surface", disp.positions(v), disp.triangles())]
-    panels += [(f"degree {d}", rv, rt) for d, rv, rt in recons]
+    panels = [("original surface", disp.positions(v), disp.triangles(), lim)]
+    for d, rv, rt in recons:
+        # mplot3d does not clip at the axes: a reconstruction far outside the surface (a fit
+        # on a clustered map) gets its own scale, and the title says so.
+        own = limits_of(rv)
+        scale = max(own[1], float(np.abs(rv - lim[0]).max())) / lim[1]
+        if scale > 1.5:
+            panels.append((f"degree {d} (drawn at 1/{scale:.0f} scale)", rv, rt, own))
+        else:
+            panels.append((f"degree {d}", rv, rt, lim))
     width = 0.98 / max(len(panels), 1)
-    for k, (name, p, tri) in enumerate(panels):
+    for k, (name, p, tri, box) in enumerate(panels):
         ax = fig.add_axes([0.01 + k * width, 0.02, width, 0.86], projection="3d")
-        draw_mesh(ax, p, tri, colors.to_rgba("#8fb4d9"), ELEV, AZIM, lim)
-        ax.set_title(name, fontsize=10)
+        draw_mesh(ax, p, tri, colors.to_rgba("#8fb4d9"), ELEV, AZIM, box)
+        ax.set_title(name, fontsize=10, color="C3" if box is not lim else "k")
     fig.suptitle(title, fontsize=11)
     save(fig, path)
 
