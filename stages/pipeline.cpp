@@ -324,7 +324,15 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
     if (!regions.sizes.empty()) {
         reason = std::to_string(regions.sizes.size()) + " cluster region" +
                  (regions.sizes.size() == 1 ? "" : "s") + " pre-detected: convex";
-        initial_map(graph, config, "convex", record, std::move(regions));
+        try {
+            initial_map(graph, config, "convex", record, std::move(regions));
+        } catch (const std::runtime_error& e) {
+            // e.g. the weighted latitude left no θ-increasing date line (measured on one
+            // ../shared/data object): the harmonic map instead.
+            reason += std::string(" failed (") + e.what() + "): harmonic";
+            record.clusters = {};
+            initial_map(graph, config, "harmonic", record);
+        }
     } else {
         initial_map(graph, config, "harmonic", record);
         const auto m = compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
@@ -355,14 +363,20 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
     const std::string first_method = record.method;
     std::vector<double> first_sphere = record.sphere;
     engine::OptimizeReport first_optimize = record.optimize;
-    hierarchy_map(graph, config, record);
-    const engine::MapMetrics second = result_metrics(record);
-    const bool better = second.flips < first.flips ||
-                        (second.flips == first.flips &&
-                         second.area_distortion <= first.area_distortion);
+    bool better = false;
+    std::string outcome;
+    try {
+        hierarchy_map(graph, config, record);
+        const engine::MapMetrics second = result_metrics(record);
+        better = second.flips < first.flips ||
+                 (second.flips == first.flips && second.area_distortion <= first.area_distortion);
+        outcome = "D_A " + short_number(second.area_distortion) + ", " +
+                  std::to_string(second.flips) + " flips";
+    } catch (const std::runtime_error& e) {
+        outcome = std::string("failed: ") + e.what();
+    }
     if (!better) {
-        reason += " (D_A " + short_number(second.area_distortion) + ", " +
-                  std::to_string(second.flips) + " flips: kept " + first_method + ")";
+        reason += " (" + outcome + ": kept " + first_method + ")";
         record.method = first_method;
         record.sphere = std::move(first_sphere);
         record.optimize = std::move(first_optimize);

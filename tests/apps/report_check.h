@@ -169,9 +169,11 @@ inline std::string dom_after(const std::string& browser, const fs::path& dir,
     EXPECT_EQ(r.code, 0) << r.out;
     std::istringstream in(r.out);
     std::string line;
-    while (std::getline(in, line))
-        if (line.find(":CONSOLE") != std::string::npos)
+    while (std::getline(in, line)) {
+        if (line.find(":CONSOLE") != std::string::npos) {
             EXPECT_NE(line.find("GL Driver Message"), std::string::npos) << line;
+        }
+    }
     return r.out;
 }
 

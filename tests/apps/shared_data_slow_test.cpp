@@ -79,6 +79,8 @@ TEST(SharedDataSlowTest, every_object_has_a_result_or_a_reason) {
         by_file[stem_of(cells[0])].push_back({cells[3], cells[18] == "1"});
     }
     int64_t checked = 0, genus0 = 0, pinched = 0, tangled = 0, clean = 0, clean_in_bounds = 0;
+    int64_t over_bound = 0;  // issue #5: param.method=auto keeps D_A ≤ 0.1
+    std::map<std::string, int64_t> methods;
     double clean_worst_da = 0.0;
     for (const auto& [stem, labels] : by_file) {
         // STATS.tsv binarizes this file (label 1 = all non-zero voxels), but it stores labels
@@ -121,6 +123,13 @@ TEST(SharedDataSlowTest, every_object_has_a_result_or_a_reason) {
                                        j["area_ratio_max"].get<double>() <= 3.0;
                 }
                 ++genus0;
+                ++methods[j["method"].get<std::string>()];
+                if (j["area_distortion"].get<double>() > 0.1) {
+                    ++over_bound;
+                    std::printf("[ shared   ] %s: D_A %.3f (%s)\n", id.c_str(),
+                                j["area_distortion"].get<double>(),
+                                j.value("method_reason", std::string()).c_str());
+                }
             }
         }
     }
@@ -129,6 +138,10 @@ TEST(SharedDataSlowTest, every_object_has_a_result_or_a_reason) {
     EXPECT_LE(tangled, 2);  // measured 0
     // measured 1,053 of 1,063 with the area-bound finish (888 without it)
     EXPECT_GE(static_cast<double>(clean_in_bounds), 0.95 * static_cast<double>(clean));
+    EXPECT_LE(over_bound, 10);  // measured: see README (Results on ../shared/data)
+    for (const auto& [method, count] : methods)
+        std::printf("[ shared   ] method %s: %lld objects\n", method.c_str(),
+                    static_cast<long long>(count));
     EXPECT_LE(clean_worst_da, 0.45);  // measured 0.36 (0.52 when a loaded machine hit the time budget)
     std::printf("[ shared   ] %lld objects checked, %lld parameterized, %lld genus-0 pinched, "
                 "%lld still tangled; %lld of %lld clean harmonic maps within the bounds, worst "
