@@ -18,6 +18,28 @@ namespace voxsphere::apps {
 
 namespace {
 
+/// Writes the voxels #K×3 (source image indices) as a 0/1 mask cropped to their bounding box,
+/// placed in the source image's physical frame.
+void write_voxel_list_mask(const engine::ImageFrame& frame, const std::vector<int32_t>& voxels,
+                           const std::string& path) {
+    std::array<int32_t, 3> lo{voxels[0], voxels[1], voxels[2]}, hi = lo;
+    for (size_t v = 0; v < voxels.size(); v += 3)
+        for (int a = 0; a < 3; ++a) {
+            lo[a] = std::min(lo[a], voxels[v + a]);
+            hi[a] = std::max(hi[a], voxels[v + a]);
+        }
+    engine::LabelImage mask;
+    mask.frame = frame;
+    for (int a = 0; a < 3; ++a) mask.frame.size[a] = hi[a] - lo[a] + 1;
+    mask.frame.origin = frame.to_physical(lo[0], lo[1], lo[2]);
+    mask.labels.assign(static_cast<size_t>(mask.frame.voxel_count()), 0);
+    for (size_t v = 0; v < voxels.size(); v += 3)
+        mask.labels[static_cast<size_t>(mask.frame.linear(
+            voxels[v] - lo[0], voxels[v + 1] - lo[1], voxels[v + 2] - lo[2]))] = 1;
+    io::write_label_image(mask, path);
+    std::printf("%s\n", path.c_str());
+}
+
 /// The kernel as a voxel list (CSV i,j,k, source image indices) and as a mask cropped to its
 /// bounding box, placed in the source image's physical frame.
 void export_kernel(const engine::ObjectRecord& record, const std::filesystem::path& dir,
@@ -35,23 +57,29 @@ void export_kernel(const engine::ObjectRecord& record, const std::filesystem::pa
     if (!out) throw engine::IoError(csv + ": write failed");
     std::printf("%s\n", csv.c_str());
     if (voxels.empty()) return;  // no mask of an empty kernel
-    std::array<int32_t, 3> lo{voxels[0], voxels[1], voxels[2]}, hi = lo;
-    for (size_t v = 0; v < voxels.size(); v += 3)
-        for (int a = 0; a < 3; ++a) {
-            lo[a] = std::min(lo[a], voxels[v + a]);
-            hi[a] = std::max(hi[a], voxels[v + a]);
-        }
-    engine::LabelImage mask;
-    mask.frame = record.frame;
-    for (int a = 0; a < 3; ++a) mask.frame.size[a] = hi[a] - lo[a] + 1;
-    mask.frame.origin = record.frame.to_physical(lo[0], lo[1], lo[2]);
-    mask.labels.assign(static_cast<size_t>(mask.frame.voxel_count()), 0);
-    for (size_t v = 0; v < voxels.size(); v += 3)
-        mask.labels[static_cast<size_t>(mask.frame.linear(
-            voxels[v] - lo[0], voxels[v + 1] - lo[1], voxels[v + 2] - lo[2]))] = 1;
-    const auto nii = (dir / (id + ".kernel.nii.gz")).string();
-    io::write_label_image(mask, nii);
-    std::printf("%s\n", nii.c_str());
+    write_voxel_list_mask(record.frame, voxels, (dir / (id + ".kernel.nii.gz")).string());
+}
+
+/// The topology-repaired mask (stages/repair.h) as NIfTI and its changed voxels as CSV
+/// (i,j,k,change: +1 added, -1 removed; source image indices).
+void export_repair(const engine::ObjectRecord& record, const std::filesystem::path& dir,
+                   const std::string& id) {
+    if (!record.repair.repaired)
+        throw engine::InvalidInput("object '" + id + "' was not changed by topology repair (" +
+                                   (record.repair.ran ? "mode " + record.repair.mode
+                                                      : std::string("repair.mode=off")) +
+                                   ")");
+    const auto csv = (dir / (id + ".repair_changes.csv")).string();
+    std::ofstream out(csv);
+    out << "i,j,k,change\n";
+    const auto& c = record.repair_changes;
+    for (size_t v = 0; v + 3 < c.size(); v += 4)
+        out << c[v] << ',' << c[v + 1] << ',' << c[v + 2] << ',' << c[v + 3] << '\n';
+    out.close();
+    if (!out) throw engine::IoError(csv + ": write failed");
+    std::printf("%s\n", csv.c_str());
+    write_voxel_list_mask(record.frame, stages::kernel_voxel_list(record.repair_runs),
+                          (dir / (id + ".repaired.nii.gz")).string());
 }
 
 }  // namespace
@@ -114,10 +142,12 @@ int export_command(const ExportRequest& request) {
                 std::printf("%s\n", p.c_str());
             } else if (what == "kernel") {
                 export_kernel(record, dir, request.id);
+            } else if (what == "repair") {
+                export_repair(record, dir, request.id);
             } else {
                 throw engine::InvalidInput(
                     "--what: unknown item '" + what +
-                    "' (surface, sphere, reconstruction, coefficients, kernel)");
+                    "' (surface, sphere, reconstruction, coefficients, kernel, repair)");
             }
         }
     } catch (const std::exception& e) {

@@ -94,6 +94,20 @@ nlohmann::json row_json(const io::IndexRow& r,
         j["kernel_centre_index"] = {number(k.centre_index[0]), number(k.centre_index[1]),
                                     number(k.centre_index[2])};
     }
+    if (const auto& p = r.repair; p.ran) {  // topology repair (issue #9)
+        j["repair_mode"] = p.mode;
+        j["repaired"] = p.repaired;
+        j["repair_euler_before"] = p.euler_before;
+        j["repair_handles_before"] = p.handles_before;
+        j["repair_cavities_before"] = p.cavities_before;
+        j["repair_voxels_before"] = p.voxels_before;
+        j["repair_voxels_added"] = p.voxels_added;
+        j["repair_voxels_removed"] = p.voxels_removed;
+        j["repair_pieces"] = p.pieces;
+        j["repair_dice"] = number(p.dice);
+        j["repair_changed_fraction"] = number(p.changed_fraction);
+        j["repair_seconds"] = number(p.seconds);
+    }
     for (const auto& rec : r.reconstruction) {
         const std::string d = std::to_string(rec.degree);
         j["reconstruction_rms_L" + d] = number(rec.rms);

@@ -109,7 +109,8 @@ int main(int argc, char** argv) {
     export_cmd->add_option("id", ex.id, "Object id")->required();
     export_cmd->add_option("--what", what,
                            "Comma list of surface, sphere, reconstruction, coefficients, kernel "
-                           "(voxel list CSV and NIfTI mask; param.method=starshaped)")
+                           "(voxel list CSV and NIfTI mask; param.method=starshaped), repair "
+                           "(topology-repaired mask as NIfTI and its changed voxels as CSV)")
         ->capture_default_str();
     export_cmd->add_option("--degree", ex.degree, "Reconstruction degree (default: fitted)");
     export_cmd->add_option("--level", ex.level,

@@ -28,6 +28,8 @@ std::vector<Field> fields(Config& c) {
         {"input.max_voxels", &c.input.max_voxels},
         {"extract.largest_component", &c.extract.largest_component},
         {"extract.fill_cavities", &c.extract.fill_cavities},
+        {"repair.mode", &c.repair.mode},
+        {"repair.max_changed_fraction", &c.repair.max_changed_fraction},
         {"surface.diagonal", &c.surface.diagonal},
         {"surface.max_vertices", &c.surface.max_vertices},
         {"param.method", &c.param.method},
@@ -210,6 +212,13 @@ void validate(const Config& c) {
     if (c.input.connectivity != 6 && c.input.connectivity != 26)
         bad("input.connectivity", "must be 6 or 26");
     if (c.input.max_voxels <= 0) bad("input.max_voxels", "must be positive");
+    {  // repair (issue #9)
+        const auto& m = c.repair.mode;
+        if (m != "off" && m != "fill" && m != "cut" && m != "minimal")
+            bad("repair.mode", "must be off, fill, cut or minimal");
+        if (!(c.repair.max_changed_fraction >= 0.0 && c.repair.max_changed_fraction <= 1.0))
+            bad("repair.max_changed_fraction", "must be in [0, 1]");
+    }
     if (c.surface.diagonal != "alternate" && c.surface.diagonal != "parallel")
         bad("surface.diagonal", "must be parallel or alternate");
     if (c.surface.max_vertices <= 0) bad("surface.max_vertices", "must be positive");

@@ -17,6 +17,11 @@ struct Config {
         bool largest_component = true;  ///< keep only the largest component
         bool fill_cavities = true;      ///< fill background not connected to the border
     } extract;
+    /// Topology repair of the voxel mask before the surface (stages/repair.h, issue #9).
+    struct Repair {
+        std::string mode = "minimal";        ///< off (strict) | fill | cut | minimal
+        double max_changed_fraction = 0.05;  ///< objects whose repair changes more voxels fail
+    } repair;
     struct SurfaceCfg {
         /// "parallel" (one direction per plane) or "alternate" (through the even lattice corners)
         std::string diagonal = "parallel";

@@ -14,7 +14,7 @@ int64_t ObjectRecord::array_bytes() const {
            bytes(surface.triangles) + bytes(surface.ring.offsets) +
            bytes(surface.ring.neighbors) + bytes(surface.ring_edge) + bytes(sphere) + bytes(theta) + bytes(phi) +
            bytes(coefficients) + bytes(descriptors) + bytes(normalized_coefficients) +
-           bytes(kernel_runs);
+           bytes(kernel_runs) + bytes(repair_changes) + bytes(repair_runs);
 }
 
 const char* to_string(ObjectStatus status) {

@@ -123,6 +123,24 @@ struct KernelReport {
     std::array<double, 3> centre{kNaN, kNaN, kNaN};        ///< barycentre, physical
 };
 
+/// What topology repair did (stages/repair.h, issue #9; repair.mode).
+struct RepairReport {
+    bool ran = false;                ///< repair.mode was not off
+    bool repaired = false;           ///< the mask was changed
+    std::string mode;                ///< fill | cut | minimal | minimal+cut; "none" if a ball
+    int64_t euler_before = 0;        ///< χ of the voxel object (1 for a ball)
+    int64_t components_before = 0;
+    int64_t handles_before = 0;      ///< first Betti number
+    int64_t cavities_before = 0;     ///< background components inside
+    int64_t voxels_before = 0;
+    int64_t voxels_added = 0;
+    int64_t voxels_removed = 0;
+    int64_t pieces = 0;              ///< 26-connected pieces of changed voxels
+    double dice = kNaN;              ///< 2|A∩B|/(|A|+|B|), original A, repaired B
+    double changed_fraction = kNaN;  ///< (added + removed) / voxels_before
+    double seconds = 0.0;
+};
+
 /// One object: identity, status, and every array the pipeline produced.
 struct ObjectRecord {
     // identity (DESIGN §5)
@@ -169,6 +187,12 @@ struct ObjectRecord {
     // kernel (star-shaped path): runs #R×4 (i_first, i_last, j, k) of source voxel indices
     KernelReport kernel;
     std::vector<int32_t> kernel_runs;
+
+    // topology repair: changed voxels #C×4 (i, j, k, +1 added | −1 removed) and the repaired
+    // mask as runs #R×4 (i_first, i_last, j, k), source voxel indices; empty when unchanged
+    RepairReport repair;
+    std::vector<int32_t> repair_changes;
+    std::vector<int32_t> repair_runs;
 
     /// Bytes held by the record's arrays (for the per-stage memory figure).
     [[nodiscard]] int64_t array_bytes() const;

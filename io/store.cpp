@@ -215,7 +215,8 @@ const Schema& schema() {
          VS_COL("optimize_variables", optimize.variables),
          VS_COL("optimize_solver", optimize.solver),
          VS_COL("optimize_termination", optimize.termination),
-         VS_COL("cluster_method", clusters.method), VS_COL("cluster_sizes", cluster_sizes)},
+         VS_COL("cluster_method", clusters.method), VS_COL("cluster_sizes", cluster_sizes),
+         VS_COL("repair_mode", repair.mode)},
         {VS_COL("label", label), VS_COL("vertices", vertices), VS_COL("triangles", triangles),
          VS_COL("vertex_offset", vertex_offset), VS_COL("triangle_offset", triangle_offset),
          VS_COL("coefficient_offset", coefficient_offset),
@@ -252,7 +253,20 @@ const Schema& schema() {
          VS_COL("kernel_applied", kernel.applied), VS_COL("radial_flips", kernel.radial_flips),
          VS_COL("radial_repaired_vertices", kernel.repaired_vertices),
          VS_COL("kernel_run_offset", kernel_run_offset),
-         VS_COL("kernel_run_count", kernel_run_count)},
+         VS_COL("kernel_run_count", kernel_run_count),
+         // topology repair (issue #9)
+         VS_COL("repair_euler_before", repair.euler_before),
+         VS_COL("repair_components_before", repair.components_before),
+         VS_COL("repair_handles_before", repair.handles_before),
+         VS_COL("repair_cavities_before", repair.cavities_before),
+         VS_COL("repair_voxels_before", repair.voxels_before),
+         VS_COL("repair_voxels_added", repair.voxels_added),
+         VS_COL("repair_voxels_removed", repair.voxels_removed),
+         VS_COL("repair_pieces", repair.pieces),
+         VS_COL("repair_change_offset", repair_change_offset),
+         VS_COL("repair_change_count", repair_change_count),
+         VS_COL("repair_run_offset", repair_run_offset),
+         VS_COL("repair_run_count", repair_run_count)},
         {VS_COL("sh_degree", sh_degree), VS_COL("north", north), VS_COL("south", south),
          VS_COL("latitude_iterations", latitude_report.iterations),
          VS_COL("longitude_iterations", longitude_report.iterations),
@@ -293,11 +307,15 @@ const Schema& schema() {
          VS_ARR("normalize_parameter_rotation", 9, normalize_parameter_rotation),
          VS_ARR("ellipsoid_axes", 3, ellipsoid_axes), VS_COL("shape_scale", shape_scale),
          VS_ARR("kernel_centre_index", 3, kernel.centre_index),
-         VS_ARR("kernel_centre", 3, kernel.centre)},
+         VS_ARR("kernel_centre", 3, kernel.centre),
+         VS_COL("repair_dice", repair.dice),
+         VS_COL("repair_changed_fraction", repair.changed_fraction),
+         VS_COL("repair_seconds", repair.seconds)},
         {VS_COL("latitude_converged", latitude_report.converged),
          VS_COL("longitude_converged", longitude_report.converged),
          VS_COL("optimized", optimize.ran), VS_COL("clusters_ran", clusters.ran),
-         VS_COL("kernel_computed", kernel.computed), VS_COL("star_shaped", kernel.star_shaped)},
+         VS_COL("kernel_computed", kernel.computed), VS_COL("star_shaped", kernel.star_shaped),
+         VS_COL("repair_ran", repair.ran), VS_COL("repair_repaired", repair.repaired)},
     };
     return s;
 }
@@ -335,6 +353,8 @@ enum Ragged : int {
     kReconMeshVolumeRel,
     kNormalizedCoefficients,
     kKernelRuns,
+    kRepairChanges,
+    kRepairRuns,
     kRaggedCount
 };
 
@@ -374,6 +394,8 @@ constexpr RaggedSpec kRaggedSpecs[kRaggedCount] = {
     {"/reconstruction/mesh_volume_rel_error", Kind::f64, 1, false},
     {"/sh/normalized_coefficients", Kind::f64, 3, true},
     {"/kernel/runs", Kind::i32, 4, true},
+    {"/repair/changes", Kind::i32, 4, true},
+    {"/repair/runs", Kind::i32, 4, true},
 };
 constexpr const char* kDescriptorMatrix = "/descriptors/matrix";
 /// Descriptor matrix chunks: ~256 KiB (the query streams whole chunks), uncompressed (search
@@ -753,6 +775,8 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     check_width(path, rec.id, "sphere", rec.sphere, 3);
     check_width(path, rec.id, "coefficients", rec.coefficients, 3);
     check_width(path, rec.id, "kernel_runs", rec.kernel_runs, 4);
+    check_width(path, rec.id, "repair_changes", rec.repair_changes, 4);
+    check_width(path, rec.id, "repair_runs", rec.repair_runs, 4);
     if (!sf.ring_edge.empty() && sf.ring_edge.size() != sf.ring.neighbors.size()) {
         throw engine::InvalidInput(path + ": object '" + rec.id + "': surface.ring_edge has " +
                                    std::to_string(sf.ring_edge.size()) +
@@ -785,6 +809,7 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     }
     row.frame = rec.frame;
     row.kernel = rec.kernel;
+    row.repair = rec.repair;
     for (const auto& t : rec.timings) row.total_seconds += t.seconds;
 
     auto& rg = s.ragged;
@@ -818,6 +843,10 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     row.recon_count = static_cast<int64_t>(rec.reconstruction.size());
     row.kernel_run_offset = off(kKernelRuns);
     row.kernel_run_count = n3(rec.kernel_runs.size(), 4);
+    row.repair_change_offset = off(kRepairChanges);
+    row.repair_change_count = n3(rec.repair_changes.size(), 4);
+    row.repair_run_offset = off(kRepairRuns);
+    row.repair_run_count = n3(rec.repair_runs.size(), 4);
 
     const auto dim = static_cast<hsize_t>(rec.descriptors.size());
     if (dim > 0 && s.descriptors.ds.valid() && dim != s.descriptors.width)
@@ -912,6 +941,8 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
         }
     }
     put(kKernelRuns, rec.kernel_runs, row.kernel_run_count);
+    put(kRepairChanges, rec.repair_changes, row.repair_change_count);
+    put(kRepairRuns, rec.repair_runs, row.repair_run_count);
 
     // The index row last: a row present in every index column means the object is whole.
     const Schema& sc = schema();
@@ -1130,6 +1161,7 @@ engine::ObjectRecord StoreReader::read_object(const std::string& id, bool with_a
     rec.surface.split_vertices = r.split_vertices;
     rec.surface.midpoint_vertices = r.midpoint_vertices;
     rec.kernel = r.kernel;
+    rec.repair = r.repair;
 
     auto slice = [&]<class T>(std::vector<T>& out, Ragged k, int64_t offset, int64_t count) {
         if (offset < 0 || count < 0) {
@@ -1163,6 +1195,9 @@ engine::ObjectRecord StoreReader::read_object(const std::string& id, bool with_a
             if (std::isnan(rec.descriptors[0])) rec.descriptors.clear();
         }
         slice(rec.kernel_runs, kKernelRuns, r.kernel_run_offset, r.kernel_run_count);
+        slice(rec.repair_changes, kRepairChanges, r.repair_change_offset,
+              r.repair_change_count);
+        slice(rec.repair_runs, kRepairRuns, r.repair_run_offset, r.repair_run_count);
     }
     rec.normalize_translation = r.normalize_translation;
     rec.normalize_rotation = r.normalize_rotation;

@@ -57,6 +57,9 @@ struct IndexRow {
     double shape_scale = engine::kNaN;
     engine::KernelReport kernel;                           ///< star-shaped path
     int64_t kernel_run_offset = 0, kernel_run_count = 0;  ///< /kernel/runs
+    engine::RepairReport repair;                           ///< topology repair (issue #9)
+    int64_t repair_change_offset = 0, repair_change_count = 0;  ///< /repair/changes
+    int64_t repair_run_offset = 0, repair_run_count = 0;        ///< /repair/runs
     /// Rows recon_offset .. recon_offset + recon_count of /reconstruction (loaded with the index).
     std::vector<engine::ReconstructionError> reconstruction;
 };

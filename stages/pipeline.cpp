@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 
 #include "engine/errors.h"
 #include "engine/graph_util.h"
@@ -18,6 +19,7 @@
 #include "stages/optimize.h"
 #include "stages/poles.h"
 #include "stages/reconstruct.h"
+#include "stages/repair.h"
 #include "stages/sh_fit.h"
 #include "stages/starshaped.h"
 #include "stages/surface.h"
@@ -105,6 +107,42 @@ ShFitResult fit_starshaped(const engine::ObjectRecord& record, const engine::Con
         record.surface.vertices, record.surface.triangles, record.sphere,
         resample_from_string(config.starshaped.resample).value_or(Resample::sphere), grid);
     return fit_sh(samples.points, samples.values, o);
+}
+
+/// Topology repair of the extracted mask (stages/repair.h): a ball stays as it is; otherwise
+/// the repaired mask replaces it, the change is recorded, and objects over the budget fail.
+void repair_mask(engine::VoxelMask& mask, RepairMode mode, const engine::Config& config,
+                 engine::ObjectRecord& record) {
+    const auto start = std::chrono::steady_clock::now();
+    RepairOptions o;
+    o.mode = mode;
+    o.connectivity = config.input.connectivity;
+    RepairResult result = repair_topology(mask, o);
+    auto& rep = record.repair;
+    rep = result.report;
+    rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (!rep.repaired) return;
+    record.repair_changes = std::move(result.changes);
+    if (rep.changed_fraction > config.repair.max_changed_fraction) {
+        char figures[160];
+        std::snprintf(figures, sizeof figures, "%.2f%% of %lld voxels > %.2f%%; Dice %.4f",
+                      100.0 * rep.changed_fraction, static_cast<long long>(rep.voxels_before),
+                      100.0 * config.repair.max_changed_fraction, rep.dice);
+        throw engine::InvalidInput(
+            "topology repair over budget (repair.max_changed_fraction): " +
+            std::to_string(rep.handles_before) + " handles, " +
+            std::to_string(rep.cavities_before) + " cavities; " + rep.mode + " adds " +
+            std::to_string(rep.voxels_added) + ", removes " + std::to_string(rep.voxels_removed) +
+            " voxels (" + figures + ")");
+    }
+    mask = std::move(result.mask);
+    record.repair_runs = mask_runs(mask);
+    // The final object is the repaired one (ExtractReport::object_voxels is "of the final
+    // object"): its volume is what the reconstructions are compared with.
+    auto& e = record.extract;
+    e.object_voxels = rep.voxels_before + rep.voxels_added - rep.voxels_removed;
+    const auto& sp = mask.frame.spacing;
+    e.voxel_volume = static_cast<double>(e.object_voxels) * sp[0] * sp[1] * sp[2];
 }
 
 }  // namespace
@@ -244,6 +282,10 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
         mask = std::move(result.mask);
         record.extract = result.report;
     });
+    if (const RepairMode mode = repair_mode_from_string(config.repair.mode).value_or(RepairMode::off);
+        mode != RepairMode::off) {
+        timed(record, "repair", [&] { repair_mask(mask, mode, config, record); });
+    }
     timed(record, "surface", [&] {
         SurfaceOptions o;
         o.connectivity = config.input.connectivity;

@@ -355,3 +355,61 @@ TEST(CliTest, query_finds_the_object_itself_and_export_writes_icosphere_reconstr
     ASSERT_EQ(r.code, 0) << r.out;
     EXPECT_NE(r.out.find("\"objects\":" + std::to_string(done)), std::string::npos) << r.out;
 }
+
+// Topology repair (issue #9): a torus is repaired by default, recorded in inspect --json, and
+// export --what repair writes the repaired mask and its changes; repair.mode=off fails it.
+TEST(CliTest, torus_is_repaired_recorded_and_exported) {
+    const auto dir = temp_dir("repair");
+    // Square ring, section 3×3, hole 4×4; origin 0 and spacing 1: physical = index.
+    const auto image = voxsphere::engine::make_binary_image({14, 14, 7}, [](auto x, auto y, auto z) {
+        const bool in = x >= 2 && x <= 11 && y >= 2 && y <= 11 && z >= 2 && z <= 4;
+        return in && !(x >= 5 && x <= 8 && y >= 5 && y <= 8);
+    });
+    const auto path = (dir / "torus.nii.gz").string();
+    voxsphere::io::write_label_image(image, path);
+    const auto store = (dir / "r.h5").string();
+    const auto r = run("run --quiet " + path + " --out " + store + " --set param.method=harmonic");
+    ASSERT_EQ(r.code, 0) << r.out;
+    const auto j = inspect(store).at("torus");
+    EXPECT_EQ(j["status"], "done") << j.dump();
+    EXPECT_EQ(j["flips"], 0);
+    EXPECT_EQ(j["repair_mode"], "minimal");
+    EXPECT_EQ(j["repair_handles_before"], 1);
+    EXPECT_EQ(j["repair_voxels_before"], 252);
+    EXPECT_EQ(j["repair_voxels_removed"], 9);  // one 3×3 cross-section (tests/stages/repair_test)
+    EXPECT_EQ(j["repair_voxels_added"], 0);
+    EXPECT_EQ(j["voxels"], 243);
+    EXPECT_NEAR(j["repair_dice"].get<double>(), 2.0 * 243 / (252 + 243), 1e-12);
+
+    const auto out = dir / "export";
+    const auto x = run("export " + store + " torus --what repair --out-dir " + out.string());
+    ASSERT_EQ(x.code, 0) << x.out;
+    const auto mask = voxsphere::io::read_label_image((out / "torus.repaired.nii.gz").string());
+    EXPECT_EQ(std::count(mask.labels.begin(), mask.labels.end(), 1), 243);
+    for (int a = 0; a < 3; ++a) EXPECT_NEAR(mask.frame.origin[a], 2.0, 1e-9);
+    std::ifstream csv(out / "torus.repair_changes.csv");
+    std::string line;
+    std::getline(csv, line);
+    EXPECT_EQ(line, "i,j,k,change");
+    int64_t removed = 0;
+    while (std::getline(csv, line)) {
+        int v[4] = {0, 0, 0, 0};
+        ASSERT_EQ(std::sscanf(line.c_str(), "%d,%d,%d,%d", &v[0], &v[1], &v[2], &v[3]), 4);
+        EXPECT_EQ(v[3], -1);
+        EXPECT_NE(image.labels[image.frame.linear(v[0], v[1], v[2])], 0);  // was object
+        // Back in the repaired mask's frame (its lowest index is (2, 2, 2)): now background.
+        EXPECT_EQ(mask.labels[mask.frame.linear(v[0] - 2, v[1] - 2, v[2] - 2)], 0);
+        ++removed;
+    }
+    EXPECT_EQ(removed, 9);
+
+    const auto strict = (dir / "strict.h5").string();
+    const auto s = run("run --quiet " + path + " --out " + strict +
+                       " --set param.method=harmonic --set repair.mode=off");
+    EXPECT_EQ(s.code, 1) << s.out;  // every object (the one) failed
+    const auto f = inspect(strict).at("torus");
+    EXPECT_EQ(f["status"], "failed");
+    EXPECT_NE(f["reason"].get<std::string>().find("genus 1"), std::string::npos) << f.dump();
+    const auto none = run("export " + strict + " torus --what repair --out-dir " + out.string());
+    EXPECT_EQ(none.code, 1);
+}

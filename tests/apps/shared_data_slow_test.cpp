@@ -52,7 +52,10 @@ TEST(SharedDataSlowTest, every_object_has_a_result_or_a_reason) {
     fs::create_directories(dir);
     const auto store = (dir / "all.h5").string();
     std::string log;
-    const int code = run("run --quiet " + data + " --out " + store + " 2>&1", &log);
+    // repair.mode=off: the strict behaviour (tests/stages/repair_shared_data_slow_test.cpp
+    // covers the repaired objects).
+    const int code =
+        run("run --quiet " + data + " --out " + store + " --set repair.mode=off 2>&1", &log);
     EXPECT_EQ(code, 3) << log.substr(0, 2000);  // completed, some objects failed
 
     std::string json;

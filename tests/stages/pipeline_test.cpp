@@ -74,6 +74,7 @@ TEST(PipelineTest, elongated_phantom_clusters_and_says_so) {
 
 TEST(PipelineTest, failures_name_their_stage) {
     engine::Config config;
+    config.repair.mode = "off";  // strict: the torus fails in topology
     auto torus = engine::make_binary_image({9, 9, 5}, [](auto x, auto y, auto z) {
         return z == 2 && x >= 2 && x <= 6 && y >= 2 && y <= 6 && !(x == 4 && y == 4);
     });

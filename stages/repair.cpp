@@ -1,0 +1,592 @@
+#include "stages/repair.h"
+
+#include <algorithm>
+#include <bit>
+#include <cstdlib>
+#include <limits>
+
+#include "engine/errors.h"
+
+namespace voxsphere::stages {
+
+namespace {
+
+// ---- the 3×3×3 neighbourhood: bit b = (dx+1) + 3(dy+1) + 9(dz+1), centre 13 ---------------
+
+constexpr int kCentre = 13;
+
+constexpr int bit_of(int dx, int dy, int dz) { return (dx + 1) + 3 * (dy + 1) + 9 * (dz + 1); }
+
+struct Tables {
+    uint32_t adj6[27]{};   // 6-neighbours of each position inside the cube (never the centre)
+    uint32_t adj26[27]{};  // 26-neighbours
+    uint32_t n6 = 0, n18 = 0, n26 = 0;
+    // Cells of the two Euler complexes that contain the centre, as masks of their other voxels:
+    // singles (the centre), face pairs, 2×2 squares, 2×2×2 blocks; dim = voxels 1, 2, 4, 8.
+    struct Cell {
+        uint32_t others;
+        int dim;  // 0 single, 1 pair, 2 square, 3 block
+    };
+    std::vector<Cell> cells;
+
+    Tables() {
+        auto coord = [](int b) { return std::array<int, 3>{b % 3 - 1, (b / 3) % 3 - 1, b / 9 - 1}; };
+        for (int b = 0; b < 27; ++b) {
+            if (b == kCentre) continue;
+            const auto p = coord(b);
+            const int l1 = std::abs(p[0]) + std::abs(p[1]) + std::abs(p[2]);
+            n26 |= 1u << b;
+            if (l1 <= 2) n18 |= 1u << b;
+            if (l1 == 1) n6 |= 1u << b;
+            for (int c = 0; c < 27; ++c) {
+                if (c == kCentre || c == b) continue;
+                const auto q = coord(c);
+                const int d = std::abs(p[0] - q[0]) + std::abs(p[1] - q[1]) + std::abs(p[2] - q[2]);
+                const int m = std::max({std::abs(p[0] - q[0]), std::abs(p[1] - q[1]),
+                                        std::abs(p[2] - q[2])});
+                if (d == 1) adj6[b] |= 1u << c;
+                if (m == 1) adj26[b] |= 1u << c;
+            }
+        }
+        // Every axis-aligned box [lo, lo + extent] with extent in {0,1}³ that contains the centre.
+        for (int ez = 0; ez <= 1; ++ez)
+            for (int ey = 0; ey <= 1; ++ey)
+                for (int ex = 0; ex <= 1; ++ex)
+                    for (int lz = -ez; lz <= 0; ++lz)
+                        for (int ly = -ey; ly <= 0; ++ly)
+                            for (int lx = -ex; lx <= 0; ++lx) {
+                                uint32_t others = 0;
+                                for (int z = lz; z <= lz + ez; ++z)
+                                    for (int y = ly; y <= ly + ey; ++y)
+                                        for (int x = lx; x <= lx + ex; ++x)
+                                            if (x != 0 || y != 0 || z != 0)
+                                                others |= 1u << bit_of(x, y, z);
+                                cells.push_back({others, ex + ey + ez});
+                            }
+    }
+};
+
+const Tables& tables() {
+    static const Tables t;  // immutable lookup tables, built once
+    return t;
+}
+
+/// Components of `set` under `adj`, counting only those meeting `touch`; stops at `limit`.
+int count_components(uint32_t set, const uint32_t* adj, uint32_t touch, int limit) {
+    int n = 0;
+    while (set != 0) {
+        uint32_t comp = set & (~set + 1);
+        uint32_t frontier = comp;
+        while (frontier != 0) {
+            uint32_t next = 0;
+            for (uint32_t f = frontier; f != 0; f &= f - 1) next |= adj[std::countr_zero(f)];
+            next &= set & ~comp;
+            comp |= next;
+            frontier = next;
+        }
+        set &= ~comp;
+        if ((comp & touch) != 0 && ++n >= limit) return n;
+    }
+    return n;
+}
+
+// ---- the working grid: the mask padded by one voxel, flags per voxel -----------------------
+
+constexpr uint8_t kObject = 1;    // original object
+constexpr uint8_t kBall = 2;      // in the growing set
+constexpr uint8_t kQueued = 4;
+constexpr uint8_t kRejected = 8;  // tested non-simple since its neighbourhood last changed
+constexpr uint8_t kCurrent = 16;  // minimal: the object being edited
+constexpr uint8_t kSeen = 32;     // flood fills
+
+struct Grid {
+    std::array<int64_t, 3> size{};  // padded
+    std::vector<uint8_t> flags;
+    int64_t off[27]{};
+
+    explicit Grid(const engine::VoxelMask& mask) {
+        const auto& s = mask.frame.size;
+        for (int a = 0; a < 3; ++a) size[a] = s[a] + 2;
+        flags.assign(static_cast<size_t>(size[0] * size[1] * size[2]), 0);
+        for (int64_t z = 0; z < s[2]; ++z)
+            for (int64_t y = 0; y < s[1]; ++y) {
+                const uint8_t* src = &mask.data[static_cast<size_t>(mask.frame.linear(0, y, z))];
+                uint8_t* dst = &flags[static_cast<size_t>(index(1, y + 1, z + 1))];
+                for (int64_t x = 0; x < s[0]; ++x) dst[x] = src[x] != 0 ? kObject : 0;
+            }
+        for (int b = 0; b < 27; ++b)
+            off[b] = (b % 3 - 1) + size[0] * ((b / 3) % 3 - 1 + size[1] * (b / 9 - 1));
+    }
+    [[nodiscard]] int64_t index(int64_t x, int64_t y, int64_t z) const {
+        return x + size[0] * (y + size[1] * z);
+    }
+    [[nodiscard]] int64_t count() const { return static_cast<int64_t>(flags.size()); }
+    /// Bits of the 3×3×3 neighbourhood of v (not on the outer layer) carrying `flag`.
+    [[nodiscard]] uint32_t neighbourhood(int64_t v, uint8_t flag) const {
+        uint32_t bits = 0;
+        for (int b = 0; b < 27; ++b)
+            if ((flags[static_cast<size_t>(v + off[b])] & flag) != 0) bits |= 1u << b;
+        return bits;
+    }
+};
+
+/// Offsets bits (of the 27) adjacent to the centre under the connectivity.
+uint32_t adjacency_bits(int32_t connectivity) {
+    return connectivity == 6 ? tables().n6 : tables().n26;
+}
+
+/// Flood over voxels with (flags & mask) == want, marking kSeen; returns the voxel count.
+/// Never reaches the grid's outer layer when it is marked seen or does not match (callers
+/// make sure of it), so no bounds checks.
+int64_t flood(Grid& g, int64_t start, uint8_t mask, uint8_t want, int32_t connectivity,
+              std::vector<int64_t>& stack, std::vector<int64_t>* out = nullptr) {
+    const uint32_t adj = adjacency_bits(connectivity);
+    int64_t n = 0;
+    g.flags[static_cast<size_t>(start)] |= kSeen;
+    stack.assign(1, start);
+    while (!stack.empty()) {
+        const int64_t v = stack.back();
+        stack.pop_back();
+        ++n;
+        if (out != nullptr) out->push_back(v);
+        for (uint32_t a = adj; a != 0; a &= a - 1) {
+            const int64_t w = v + g.off[std::countr_zero(a)];
+            uint8_t& f = g.flags[static_cast<size_t>(w)];
+            if ((f & kSeen) == 0 && (f & mask) == want) {
+                f |= kSeen;
+                stack.push_back(w);
+            }
+        }
+    }
+    return n;
+}
+
+/// Calls f(v) for every voxel of the grid's outer `layer` (0 = outermost).
+template <class F>
+void for_layer(const Grid& g, int64_t layer, F&& f) {
+    const auto& s = g.size;
+    for (int64_t z = layer; z < s[2] - layer; ++z)
+        for (int64_t y = layer; y < s[1] - layer; ++y) {
+            const bool face = z == layer || z == s[2] - 1 - layer || y == layer ||
+                              y == s[1] - 1 - layer;
+            const int64_t step = face ? 1 : s[0] - 1 - 2 * layer;
+            for (int64_t x = layer; x < s[0] - layer; x += std::max<int64_t>(step, 1))
+                f(g.index(x, y, z));
+        }
+}
+
+void clear_flag(Grid& g, uint8_t flag) {
+    const auto keep = static_cast<uint8_t>(~flag);
+    for (auto& f : g.flags) f &= keep;
+}
+
+/// Betti numbers of the voxels carrying `flag` in the grid (outer layer background).
+VoxelTopology topology_of(Grid& g, uint8_t flag, int32_t connectivity) {
+    VoxelTopology t;
+    const int32_t other = connectivity == 6 ? 26 : 6;
+    std::vector<int64_t> stack;
+    // χ as the sum of the Euler changes of adding the voxels in raster order: the voxels
+    // before v in raster order are exactly the neighbourhood bits below the centre.
+    constexpr uint32_t kEarlier = (1u << kCentre) - 1;
+    for (int64_t v = 0; v < g.count(); ++v) {
+        if ((g.flags[static_cast<size_t>(v)] & flag) == 0) continue;
+        ++t.voxels;
+        t.euler += euler_change(g.neighbourhood(v, flag) & kEarlier, connectivity);
+    }
+    for (int64_t v = 0; v < g.count(); ++v) {
+        const uint8_t f = g.flags[static_cast<size_t>(v)];
+        if ((f & flag) != 0 && (f & kSeen) == 0) {
+            flood(g, v, flag, flag, connectivity, stack);
+            ++t.components;
+        }
+    }
+    // The outside: the outer layer (padding) and everything reached from the mask's border,
+    // which is background.
+    for_layer(g, 0, [&](int64_t v) { g.flags[static_cast<size_t>(v)] |= kSeen; });
+    flood(g, g.index(1, 1, 1), flag, 0, other, stack);
+    for (int64_t v = 0; v < g.count(); ++v) {
+        const uint8_t f = g.flags[static_cast<size_t>(v)];
+        if ((f & flag) == 0 && (f & kSeen) == 0) {
+            flood(g, v, flag, 0, other, stack);
+            ++t.cavities;
+        }
+    }
+    clear_flag(g, kSeen);
+    t.handles = t.components + t.cavities - t.euler;
+    return t;
+}
+
+/// Chamfer 3-4-5 distance of every voxel to the nearest voxel of the other class (object vs
+/// background, by `flag`); the grid's outer layer is left at the maximum.
+std::vector<uint16_t> chamfer_distance(const Grid& g, uint8_t flag) {
+    constexpr uint16_t kFar = std::numeric_limits<uint16_t>::max();
+    const auto n = static_cast<size_t>(g.count());
+    std::vector<uint16_t> in(n, kFar), out(n, kFar);
+    int weight[27];
+    for (int b = 0; b < 27; ++b) {
+        const int l1 = std::abs(b % 3 - 1) + std::abs((b / 3) % 3 - 1) + std::abs(b / 9 - 1);
+        weight[b] = l1 == 1 ? 3 : l1 == 2 ? 4 : 5;
+    }
+    for (size_t v = 0; v < n; ++v) {
+        if ((g.flags[v] & flag) != 0)
+            out[v] = 0;
+        else
+            in[v] = 0;
+    }
+    const auto& s = g.size;
+    auto pass = [&](std::vector<uint16_t>& d, int b_lo, int b_hi, bool forward) {
+        auto relax = [&](int64_t v) {
+            uint32_t best = d[static_cast<size_t>(v)];
+            if (best == 0) return;
+            for (int b = b_lo; b < b_hi; ++b)
+                best = std::min<uint32_t>(best, d[static_cast<size_t>(v + g.off[b])] + weight[b]);
+            d[static_cast<size_t>(v)] = static_cast<uint16_t>(std::min<uint32_t>(best, kFar));
+        };
+        if (forward) {
+            for (int64_t z = 1; z < s[2] - 1; ++z)
+                for (int64_t y = 1; y < s[1] - 1; ++y)
+                    for (int64_t x = 1; x < s[0] - 1; ++x) relax(g.index(x, y, z));
+        } else {
+            for (int64_t z = s[2] - 2; z >= 1; --z)
+                for (int64_t y = s[1] - 2; y >= 1; --y)
+                    for (int64_t x = s[0] - 2; x >= 1; --x) relax(g.index(x, y, z));
+        }
+    };
+    for (auto* d : {&in, &out}) {
+        pass(*d, 0, kCentre, true);
+        pass(*d, kCentre + 1, 27, false);
+    }
+    for (size_t v = 0; v < n; ++v) {
+        if ((g.flags[v] & flag) == 0) in[v] = out[v];  // background: distance to the object
+        if (in[v] == kFar) in[v] = 0;                   // the outer layer, never queued
+    }
+    return in;
+}
+
+/// Bucket queue, highest priority first, FIFO within a priority.
+class BucketQueue {
+public:
+    explicit BucketQueue(size_t levels) : buckets_(levels), heads_(levels, 0) {}
+    void push(uint32_t v, uint16_t priority) {
+        buckets_[priority].push_back(v);
+        top_ = std::max<int64_t>(top_, priority);
+    }
+    bool pop(uint32_t& v) {
+        while (top_ >= 0) {
+            auto& b = buckets_[static_cast<size_t>(top_)];
+            size_t& h = heads_[static_cast<size_t>(top_)];
+            if (h < b.size()) {
+                v = b[h++];
+                return true;
+            }
+            b.clear();
+            h = 0;
+            --top_;
+        }
+        return false;
+    }
+
+private:
+    std::vector<std::vector<uint32_t>> buckets_;
+    std::vector<size_t> heads_;
+    int64_t top_ = -1;
+};
+
+/// Grows the set of voxels carrying kBall by simple points into the domain (voxels with
+/// (flags & domain_mask) == domain_want), highest `priority` first. Voxels already in the
+/// ball are the seeds; `candidates` are pushed first. The set's connectivity is `connectivity`.
+void grow(Grid& g, const std::vector<uint16_t>& priority, uint8_t domain_mask,
+          uint8_t domain_want, int32_t connectivity, const std::vector<int64_t>& candidates) {
+    const uint16_t max_priority = *std::max_element(priority.begin(), priority.end());
+    BucketQueue queue(static_cast<size_t>(max_priority) + 1);
+    auto& flags = g.flags;
+    auto in_domain = [&](uint8_t f) {
+        return (f & kBall) == 0 && (f & domain_mask) == domain_want;
+    };
+    for (const int64_t v : candidates) {
+        uint8_t& f = flags[static_cast<size_t>(v)];
+        if (!in_domain(f) || (f & kQueued) != 0) continue;
+        f |= kQueued;
+        queue.push(static_cast<uint32_t>(v), priority[static_cast<size_t>(v)]);
+    }
+    const uint32_t contact = adjacency_bits(connectivity);
+    uint32_t u = 0;
+    while (queue.pop(u)) {
+        const auto v = static_cast<int64_t>(u);
+        uint8_t& f = flags[static_cast<size_t>(v)];
+        f &= static_cast<uint8_t>(~kQueued);
+        if (!is_simple(g.neighbourhood(v, kBall), connectivity)) {
+            f |= kRejected;
+            continue;
+        }
+        f |= kBall;
+        for (int b = 0; b < 27; ++b) {
+            if (b == kCentre) continue;
+            const int64_t w = v + g.off[b];
+            uint8_t& fw = flags[static_cast<size_t>(w)];
+            if (!in_domain(fw) || (fw & kQueued) != 0) continue;
+            // A rejected voxel is tested again when its neighbourhood changes; a fresh one
+            // only when it touches the ball (else it cannot be simple).
+            if ((fw & kRejected) == 0 && (contact & (1u << b)) == 0) continue;
+            fw = static_cast<uint8_t>((fw & ~kRejected) | kQueued);
+            queue.push(static_cast<uint32_t>(w), priority[static_cast<size_t>(w)]);
+        }
+    }
+    clear_flag(g, kRejected);
+}
+
+/// `cut` on the voxels carrying `object`: leaves kBall on the grown ball (a subset).
+void grow_object_ball(Grid& g, uint8_t object, int32_t connectivity) {
+    const auto depth = chamfer_distance(g, object);
+    int64_t seed = -1;
+    for (int64_t v = 0; v < g.count(); ++v)
+        if ((g.flags[static_cast<size_t>(v)] & object) != 0 &&
+            (seed < 0 || depth[static_cast<size_t>(v)] > depth[static_cast<size_t>(seed)]))
+            seed = v;
+    g.flags[static_cast<size_t>(seed)] |= kBall;
+    std::vector<int64_t> candidates;
+    for (int b = 0; b < 27; ++b)
+        if (b != kCentre) candidates.push_back(seed + g.off[b]);
+    grow(g, depth, object, object, connectivity, candidates);
+}
+
+/// `fill` around the voxels carrying `object`: kBall on the grown background ball, which starts
+/// as the grid's two outer layers (the mask's border stays background).
+void grow_background_ball(Grid& g, uint8_t object, int32_t connectivity,
+                          const std::vector<uint16_t>& distance) {
+    std::vector<int64_t> candidates;
+    for (int64_t layer = 0; layer <= 1; ++layer)
+        for_layer(g, layer, [&](int64_t v) { g.flags[static_cast<size_t>(v)] |= kBall; });
+    for_layer(g, 2, [&](int64_t v) { candidates.push_back(v); });
+    grow(g, distance, object, 0, connectivity == 6 ? 26 : 6, candidates);
+}
+
+struct Piece {
+    std::vector<int64_t> voxels;
+    bool add = false;  // fill piece (else cut)
+};
+
+/// 26-connected pieces of the voxels with (flags & mask) == want.
+void collect_pieces(Grid& g, uint8_t mask, uint8_t want, bool add, std::vector<Piece>& pieces) {
+    std::vector<int64_t> stack;
+    for (int64_t v = 0; v < g.count(); ++v) {
+        const uint8_t f = g.flags[static_cast<size_t>(v)];
+        if ((f & kSeen) != 0 || (f & mask) != want) continue;
+        Piece p;
+        p.add = add;
+        flood(g, v, mask, want, 26, stack, &p.voxels);
+        pieces.push_back(std::move(p));
+    }
+}
+
+void check_margin(const engine::VoxelMask& mask) {
+    const auto& s = mask.frame.size;
+    if (s[0] < 3 || s[1] < 3 || s[2] < 3 ||
+        static_cast<int64_t>(mask.data.size()) != mask.frame.voxel_count())
+        throw engine::InvalidInput("repair: mask smaller than 3×3×3 or data of the wrong size");
+    for (int64_t z = 0; z < s[2]; ++z)
+        for (int64_t y = 0; y < s[1]; ++y)
+            for (int64_t x = 0; x < s[0]; ++x) {
+                const bool border = x == 0 || y == 0 || z == 0 || x == s[0] - 1 ||
+                                    y == s[1] - 1 || z == s[2] - 1;
+                if (border && mask.data[static_cast<size_t>(mask.frame.linear(x, y, z))] != 0)
+                    throw engine::InvalidInput(
+                        "repair: object voxel on the mask's border (needs a background margin)");
+                if (!border && z > 0 && z < s[2] - 1 && y > 0 && y < s[1] - 1) x = s[0] - 2;
+            }
+}
+
+}  // namespace
+
+std::optional<RepairMode> repair_mode_from_string(std::string_view s) {
+    if (s == "off") return RepairMode::off;
+    if (s == "fill") return RepairMode::fill;
+    if (s == "cut") return RepairMode::cut;
+    if (s == "minimal") return RepairMode::minimal;
+    return std::nullopt;
+}
+
+const char* to_string(RepairMode mode) {
+    switch (mode) {
+        case RepairMode::off: return "off";
+        case RepairMode::fill: return "fill";
+        case RepairMode::cut: return "cut";
+        case RepairMode::minimal: return "minimal";
+    }
+    return "unknown";
+}
+
+bool is_simple(uint32_t neighbourhood, int32_t connectivity) {
+    const Tables& t = tables();
+    const uint32_t in = neighbourhood & t.n26;
+    const uint32_t out = ~neighbourhood & t.n26;
+    if (connectivity == 26) {
+        // T26(x, X) = 1 and T̄6(x, X̄) = 1 (6-components of X̄ ∩ N18 that are 6-adjacent to x).
+        return count_components(in, t.adj26, t.n26, 2) == 1 &&
+               count_components(out & t.n18, t.adj6, t.n6, 2) == 1;
+    }
+    // T6(x, X) = 1 (6-components of X ∩ N18 6-adjacent to x) and T̄26(x, X̄) = 1.
+    return count_components(in & t.n18, t.adj6, t.n6, 2) == 1 &&
+           count_components(out, t.adj26, t.n26, 2) == 1;
+}
+
+int32_t euler_change(uint32_t neighbourhood, int32_t connectivity) {
+    // (6,26): the complex of voxel centres, face pairs, full 2×2 squares and 2×2×2 blocks; a
+    // cell is present when all its voxels are. (26,6): the union of closed voxel cubes; its
+    // vertices, edges, faces and cubes correspond to blocks, squares, pairs and single voxels
+    // containing at least one object voxel.
+    int32_t delta = 0;
+    for (const auto& c : tables().cells) {
+        if (connectivity == 6) {
+            if ((neighbourhood & c.others) == c.others) delta += (c.dim % 2 == 0) ? 1 : -1;
+        } else {
+            if ((neighbourhood & c.others) == 0) delta += (c.dim % 2 == 1) ? 1 : -1;
+        }
+    }
+    return delta;
+}
+
+VoxelTopology voxel_topology(const engine::VoxelMask& mask, int32_t connectivity) {
+    check_margin(mask);
+    Grid g(mask);
+    return topology_of(g, kObject, connectivity);
+}
+
+std::vector<int32_t> mask_runs(const engine::VoxelMask& mask) {
+    std::vector<int32_t> runs;
+    const auto& s = mask.frame.size;
+    const auto& o = mask.index_offset;
+    for (int64_t z = 0; z < s[2]; ++z)
+        for (int64_t y = 0; y < s[1]; ++y) {
+            const uint8_t* row = &mask.data[static_cast<size_t>(mask.frame.linear(0, y, z))];
+            for (int64_t x = 0; x < s[0]; ++x) {
+                if (row[x] == 0) continue;
+                int64_t end = x;
+                while (end + 1 < s[0] && row[end + 1] != 0) ++end;
+                runs.insert(runs.end(), {static_cast<int32_t>(x + o[0]),
+                                         static_cast<int32_t>(end + o[0]),
+                                         static_cast<int32_t>(y + o[1]),
+                                         static_cast<int32_t>(z + o[2])});
+                x = end;
+            }
+        }
+    return runs;
+}
+
+RepairResult repair_topology(const engine::VoxelMask& mask, const RepairOptions& options) {
+    const int32_t k = options.connectivity;
+    if (k != 6 && k != 26)
+        throw engine::InvalidInput("repair: connectivity must be 6 or 26, not " +
+                                   std::to_string(k));
+    check_margin(mask);
+    const auto& s = mask.frame.size;
+    RepairResult result;
+    auto& rep = result.report;
+    rep.ran = true;
+    Grid g(mask);
+    const VoxelTopology before = topology_of(g, kObject, k);
+    rep.euler_before = before.euler;
+    rep.components_before = before.components;
+    rep.handles_before = before.handles;
+    rep.cavities_before = before.cavities;
+    rep.voxels_before = before.voxels;
+    if (before.voxels == 0) throw engine::InvalidInput("repair: empty mask");
+    if (before.is_ball() || options.mode == RepairMode::off) {
+        rep.mode = before.is_ball() ? "none" : "off";
+        rep.dice = 1.0;
+        rep.changed_fraction = 0.0;
+        result.mask = mask;
+        return result;
+    }
+    if (before.components != 1)
+        throw engine::InvalidInput("repair: the object has " + std::to_string(before.components) +
+                                   " components (repair needs one: extract.largest_component)");
+
+    // Final object: kCurrent.
+    if (options.mode == RepairMode::cut) {
+        grow_object_ball(g, kObject, k);
+        for (auto& f : g.flags)
+            if ((f & kBall) != 0) f |= kCurrent;
+        rep.mode = "cut";
+    } else if (options.mode == RepairMode::fill) {
+        grow_background_ball(g, kObject, k, chamfer_distance(g, kObject));
+        for (auto& f : g.flags)
+            if ((f & kBall) == 0) f |= kCurrent;
+        rep.mode = "fill";
+    } else {
+        // Both balls; pieces of their changes; the greedy choice by exact Euler changes.
+        grow_object_ball(g, kObject, k);
+        std::vector<Piece> pieces;
+        collect_pieces(g, kObject | kBall, kObject, false, pieces);  // object, not in the ball
+        clear_flag(g, kSeen);
+        clear_flag(g, kBall);
+        grow_background_ball(g, kObject, k, chamfer_distance(g, kObject));
+        collect_pieces(g, kObject | kBall, 0, true, pieces);  // background not in its ball
+        clear_flag(g, kSeen);
+        clear_flag(g, kBall);
+        std::stable_sort(pieces.begin(), pieces.end(), [](const Piece& a, const Piece& b) {
+            return a.voxels.size() < b.voxels.size();
+        });
+        for (auto& f : g.flags)
+            if ((f & kObject) != 0) f |= kCurrent;
+        int64_t handles = before.handles, cavities = before.cavities;
+        for (const Piece& p : pieces) {
+            if (handles == 0 && cavities == 0) break;
+            int64_t delta = 0;
+            for (const int64_t v : p.voxels) {
+                const int32_t d = euler_change(g.neighbourhood(v, kCurrent), k);
+                delta += p.add ? d : -d;
+                g.flags[static_cast<size_t>(v)] ^= kCurrent;
+            }
+            if (delta > 0 && delta <= handles) {
+                handles -= delta;
+            } else if (delta < 0 && -delta <= cavities) {
+                cavities += delta;
+            } else {
+                for (const int64_t v : p.voxels) g.flags[static_cast<size_t>(v)] ^= kCurrent;
+            }
+        }
+        rep.mode = "minimal";
+        if (!topology_of(g, kCurrent, k).is_ball()) {
+            // The greedy choice left a defect (pieces that were not one defect each): cut
+            // the result, which always gives a ball.
+            grow_object_ball(g, kCurrent, k);
+            for (auto& f : g.flags)
+                f = (f & kBall) != 0 ? (f | kCurrent) : (f & static_cast<uint8_t>(~kCurrent));
+            rep.mode = "minimal+cut";
+        }
+    }
+
+    // Result mask, changes, figures.
+    result.mask.frame = mask.frame;
+    result.mask.index_offset = mask.index_offset;
+    result.mask.data.assign(mask.data.size(), 0);
+    for (int64_t z = 0; z < s[2]; ++z)
+        for (int64_t y = 0; y < s[1]; ++y)
+            for (int64_t x = 0; x < s[0]; ++x) {
+                const uint8_t f = g.flags[static_cast<size_t>(g.index(x + 1, y + 1, z + 1))];
+                const bool now = (f & kCurrent) != 0, was = (f & kObject) != 0;
+                result.mask.data[static_cast<size_t>(mask.frame.linear(x, y, z))] = now ? 1 : 0;
+                if (now == was) continue;
+                (now ? rep.voxels_added : rep.voxels_removed) += 1;
+                result.changes.insert(
+                    result.changes.end(),
+                    {static_cast<int32_t>(x + mask.index_offset[0]),
+                     static_cast<int32_t>(y + mask.index_offset[1]),
+                     static_cast<int32_t>(z + mask.index_offset[2]), now ? 1 : -1});
+            }
+    // Pieces of the final change (26-connected, added and removed apart).
+    clear_flag(g, kSeen);
+    std::vector<Piece> changed;
+    collect_pieces(g, kObject | kCurrent, kCurrent, true, changed);
+    collect_pieces(g, kObject | kCurrent, kObject, false, changed);
+    rep.pieces = static_cast<int64_t>(changed.size());
+    rep.repaired = rep.voxels_added + rep.voxels_removed > 0;
+    const auto a = static_cast<double>(before.voxels);
+    const auto b = static_cast<double>(before.voxels - rep.voxels_removed + rep.voxels_added);
+    rep.dice = 2.0 * static_cast<double>(before.voxels - rep.voxels_removed) / (a + b);
+    rep.changed_fraction = static_cast<double>(rep.voxels_added + rep.voxels_removed) / a;
+    return result;
+}
+
+}  // namespace voxsphere::stages

@@ -1,0 +1,136 @@
+// Topology repair on real data (issue #9, label "slow"): every label of
+// ../shared/data/cobralab-atlases and debian-mricron-data/aal.nii.gz that STATS.tsv calls not
+// genus 0 under (6,26) (g0 = 0) goes through the pipeline with repair.mode=minimal and
+// param.method=harmonic (+ optimization). At least 95 % must become genus 0 with Dice ≥ 0.97
+// against the extracted object and then parameterize with 0 flips. The Euler number before
+// repair must equal STATS.tsv's chi6 (the same set: largest 6-component, cavities filled).
+// One line per object goes to $TMPDIR/voxsphere_repair_shared_data.tsv (README figures).
+#include <gtest/gtest.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include "engine/errors.h"
+#include "io/image_io.h"
+#include "stages/extract.h"
+#include "stages/pipeline.h"
+#include "stages/repair.h"
+#include "tests/helpers.h"
+
+namespace voxsphere {
+namespace {
+
+struct Target {
+    int64_t label = 0;
+    int64_t chi6 = 0;
+};
+
+struct Outcome {
+    std::string id;
+    bool done = false;
+    std::string reason;
+    engine::RepairReport repair;
+    int64_t flips = -1;
+    int64_t vertices = 0;
+    double seconds = 0.0;
+};
+
+TEST(RepairSharedDataSlowTest, non_genus0_atlas_labels_become_genus0_and_parameterize) {
+    const auto stats_path = testing::shared_data("STATS.tsv");
+    if (stats_path.empty()) GTEST_SKIP() << "../shared/data absent";
+    const std::string root = stats_path.substr(0, stats_path.size() - std::string("STATS.tsv").size());
+    std::ifstream stats(stats_path);
+    std::string line;
+    std::getline(stats, line);
+    std::map<std::string, std::vector<Target>> by_file;
+    while (std::getline(stats, line)) {
+        std::vector<std::string> cells;
+        std::stringstream ss(line);
+        std::string cell;
+        while (std::getline(ss, cell, '\t')) cells.push_back(cell);
+        ASSERT_GE(cells.size(), 19u);
+        const std::string& file = cells[0];
+        const bool wanted = file.rfind("cobralab-atlases/", 0) == 0 ||
+                            file == "debian-mricron-data/aal.nii.gz";
+        if (wanted && cells[18] == "0")
+            by_file[file].push_back({std::stoll(cells[3]), std::stoll(cells[9])});
+    }
+    ASSERT_FALSE(by_file.empty());
+
+    engine::Config config;
+    config.param.method = "harmonic";
+    config.descriptors.enabled = false;
+    ASSERT_EQ(config.repair.mode, "minimal");  // the default
+    std::vector<Outcome> all;
+    int64_t euler_mismatch = 0;
+    for (const auto& [file, targets] : by_file) {
+        const auto image = io::read_label_image(root + file);
+        const auto boxes = stages::label_boxes(image);
+        std::vector<Outcome> out(targets.size());
+        std::vector<int64_t> chi(targets.size(), 0);
+        tbb::parallel_for(size_t{0}, targets.size(), [&](size_t i) {
+            const auto& t = targets[i];
+            const auto box = std::find_if(boxes.begin(), boxes.end(),
+                                          [&](const auto& b) { return b.label == t.label; });
+            engine::ObjectRecord r;
+            Outcome& o = out[i];
+            o.id = file + ":" + std::to_string(t.label);
+            try {
+                stages::run_pipeline(image, t.label, config, r, box == boxes.end() ? nullptr : &*box);
+                o.done = true;
+            } catch (const std::exception& e) {
+                o.reason = r.failed_stage + ": " + e.what();
+            }
+            o.repair = r.repair;
+            o.flips = o.done ? r.metrics.flips : -1;
+            o.vertices = r.surface.vertex_count();
+            for (const auto& s : r.timings) o.seconds += s.seconds;
+            chi[i] = r.repair.euler_before;
+        });
+        for (size_t i = 0; i < targets.size(); ++i) {
+            if (out[i].repair.ran && chi[i] != targets[i].chi6) {
+                ++euler_mismatch;
+                ADD_FAILURE() << out[i].id << ": Euler number " << chi[i] << ", STATS.tsv chi6 "
+                              << targets[i].chi6;
+            }
+            all.push_back(std::move(out[i]));
+        }
+    }
+    EXPECT_EQ(euler_mismatch, 0);
+
+    const auto tsv = std::filesystem::temp_directory_path() / "voxsphere_repair_shared_data.tsv";
+    std::ofstream report(tsv);
+    report << "object\tstatus\tvoxels\thandles\tcavities\tadded\tremoved\tdice\tmode\tflips\t"
+              "vertices\trepair_seconds\tseconds\treason\n";
+    int64_t good = 0;
+    std::vector<double> dice;
+    for (const auto& o : all) {
+        const auto& p = o.repair;
+        report << o.id << '\t' << (o.done ? "done" : "failed") << '\t' << p.voxels_before << '\t'
+               << p.handles_before << '\t' << p.cavities_before << '\t' << p.voxels_added << '\t'
+               << p.voxels_removed << '\t' << p.dice << '\t' << p.mode << '\t' << o.flips << '\t'
+               << o.vertices << '\t' << p.seconds << '\t' << o.seconds << '\t' << o.reason
+               << '\n';
+        if (p.ran && p.repaired) dice.push_back(p.dice);
+        if (o.done && o.flips == 0 && p.repaired && p.dice >= 0.97) ++good;
+    }
+    std::sort(dice.begin(), dice.end());
+    auto q = [&](double f) {
+        return dice.empty() ? 0.0 : dice[static_cast<size_t>(f * static_cast<double>(dice.size() - 1))];
+    };
+    std::printf("%zu objects, %lld genus 0 + Dice >= 0.97 + 0 flips (%.1f %%); Dice min %.4f, "
+                "5 %% %.4f, median %.4f; per-object lines: %s\n",
+                all.size(), static_cast<long long>(good),
+                100.0 * static_cast<double>(good) / static_cast<double>(all.size()), q(0.0),
+                q(0.05), q(0.5), tsv.c_str());
+    for (const auto& o : all)
+        if (!o.done) std::printf("failed %s: %s\n", o.id.c_str(), o.reason.c_str());
+    EXPECT_GE(static_cast<double>(good), 0.95 * static_cast<double>(all.size()));
+}
+
+}  // namespace
+}  // namespace voxsphere
