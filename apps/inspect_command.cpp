@@ -104,6 +104,7 @@ nlohmann::json row_json(const io::IndexRow& r,
         j["repair_voxels_added"] = p.voxels_added;
         j["repair_voxels_removed"] = p.voxels_removed;
         j["repair_pieces"] = p.pieces;
+        j["repair_pinches_left"] = p.pinches_left;
         j["repair_dice"] = number(p.dice);
         j["repair_changed_fraction"] = number(p.changed_fraction);
         j["repair_seconds"] = number(p.seconds);

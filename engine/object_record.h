@@ -136,6 +136,7 @@ struct RepairReport {
     int64_t voxels_added = 0;
     int64_t voxels_removed = 0;
     int64_t pieces = 0;              ///< 26-connected pieces of changed voxels
+    int64_t pinches_left = 0;        ///< surface pinches no simple point could remove
     double dice = kNaN;              ///< 2|A∩B|/(|A|+|B|), original A, repaired B
     double changed_fraction = kNaN;  ///< (added + removed) / voxels_before
     double seconds = 0.0;

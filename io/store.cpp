@@ -263,6 +263,7 @@ const Schema& schema() {
          VS_COL("repair_voxels_added", repair.voxels_added),
          VS_COL("repair_voxels_removed", repair.voxels_removed),
          VS_COL("repair_pieces", repair.pieces),
+         VS_COL("repair_pinches_left", repair.pinches_left),
          VS_COL("repair_change_offset", repair_change_offset),
          VS_COL("repair_change_count", repair_change_count),
          VS_COL("repair_run_offset", repair_run_offset),

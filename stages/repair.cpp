@@ -5,6 +5,8 @@
 #include <cstdlib>
 #include <limits>
 
+#include <tbb/parallel_invoke.h>
+
 #include "engine/errors.h"
 
 namespace voxsphere::stages {
@@ -28,6 +30,9 @@ struct Tables {
         int dim;  // 0 single, 1 pair, 2 square, 3 block
     };
     std::vector<Cell> cells;
+    // 8 × (the block's share of χ) for each of the 256 configurations of a 2×2×2 block (bit
+    // x + 2y + 4z), per complex: each cell of dimension d lies in 2^(3−d) blocks.
+    int32_t block_euler8[2][256]{};  // [0]: (6,26), [1]: (26,6)
 
     Tables() {
         auto coord = [](int b) { return std::array<int, 3>{b % 3 - 1, (b / 3) % 3 - 1, b / 9 - 1}; };
@@ -63,6 +68,25 @@ struct Tables {
                                                 others |= 1u << bit_of(x, y, z);
                                 cells.push_back({others, ex + ey + ez});
                             }
+        for (uint32_t config = 0; config < 256; ++config)
+            for (int ez = 0; ez <= 1; ++ez)
+                for (int ey = 0; ey <= 1; ++ey)
+                    for (int ex = 0; ex <= 1; ++ex)
+                        for (int lz = 0; lz + ez <= 1; ++lz)
+                            for (int ly = 0; ly + ey <= 1; ++ly)
+                                for (int lx = 0; lx + ex <= 1; ++lx) {
+                                    uint32_t cell = 0;
+                                    for (int z = lz; z <= lz + ez; ++z)
+                                        for (int y = ly; y <= ly + ey; ++y)
+                                            for (int x = lx; x <= lx + ex; ++x)
+                                                cell |= 1u << (x + 2 * y + 4 * z);
+                                    const int dim = ex + ey + ez;
+                                    const int share = 1 << dim;  // 8 / 2^(3−dim)
+                                    if ((config & cell) == cell)
+                                        block_euler8[0][config] += (dim % 2 == 0 ? 1 : -1) * share;
+                                    if ((config & cell) != 0)
+                                        block_euler8[1][config] += (dim % 2 == 1 ? 1 : -1) * share;
+                                }
     }
 };
 
@@ -104,6 +128,7 @@ struct Grid {
     std::vector<uint8_t> flags;
     int64_t off[27]{};
 
+    Grid() = default;
     explicit Grid(const engine::VoxelMask& mask) {
         const auto& s = mask.frame.size;
         for (int a = 0; a < 3; ++a) size[a] = s[a] + 2;
@@ -185,14 +210,32 @@ VoxelTopology topology_of(Grid& g, uint8_t flag, int32_t connectivity) {
     VoxelTopology t;
     const int32_t other = connectivity == 6 ? 26 : 6;
     std::vector<int64_t> stack;
-    // χ as the sum of the Euler changes of adding the voxels in raster order: the voxels
-    // before v in raster order are exactly the neighbourhood bits below the centre.
-    constexpr uint32_t kEarlier = (1u << kCentre) - 1;
-    for (int64_t v = 0; v < g.count(); ++v) {
-        if ((g.flags[static_cast<size_t>(v)] & flag) == 0) continue;
-        ++t.voxels;
-        t.euler += euler_change(g.neighbourhood(v, flag) & kEarlier, connectivity);
-    }
+    // χ = Σ over the 2×2×2 blocks of their share (table); blocks with a corner outside the
+    // grid hold no object voxel (the outer layer is background).
+    const int32_t* share = tables().block_euler8[connectivity == 6 ? 0 : 1];
+    const auto& s = g.size;
+    int64_t euler8 = 0;
+    for (int64_t z = 0; z + 1 < s[2]; ++z)
+        for (int64_t y = 0; y + 1 < s[1]; ++y) {
+            const uint8_t* r[4] = {&g.flags[static_cast<size_t>(g.index(0, y, z))],
+                                   &g.flags[static_cast<size_t>(g.index(0, y + 1, z))],
+                                   &g.flags[static_cast<size_t>(g.index(0, y, z + 1))],
+                                   &g.flags[static_cast<size_t>(g.index(0, y + 1, z + 1))]};
+            // Column bits at x: rows (y, z), (y+1, z), (y, z+1), (y+1, z+1).
+            auto column = [&](int64_t x) {
+                return ((r[0][x] & flag) != 0 ? 1u : 0u) | ((r[1][x] & flag) != 0 ? 4u : 0u) |
+                       ((r[2][x] & flag) != 0 ? 16u : 0u) | ((r[3][x] & flag) != 0 ? 64u : 0u);
+            };
+            uint32_t left = column(0);
+            for (int64_t x = 0; x + 1 < s[0]; ++x) {
+                const uint32_t right = column(x + 1);
+                const uint32_t config = left | (right << 1);
+                if (config != 0) euler8 += share[config];
+                left = right;
+            }
+        }
+    t.euler = euler8 / 8;
+    for (const uint8_t f : g.flags) t.voxels += (f & flag) != 0 ? 1 : 0;
     for (int64_t v = 0; v < g.count(); ++v) {
         const uint8_t f = g.flags[static_cast<size_t>(v)];
         if ((f & flag) != 0 && (f & kSeen) == 0) {
@@ -336,8 +379,8 @@ void grow(Grid& g, const std::vector<uint16_t>& priority, uint8_t domain_mask,
 }
 
 /// `cut` on the voxels carrying `object`: leaves kBall on the grown ball (a subset).
-void grow_object_ball(Grid& g, uint8_t object, int32_t connectivity) {
-    const auto depth = chamfer_distance(g, object);
+void grow_object_ball(Grid& g, uint8_t object, int32_t connectivity,
+                      const std::vector<uint16_t>& depth) {
     int64_t seed = -1;
     for (int64_t v = 0; v < g.count(); ++v)
         if ((g.flags[static_cast<size_t>(v)] & object) != 0 &&
@@ -377,6 +420,106 @@ void collect_pieces(Grid& g, uint8_t mask, uint8_t want, bool add, std::vector<P
         flood(g, v, mask, want, 26, stack, &p.voxels);
         pieces.push_back(std::move(p));
     }
+}
+
+/// Rounds of `minimal` (pieces recomputed on the result of the previous round) before `cut`
+/// finishes what is left. Measured on the 626 atlas labels: (see README).
+constexpr int kMinimalRounds = 3;
+
+/// One round of `minimal` on the voxels carrying kCurrent (topology `now`): both balls (in
+/// parallel, one grid each), the 26-connected pieces of what each leaves out, and the greedy
+/// choice, smallest piece first, by the exact Euler change of applying it.
+void minimal_round(Grid& g, int32_t k, const VoxelTopology& now) {
+    const auto distance = chamfer_distance(g, kCurrent);
+    Grid background = g;
+    tbb::parallel_invoke([&] { grow_object_ball(g, kCurrent, k, distance); },
+                         [&] { grow_background_ball(background, kCurrent, k, distance); });
+    std::vector<Piece> pieces;
+    collect_pieces(g, kCurrent | kBall, kCurrent, false, pieces);  // object, not in its ball
+    collect_pieces(background, kCurrent | kBall, 0, true, pieces);  // background, not in its ball
+    background = Grid{};
+    clear_flag(g, kSeen);
+    clear_flag(g, kBall);
+    std::stable_sort(pieces.begin(), pieces.end(), [](const Piece& a, const Piece& b) {
+        return a.voxels.size() < b.voxels.size();
+    });
+    int64_t handles = now.handles, cavities = now.cavities;
+    for (const Piece& p : pieces) {
+        if (handles == 0 && cavities == 0) break;
+        int64_t delta = 0;
+        for (const int64_t v : p.voxels) {
+            const int32_t d = euler_change(g.neighbourhood(v, kCurrent), k);
+            delta += p.add ? d : -d;
+            g.flags[static_cast<size_t>(v)] ^= kCurrent;
+        }
+        if (delta > 0 && delta <= handles) {
+            handles -= delta;
+        } else if (delta < 0 && -delta <= cavities) {
+            cavities += delta;
+        } else {
+            for (const int64_t v : p.voxels) g.flags[static_cast<size_t>(v)] ^= kCurrent;
+        }
+    }
+}
+
+/// A 2×2×2 block configuration (bit x + 2y + 4z) that the surface cannot make manifold.
+bool is_pinch(uint32_t config, int32_t k) {
+    const uint32_t pair = k == 6 ? (~config & 0xFFu) : config;
+    return pair == 0x81u || pair == 0x42u || pair == 0x24u || pair == 0x18u;
+}
+
+/// The voxel-face surface (stages/surface.cpp) cannot be a manifold where, in a 2×2×2 block,
+/// the background of a 6-object (or a 26-object itself) is exactly two voxels at opposite
+/// corners: they are connected through the corner only. Such pinches of the repaired object are
+/// removed by simple points (so it stays a ball): under (6,26) one of the two background voxels
+/// is added or one of the six object voxels removed, under (26,6) one of the six background
+/// voxels is added or one of the two object voxels removed, as `add`/`remove` allow.
+/// \returns the pinches left (none could be removed by a simple point).
+int64_t remove_pinches(Grid& g, int32_t k, bool add, bool remove) {
+    const auto& s = g.size;
+    auto pinched = [&](uint32_t config) { return is_pinch(config, k); };
+    // Candidates inside the mask's border (grid layer ≥ 2): the border stays background.
+    auto inner = [&](int64_t v) {
+        const int64_t x = v % s[0], y = (v / s[0]) % s[1], z = v / (s[0] * s[1]);
+        return std::min({x, y, z, s[0] - 1 - x, s[1] - 1 - y, s[2] - 1 - z}) >= 2;
+    };
+    int64_t left = 0;
+    for (int pass = 0; pass < 8; ++pass) {
+        left = 0;
+        bool changed = false;
+        for (int64_t z = 0; z + 1 < s[2]; ++z)
+            for (int64_t y = 0; y + 1 < s[1]; ++y)
+                for (int64_t x = 0; x + 1 < s[0]; ++x) {
+                    int64_t corner[8];
+                    uint32_t config = 0;
+                    for (int b = 0; b < 8; ++b) {
+                        corner[b] = g.index(x + (b & 1), y + (b >> 1 & 1), z + (b >> 2));
+                        if ((g.flags[static_cast<size_t>(corner[b])] & kCurrent) != 0)
+                            config |= 1u << b;
+                    }
+                    if (!pinched(config)) continue;
+                    // The pair first (one voxel restores the block), then the other six.
+                    bool fixed = false;
+                    for (const bool pair : {true, false}) {
+                        for (int b = 0; b < 8 && !fixed; ++b) {
+                            const bool in = (config >> b & 1) != 0;
+                            const bool of_pair = k == 6 ? !in : in;
+                            if (of_pair != pair || (in ? !remove : !add)) continue;
+                            const int64_t v = corner[b];
+                            if (inner(v) && is_simple(g.neighbourhood(v, kCurrent), k)) {
+                                g.flags[static_cast<size_t>(v)] ^= kCurrent;
+                                fixed = true;
+                            }
+                        }
+                    }
+                    if (fixed)
+                        changed = true;
+                    else
+                        ++left;
+                }
+        if (!changed) break;
+    }
+    return left;
 }
 
 void check_margin(const engine::VoxelMask& mask) {
@@ -452,6 +595,24 @@ VoxelTopology voxel_topology(const engine::VoxelMask& mask, int32_t connectivity
     return topology_of(g, kObject, connectivity);
 }
 
+int64_t surface_pinches(const engine::VoxelMask& mask, int32_t connectivity) {
+    const auto& s = mask.frame.size;
+    auto at = [&](int64_t x, int64_t y, int64_t z) -> uint32_t {
+        if (x < 0 || y < 0 || z < 0 || x >= s[0] || y >= s[1] || z >= s[2]) return 0;
+        return mask.data[static_cast<size_t>(mask.frame.linear(x, y, z))] != 0 ? 1u : 0u;
+    };
+    int64_t n = 0;
+    for (int64_t z = -1; z < s[2]; ++z)
+        for (int64_t y = -1; y < s[1]; ++y)
+            for (int64_t x = -1; x < s[0]; ++x) {
+                uint32_t config = 0;
+                for (int b = 0; b < 8; ++b)
+                    config |= at(x + (b & 1), y + (b >> 1 & 1), z + (b >> 2)) << b;
+                if (config != 0 && is_pinch(config, connectivity)) ++n;
+            }
+    return n;
+}
+
 std::vector<int32_t> mask_runs(const engine::VoxelMask& mask) {
     std::vector<int32_t> runs;
     const auto& s = mask.frame.size;
@@ -504,7 +665,7 @@ RepairResult repair_topology(const engine::VoxelMask& mask, const RepairOptions&
 
     // Final object: kCurrent.
     if (options.mode == RepairMode::cut) {
-        grow_object_ball(g, kObject, k);
+        grow_object_ball(g, kObject, k, chamfer_distance(g, kObject));
         for (auto& f : g.flags)
             if ((f & kBall) != 0) f |= kCurrent;
         rep.mode = "cut";
@@ -514,48 +675,26 @@ RepairResult repair_topology(const engine::VoxelMask& mask, const RepairOptions&
             if ((f & kBall) == 0) f |= kCurrent;
         rep.mode = "fill";
     } else {
-        // Both balls; pieces of their changes; the greedy choice by exact Euler changes.
-        grow_object_ball(g, kObject, k);
-        std::vector<Piece> pieces;
-        collect_pieces(g, kObject | kBall, kObject, false, pieces);  // object, not in the ball
-        clear_flag(g, kSeen);
-        clear_flag(g, kBall);
-        grow_background_ball(g, kObject, k, chamfer_distance(g, kObject));
-        collect_pieces(g, kObject | kBall, 0, true, pieces);  // background not in its ball
-        clear_flag(g, kSeen);
-        clear_flag(g, kBall);
-        std::stable_sort(pieces.begin(), pieces.end(), [](const Piece& a, const Piece& b) {
-            return a.voxels.size() < b.voxels.size();
-        });
         for (auto& f : g.flags)
             if ((f & kObject) != 0) f |= kCurrent;
-        int64_t handles = before.handles, cavities = before.cavities;
-        for (const Piece& p : pieces) {
-            if (handles == 0 && cavities == 0) break;
-            int64_t delta = 0;
-            for (const int64_t v : p.voxels) {
-                const int32_t d = euler_change(g.neighbourhood(v, kCurrent), k);
-                delta += p.add ? d : -d;
-                g.flags[static_cast<size_t>(v)] ^= kCurrent;
-            }
-            if (delta > 0 && delta <= handles) {
-                handles -= delta;
-            } else if (delta < 0 && -delta <= cavities) {
-                cavities += delta;
-            } else {
-                for (const int64_t v : p.voxels) g.flags[static_cast<size_t>(v)] ^= kCurrent;
-            }
+        VoxelTopology now = before;
+        for (int round = 0; round < kMinimalRounds && !now.is_ball(); ++round) {
+            minimal_round(g, k, now);
+            now = topology_of(g, kCurrent, k);
         }
         rep.mode = "minimal";
-        if (!topology_of(g, kCurrent, k).is_ball()) {
-            // The greedy choice left a defect (pieces that were not one defect each): cut
-            // the result, which always gives a ball.
-            grow_object_ball(g, kCurrent, k);
+        if (!now.is_ball()) {
+            // The greedy rounds left a defect (pieces that were not one defect each): cut the
+            // result, which always gives a ball.
+            grow_object_ball(g, kCurrent, k, chamfer_distance(g, kCurrent));
             for (auto& f : g.flags)
                 f = (f & kBall) != 0 ? (f | kCurrent) : (f & static_cast<uint8_t>(~kCurrent));
             rep.mode = "minimal+cut";
         }
     }
+
+    rep.pinches_left =
+        remove_pinches(g, k, options.mode != RepairMode::cut, options.mode != RepairMode::fill);
 
     // Result mask, changes, figures.
     result.mask.frame = mask.frame;

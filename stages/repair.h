@@ -21,7 +21,8 @@
 /// Guarantee: the result is a topological ball (simple-point growth never changes topology:
 /// Bertrand & Malandain 1994), changed voxels are on one side only for fill and cut, and every
 /// changed voxel of fill or cut is non-simple for the result: giving back any single one of them
-/// would create a defect again (inclusion-minimal voxel by voxel). It is not a global minimum
+/// would create a defect again (inclusion-minimal voxel by voxel), except the few voxels changed
+/// afterwards to remove surface pinches (surface_pinches; giving one back brings a pinch back). It is not a global minimum
 /// cut (that problem is NP-hard in general); on a handle or tunnel whose narrowest section is
 /// one voxel (or a straight cross-section), that section is what is changed (tests).
 /// A mask that is already a ball is returned unchanged, bit for bit.
@@ -69,6 +70,12 @@ struct VoxelTopology {
 /// Change of the Euler characteristic (under `connectivity`) when the centre of the 3×3×3
 /// neighbourhood is added to the set (removing it changes χ by the negative).
 [[nodiscard]] int32_t euler_change(uint32_t neighbourhood, int32_t connectivity);
+
+/// 2×2×2 blocks where the voxel-face surface of `mask` cannot be a manifold although the
+/// digital topology is fine: under (6,26) exactly two background voxels at opposite corners,
+/// under (26,6) exactly two object voxels at opposite corners (stages/surface.cpp refuses them).
+/// The repair removes them from what it changes by simple points.
+[[nodiscard]] int64_t surface_pinches(const engine::VoxelMask& mask, int32_t connectivity);
 
 struct RepairOptions {
     RepairMode mode = RepairMode::minimal;

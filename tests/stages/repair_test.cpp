@@ -225,7 +225,8 @@ TEST(RepairTest, bridged_balls_lose_one_bridge_voxel) {
     }
 }
 
-// fill and cut are inclusion-minimal: giving back any one changed voxel makes a defect.
+// fill and cut are inclusion-minimal: giving back any one changed voxel makes a defect (or a
+// surface pinch), and the result has no pinch.
 TEST(RepairTest, every_changed_voxel_is_needed) {
     for (const auto& s : kShapes)
         for (const int32_t k : {6, 26})
@@ -233,13 +234,17 @@ TEST(RepairTest, every_changed_voxel_is_needed) {
                 const auto m = mask_of(s);
                 const auto r = repair(m, mode, k);
                 ASSERT_GT(r.changes.size(), 0u);
+                EXPECT_EQ(stages::surface_pinches(r.mask, k), 0);
+                EXPECT_EQ(r.report.pinches_left, 0);
                 for (size_t c = 0; c < r.changes.size(); c += 4) {
                     auto back = r.mask;
                     const auto v = static_cast<size_t>(back.frame.linear(
                         r.changes[c], r.changes[c + 1], r.changes[c + 2]));
                     back.data[v] ^= 1;
                     EXPECT_EQ(back.data[v], m.data[v]);
-                    EXPECT_FALSE(stages::voxel_topology(back, k).is_ball())
+                    // A defect again, or a pinch of the surface (removed after the growth).
+                    EXPECT_TRUE(!stages::voxel_topology(back, k).is_ball() ||
+                                stages::surface_pinches(back, k) > 0)
                         << s.name << " k=" << k << " " << stages::to_string(mode);
                 }
             }
