@@ -2,7 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <random>
 
 #include "engine/errors.h"
 #include "stages/extract.h"
@@ -78,6 +80,40 @@ TEST(RepairTest, voxel_topology_of_ball_torus_cavity) {
         EXPECT_EQ(h.cavities, 1);
         EXPECT_EQ(h.handles, 0);
         EXPECT_EQ(h.euler, 2);
+    }
+}
+
+// Two independent counts of χ agree on random masks: the 2×2×2 block table of voxel_topology
+// and the sum of the 3×3×3 Euler changes of adding the voxels one by one in raster order.
+TEST(RepairTest, euler_number_by_blocks_equals_sum_of_local_changes) {
+    std::mt19937 rng(7);
+    for (int trial = 0; trial < 20; ++trial) {
+        const double p = 0.2 + 0.03 * trial;
+        auto m = mask_from({9, 8, 7}, [&](auto x, auto y, auto z) {
+            return x > 0 && y > 0 && z > 0 && x < 8 && y < 7 && z < 6 &&
+                   std::uniform_real_distribution<double>(0, 1)(rng) < p;
+        });
+        for (const int32_t k : {6, 26}) {
+            int64_t euler = 0;
+            engine::VoxelMask partial = m;
+            std::fill(partial.data.begin(), partial.data.end(), 0);
+            for (int64_t z = 1; z < 6; ++z)
+                for (int64_t y = 1; y < 7; ++y)
+                    for (int64_t x = 1; x < 8; ++x) {
+                        if (m.data[static_cast<size_t>(m.frame.linear(x, y, z))] == 0) continue;
+                        uint32_t nb = 0;
+                        for (int b = 0; b < 27; ++b)
+                            if (partial.data[static_cast<size_t>(partial.frame.linear(
+                                    x + b % 3 - 1, y + (b / 3) % 3 - 1, z + b / 9 - 1))] != 0)
+                                nb |= 1u << b;
+                        euler += stages::euler_change(nb, k);
+                        partial.data[static_cast<size_t>(partial.frame.linear(x, y, z))] = 1;
+                    }
+            const auto t = stages::voxel_topology(m, k);
+            EXPECT_EQ(t.euler, euler) << "trial " << trial << " k " << k;
+            EXPECT_EQ(t.handles, t.components + t.cavities - t.euler);
+            EXPECT_GE(t.handles, 0);
+        }
     }
 }
 
