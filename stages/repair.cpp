@@ -314,6 +314,19 @@ public:
         buckets_[priority].push_back(v);
         top_ = std::max<int64_t>(top_, priority);
     }
+    /// The element pop() returns next if no push comes first, or false.
+    [[nodiscard]] bool peek(uint32_t& v) const {
+        for (int64_t t = top_; t >= 0; --t) {
+            const auto& b = buckets_[static_cast<size_t>(t)];
+            const size_t h = heads_[static_cast<size_t>(t)];
+            if (h < b.size()) {
+                v = b[h];
+                return true;
+            }
+            if (t < top_ - 1) return false;  // do not scan far: a hint only
+        }
+        return false;
+    }
     bool pop(uint32_t& v) {
         while (top_ >= 0) {
             auto& b = buckets_[static_cast<size_t>(top_)];
@@ -356,6 +369,14 @@ void grow(Grid& g, const std::vector<uint16_t>& priority, uint8_t domain_mask,
     uint32_t u = 0;
     while (queue.pop(u)) {
         const auto v = static_cast<int64_t>(u);
+        // The growth is memory-bound (the front is spread over the grid): fetch the next
+        // voxel's neighbourhood rows and distances while this one is tested.
+        if (uint32_t next = 0; queue.peek(next))
+            for (int row = 0; row < 27; row += 3) {
+                const auto w = static_cast<size_t>(static_cast<int64_t>(next) + g.off[row]);
+                __builtin_prefetch(&flags[w]);
+                __builtin_prefetch(&priority[w]);
+            }
         uint8_t& f = flags[static_cast<size_t>(v)];
         f &= static_cast<uint8_t>(~kQueued);
         if (!is_simple(g.neighbourhood(v, kBall), connectivity)) {
