@@ -1,5 +1,6 @@
 #pragma once
-/// The stages of one object in order (DESIGN §2): extract → surface → topology → poles →
+/// The stages of one object in order (DESIGN §2): extract → repair (unless repair.mode=off;
+/// stages/repair.h) → surface → topology → poles →
 /// latitude → longitude → metrics → sh_fit → reconstruction errors; with
 /// param.method=starshaped, kernel → radial replace poles → latitude → longitude. No files, no threads
 /// (beyond the stages' own parallel loops), no HDF5: the engine calls this per object.

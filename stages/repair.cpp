@@ -407,6 +407,7 @@ void grow_object_ball(Grid& g, uint8_t object, int32_t connectivity,
         if ((g.flags[static_cast<size_t>(v)] & object) != 0 &&
             (seed < 0 || depth[static_cast<size_t>(v)] > depth[static_cast<size_t>(seed)]))
             seed = v;
+    if (seed < 0) return;  // no object voxel: the ball stays empty
     g.flags[static_cast<size_t>(seed)] |= kBall;
     std::vector<int64_t> candidates;
     for (int b = 0; b < 27; ++b)
