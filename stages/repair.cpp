@@ -445,7 +445,8 @@ void collect_pieces(Grid& g, uint8_t mask, uint8_t want, bool add, std::vector<P
 }
 
 /// Rounds of `minimal` (pieces recomputed on the result of the previous round) before `cut`
-/// finishes what is left. Measured on the 626 atlas labels: (see README).
+/// finishes what is left. Measured on the 626 non-genus-0 atlas labels (README): with one
+/// round 155 needed the `cut` finish, with three 10.
 constexpr int kMinimalRounds = 3;
 
 /// One round of `minimal` on the voxels carrying kCurrent (topology `now`): both balls (in

@@ -17,7 +17,9 @@
 ///   per defect in the usual case) and applied greedily, smallest first, each piece only if it
 ///   removes a defect (its exact change of the Euler characteristic, summed voxel by voxel from
 ///   the 3×3×3 neighbourhoods, is +1 while handles remain, or −1 while cavities remain), until
-///   none remains. If that ever leaves a defect, `cut` is run on the result (always a ball).
+///   none remains; up to three rounds on the result, and if a defect is still left (pieces
+///   that were not one defect each), `cut` is run on the result (always a ball).
+/// Afterwards surface pinches (surface_pinches) are removed by simple points.
 /// Guarantee: the result is a topological ball (simple-point growth never changes topology:
 /// Bertrand & Malandain 1994), changed voxels are on one side only for fill and cut, and every
 /// changed voxel of fill or cut is non-simple for the result: giving back any single one of them
