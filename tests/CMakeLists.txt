@@ -9,6 +9,7 @@ target_compile_definitions(voxsphere_test_helpers INTERFACE
   VOXSPHERE_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
 # Tests whose file name contains "_slow_" (or that set the label themselves) get the label
+# (and an hour of timeout: the shared-data run with auto's hierarchy fallbacks took ~25 min)
 # "slow"; `ctest -LE slow` is the quick suite.
 file(GLOB_RECURSE VOXSPHERE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 # Under sanitizers: suppressions for false positives and leaks inside TBB, ITK's NRRD library and
@@ -29,7 +30,7 @@ foreach(src ${VOXSPHERE_TEST_SOURCES})
     add_dependencies(${name} voxsphere)  # runs the executable
   endif()
   if(name MATCHES "_slow_")
-    gtest_discover_tests(${name} PROPERTIES LABELS slow TIMEOUT 1800
+    gtest_discover_tests(${name} PROPERTIES LABELS slow TIMEOUT 3600
       ENVIRONMENT "${VOXSPHERE_TEST_ENV}" DISCOVERY_TIMEOUT 60)
   else()
     gtest_discover_tests(${name} PROPERTIES TIMEOUT 600 ENVIRONMENT "${VOXSPHERE_TEST_ENV}"
