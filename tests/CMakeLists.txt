@@ -9,8 +9,8 @@ target_compile_definitions(voxsphere_test_helpers INTERFACE
   VOXSPHERE_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
 # Tests whose file name contains "_slow_" (or that set the label themselves) get the label
-# (and an hour of timeout: the shared-data run with auto's hierarchy fallbacks took ~25 min)
-# "slow"; `ctest -LE slow` is the quick suite.
+# "slow"; `ctest -LE slow` is the quick suite. Slow tests get an hour of timeout (the shared-data
+# run with auto's hierarchy fallbacks is near the former 30 min).
 file(GLOB_RECURSE VOXSPHERE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 # Under sanitizers: suppressions for false positives and leaks inside TBB, ITK's NRRD library and
 # HDF5 (tests/sanitizers/*.supp say which and why).
