@@ -24,6 +24,7 @@ TEST(StarshapedSharedDataTest, platynereis_nuclei_are_star_shaped_and_fit_within
     engine::Config config;
     config.param.method = "starshaped";
     config.optimize.enabled = false;
+    config.repair.mode = "off";  // the strict behaviour: the 2 nuclei with handles are refused
     int done = 0, radial_flipped = 0;
     // Between the vertices too: the degree-20 expansion against the surface (interpolated along
     // the map) on a dense grid. Fitting at the vertices only (resample = none) diverges there
