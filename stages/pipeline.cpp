@@ -205,12 +205,35 @@ void find_record_poles(const engine::Adjacency& graph, engine::ObjectRecord& rec
     });
 }
 
+/// Paper II on the record's map (stages/clusters.h), with the triangles' edge graph.
+void resolve_record_clusters(const engine::Adjacency& graph, const engine::Config& config,
+                             engine::ObjectRecord& record) {
+    const auto& surface = record.surface;
+    timed(record, "clusters", [&] {
+        ClusterOptions o;
+        o.probability = config.clusters.probability;
+        o.min_size = config.clusters.min_size;
+        o.max_rounds = config.clusters.max_rounds;
+        o.fair_share = config.clusters.fair_share;
+        // The triangles' edge graph: the harmonic systems' graph unless param.graph=quads.
+        engine::Adjacency triangle_graph;
+        if (config.param.graph != "triangles")
+            triangle_graph =
+                engine::adjacency_from_triangles(surface.triangles, surface.vertex_count());
+        const engine::Adjacency& edges =
+            config.param.graph == "triangles" ? graph : triangle_graph;
+        record.clusters = resolve_clusters(edges, surface.vertices, surface.triangles,
+                                           record.sphere, o);
+        spherical_from_cartesian(record);
+    });
+}
+
 /// The initial map of the non-star-shaped methods after the poles: (Paper III weights),
 /// latitude, longitude, (Paper II cluster resolving). `convex` may hold the weights already
-/// (param.method=auto computed them) and `harmonic` the metrics of the harmonic map.
+/// (param.method=auto computed them).
 void initial_map(const engine::Adjacency& graph, const engine::Config& config,
                  const std::string& method, engine::ObjectRecord& record,
-                 ConvexWeights convex = {}, const engine::MapMetrics* harmonic = nullptr) {
+                 ConvexWeights convex = {}) {
     const auto& surface = record.surface;
     record.method = method;
     const HarmonicOptions solve = harmonic_options(config, surface.vertex_count());
@@ -225,16 +248,10 @@ void initial_map(const engine::Adjacency& graph, const engine::Config& config,
             c.clusters = static_cast<int32_t>(convex.sizes.size());
             c.sizes = convex.sizes;
             // "before": the harmonic map the weights replace (for the comparison).
-            engine::MapMetrics m;
-            if (harmonic != nullptr) {
-                m = *harmonic;
-            } else {
-                const auto lat = solve_latitude(graph, record.north, record.south, solve);
-                const auto lon =
-                    solve_longitude(graph, lat.theta, record.north, record.south, solve);
-                m = compute_map_metrics(surface.vertices, surface.triangles,
-                                        spherical_to_cartesian(lat.theta, lon.phi));
-            }
+            const auto lat = solve_latitude(graph, record.north, record.south, solve);
+            const auto lon = solve_longitude(graph, lat.theta, record.north, record.south, solve);
+            const auto m = compute_map_metrics(surface.vertices, surface.triangles,
+                                               spherical_to_cartesian(lat.theta, lon.phi));
             c.flips_before = m.flips;
             c.area_ratio_min_before = m.area_ratio_min;
             c.area_ratio_max_before = m.area_ratio_max;
@@ -261,25 +278,7 @@ void initial_map(const engine::Adjacency& graph, const engine::Config& config,
             record.clusters.area_ratio_max_after = m.area_ratio_max;
         }
     });
-    if (record.method == "cluster_resolve") {
-        timed(record, "clusters", [&] {
-            ClusterOptions o;
-            o.probability = config.clusters.probability;
-            o.min_size = config.clusters.min_size;
-            o.max_rounds = config.clusters.max_rounds;
-            o.fair_share = config.clusters.fair_share;
-            // The triangles' edge graph: the harmonic systems' graph unless param.graph=quads.
-            engine::Adjacency triangle_graph;
-            if (config.param.graph != "triangles")
-                triangle_graph =
-                    engine::adjacency_from_triangles(surface.triangles, surface.vertex_count());
-            const engine::Adjacency& edges =
-                config.param.graph == "triangles" ? graph : triangle_graph;
-            record.clusters = resolve_clusters(edges, surface.vertices, surface.triangles,
-                                               record.sphere, o);
-            spherical_from_cartesian(record);
-        });
-    }
+    if (record.method == "cluster_resolve") resolve_record_clusters(graph, config, record);
 }
 
 void optimize_stage(const engine::Config& config, engine::ObjectRecord& record) {
@@ -380,7 +379,8 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
                               : "min area ratio " + short_number(m.area_ratio_min));
         if (m.flips == 0 && m.area_ratio_min < config.automatic.cluster_ratio) {
             reason += ": cluster_resolve";
-            initial_map(graph, config, "cluster_resolve", record);
+            record.method = "cluster_resolve";  // on the harmonic map just computed
+            resolve_record_clusters(graph, config, record);
         } else {
             reason += ": harmonic";
         }
