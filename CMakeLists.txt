@@ -74,6 +74,17 @@ target_compile_definitions(voxsphere_io PRIVATE ${HDF5_C_DEFINITIONS})
 file(GLOB VOXSPHERE_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/apps/*.cpp)
 add_executable(voxsphere ${VOXSPHERE_APP_SOURCES})
 target_link_libraries(voxsphere PRIVATE voxsphere_io voxsphere_stages CLI11::CLI11)
+# MPI scale-out (apps/mpi.cpp; OpenMPI from Debian). Without it `run` is one process.
+option(VOXSPHERE_MPI "Build voxsphere run with MPI (mpirun -n K voxsphere run ...)" ON)
+if(VOXSPHERE_MPI)
+  find_package(MPI COMPONENTS C)
+  if(MPI_C_FOUND)
+    target_link_libraries(voxsphere PRIVATE MPI::MPI_C)
+    target_compile_definitions(voxsphere PRIVATE VOXSPHERE_HAVE_MPI=1)
+  else()
+    message(WARNING "MPI not found: voxsphere run is built without MPI")
+  endif()
+endif()
 # `report` runs scripts/report.py from the source tree (or a folder next to the executable).
 # three.js (scripts/setup.sh installs it with npm) for the report's optional 3D view.
 set(VOXSPHERE_THREE_JS "${CMAKE_SOURCE_DIR}/third_party/npm/node_modules/three/build/three.min.js"

@@ -16,15 +16,21 @@ enum ExitCode : int {
     kExitObjectsFailed = 3,  ///< the run completed, but some objects have failure records
 };
 
+class Mpi;
+
 struct RunRequest {
     std::vector<std::string> inputs;
     std::string store;
+    std::string experiment;  ///< --new-experiment NAME: STORE.experiments/NAME.h5
     engine::Config config;
     bool overwrite = false;
     bool quiet = false;
+    const Mpi* mpi = nullptr;  ///< the MPI world when run under mpirun (apps/mpi.h); null: none
 };
 
-/// `voxsphere run`: every object of every input into the store; returns an ExitCode.
+/// `voxsphere run`: every object of every input into the store; returns an ExitCode. A store
+/// that exists is resumed (its objects are skipped) if its config hash matches, else refused
+/// (io/run_store.h); `overwrite` replaces it.
 int run_command(const RunRequest& request);
 
 /// `voxsphere demo`: writes the phantoms to DIR/phantoms/<id>.nii.gz, runs them into
@@ -33,6 +39,13 @@ int run_command(const RunRequest& request);
 /// `stress`: the hierarchy's stress set (engine::stress_phantoms) instead of the demo phantoms.
 int demo_command(const std::string& dir, engine::Config config, bool quiet, bool stress = false,
                  bool report = true);
+
+/// `voxsphere compact STORE`: merges committed parts into the main file (io/run_store.h).
+int compact_command(const std::string& store, bool quiet);
+
+/// `voxsphere demo --generate N --out DIR`: writes engine::generated_phantom 0..N−1 as
+/// DIR/generated/<id>.nii.gz and the manifest DIR/generated/manifest.csv (path, id, shape).
+int generate_command(const std::string& dir, int64_t count, uint64_t seed, bool quiet);
 
 /// `voxsphere inspect STORE [ID] [--json]`.
 int inspect_command(const std::string& store, const std::string& id, bool json);

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "engine/errors.h"
@@ -52,6 +54,8 @@ void read_manifest(const std::string& path, std::vector<InputFile>& out) {
     const int cpath = column("path"), clabel = column("label"), cid = column("id");
     if (cpath < 0) throw engine::InvalidInput(path + ": manifest has no 'path' column");
     const fs::path base = fs::path(path).parent_path();
+    std::map<std::string, int> id_rows;                          // explicit id → row
+    std::map<std::pair<std::string, int64_t>, int> object_rows;  // (path, label) → row
     int row = 1;
     while (std::getline(in, line)) {
         ++row;
@@ -72,6 +76,25 @@ void read_manifest(const std::string& path, std::vector<InputFile>& out) {
             }
         }
         f.id = cell(cid);
+        nlohmann::json metadata = nlohmann::json::object();
+        for (int c = 0; c < static_cast<int>(header.size()); ++c)
+            if (c != cpath && c != clabel && c != cid && !header[c].empty())
+                metadata[header[c]] = cell(c);
+        if (!metadata.empty()) f.metadata = metadata.dump();
+        const std::string where = path + ": row " + std::to_string(row) + ": ";
+        if (!f.id.empty()) {
+            const auto [it, fresh] = id_rows.emplace(f.id, row);
+            if (!fresh)
+                throw engine::InvalidInput(where + "duplicate id '" + f.id + "' (also row " +
+                                           std::to_string(it->second) + ")");
+        } else {
+            const auto [it, fresh] = object_rows.emplace(std::make_pair(f.path, f.label), row);
+            if (!fresh)
+                throw engine::InvalidInput(where + "duplicate object " + f.path +
+                                           (f.label >= 0 ? " label " + std::to_string(f.label)
+                                                         : std::string()) +
+                                           " (also row " + std::to_string(it->second) + ")");
+        }
         out.push_back(std::move(f));
     }
 }
@@ -98,11 +121,11 @@ std::vector<InputFile> expand_inputs(const std::vector<std::string>& args) {
                     found.push_back(entry.path().string());
             if (ec) throw engine::IoError(arg + ": cannot list folder (" + ec.message() + ")");
             std::sort(found.begin(), found.end());
-            for (auto& f : found) out.push_back({f, -1, ""});
+            for (auto& f : found) out.push_back({f, -1, "", ""});
         } else if (ends_with(arg, ".csv")) {
             read_manifest(arg, out);
         } else {
-            out.push_back({arg, -1, ""});
+            out.push_back({arg, -1, "", ""});
         }
     }
     return out;

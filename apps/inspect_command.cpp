@@ -4,6 +4,7 @@
 
 #include "apps/commands.h"
 #include "apps/row_json.h"
+#include "io/run_store.h"
 #include "io/store.h"
 
 namespace voxsphere::apps {
@@ -24,6 +25,14 @@ nlohmann::json row_json(const io::IndexRow& r,
     j["reason"] = r.reason;
     j["failed_stage"] = r.failed_stage;
     j["method"] = r.method;
+    // Provenance (issue #8): the manifest row's other columns, the MPI rank and host.
+    j["metadata"] = nlohmann::json::object();
+    if (!r.metadata.empty()) {
+        j["metadata"] = nlohmann::json::parse(r.metadata, nullptr, /*allow_exceptions=*/false);
+        if (j["metadata"].is_discarded()) j["metadata"] = r.metadata;
+    }
+    j["rank"] = r.rank;
+    j["host"] = r.host;
     j["vertices"] = r.vertices;
     j["triangles"] = r.triangles;
     j["sh_degree"] = r.sh_degree;
@@ -191,10 +200,24 @@ void print_metrics_table(const std::string& path) { print_table(io::StoreReader(
 int inspect_command(const std::string& path, const std::string& id, bool json) {
     try {
         io::StoreReader store(path);
+        // Objects an interrupted run committed but did not merge yet (io/run_store.h).
+        if (const auto parts = io::pending_parts(path, store.generation()); !parts.empty())
+            std::fprintf(stderr,
+                         "voxsphere: %s: %zu more objects are committed in %s but not merged "
+                         "yet: run the same command again, or voxsphere compact %s\n",
+                         path.c_str(), parts.size(), io::parts_folder(path).c_str(),
+                         path.c_str());
         if (!json && id.empty()) {
             std::printf("store %s: format %d, voxsphere %s, %zu objects\n", path.c_str(),
                         store.format_version(), store.software_version().c_str(),
                         store.index().size());
+            const auto names = io::experiments(path);
+            if (!names.empty()) {
+                std::printf("experiments:");
+                for (const auto& n : names)
+                    std::printf(" %s (%s)", n.c_str(), io::experiment_path(path, n).c_str());
+                std::printf("\n");
+            }
             print_table(store);
             return kExitOk;
         }

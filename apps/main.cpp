@@ -1,9 +1,11 @@
 // voxsphere: segmented 3D images → surfaces → bijective sphere maps → spherical harmonics.
 #include <CLI/CLI.hpp>
+#include <cmath>
 #include <cstdio>
 #include <sstream>
 
 #include "apps/commands.h"
+#include "apps/mpi.h"
 #include "engine/config.h"
 #include "engine/errors.h"
 
@@ -63,7 +65,34 @@ engine::Config make_config(const ConfigArgs& a) {
 
 }  // namespace
 
+namespace {
+
+/// "4G", "512M", "1.5G", "300000K" or bytes → MiB (rounded up); throws ConfigError.
+int64_t parse_memory_mib(const std::string& text) {
+    size_t used = 0;
+    double value = 0;
+    try {
+        value = std::stod(text, &used);
+    } catch (const std::exception&) {
+        used = 0;
+    }
+    std::string unit = text.substr(used);
+    double factor = 1.0 / (1024.0 * 1024.0);  // bytes
+    if (unit == "K" || unit == "k" || unit == "KiB") factor = 1.0 / 1024.0;
+    else if (unit == "M" || unit == "m" || unit == "MiB") factor = 1.0;
+    else if (unit == "G" || unit == "g" || unit == "GiB") factor = 1024.0;
+    else if (unit == "T" || unit == "t" || unit == "TiB") factor = 1024.0 * 1024.0;
+    else if (!unit.empty()) used = 0;
+    if (used == 0 || !(value > 0) || value * factor > 1e12)
+        throw engine::ConfigError("--memory-limit: '" + text +
+                                  "' is not a size such as 4G or 512M");
+    return static_cast<int64_t>(std::ceil(value * factor));
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
+    const apps::Mpi mpi(&argc, &argv);
     CLI::App app{"voxsphere: spherical parameterization and SPHARM shape description of "
                  "segmented 3D objects"};
     app.footer(kExitCodes);
@@ -79,7 +108,15 @@ int main(int argc, char** argv) {
     run_cmd->add_option("inputs", run.inputs, "Image files, folders (recursive) or CSV manifests")
         ->required();
     run_cmd->add_option("--out,-o", run.store, "HDF5 store to write")->required();
-    run_cmd->add_flag("--overwrite", run.overwrite, "Replace an existing store");
+    run_cmd->add_flag("--overwrite", run.overwrite,
+                      "Replace an existing store (else a store of the same config is resumed: "
+                      "its objects are skipped; one of another config is refused)");
+    run_cmd->add_option("--new-experiment", run.experiment,
+                        "Keep this run beside the store's results, as STORE.experiments/NAME.h5 "
+                        "(rerun with the same NAME to resume it)");
+    std::string memory_limit;
+    run_cmd->add_option("--memory-limit", memory_limit,
+                        "Memory budget of the objects in flight, e.g. 4G, 512M (run.memory_limit_mib)");
     run_cmd->add_flag("--binary", run_cfg.binary, "All non-zero voxels of an image are one object");
     run_cmd->add_option("--labels", run_cfg.labels, "Only these labels, e.g. 3,17");
     add_config_options(run_cmd, run_cfg);
@@ -95,6 +132,14 @@ int main(int argc, char** argv) {
     demo_cmd->add_flag("--stress", demo_stress,
                        "The hierarchy's stress set instead (bars 1:20 and 1:40, U, spiral ramp, "
                        "eight arms, thin plate, hand)");
+    int64_t demo_generate = 0;
+    uint64_t demo_seed = 1;
+    demo_cmd->add_option("--generate", demo_generate,
+                         "Only write N phantoms of varied shapes and sizes (2k-30k vertices) to "
+                         "DIR/generated/ with a manifest DIR/generated/manifest.csv (for "
+                         "scripts/bench_batch.sh), then stop")
+        ->check(CLI::Range(int64_t{1}, int64_t{10000000}));
+    demo_cmd->add_option("--seed", demo_seed, "Seed of --generate")->capture_default_str();
     bool demo_report = true;
     demo_cmd->add_flag("--no-report{false}", demo_report,
                        "Do not write the HTML report (DIR/report/index.html)");
@@ -171,9 +216,10 @@ int main(int argc, char** argv) {
     auto* stats_cmd = app.add_subcommand(
         "stats", "Mean shapes per group: mean normalized coefficients and reconstructions");
     stats_cmd->add_option("store", stats.store, "HDF5 store")->required();
-    stats_cmd->add_option("--group-by", stats.group_by, "Index column: label, source or method")
-        ->capture_default_str()
-        ->check(CLI::IsMember({"label", "source", "method"}));
+    stats_cmd->add_option("--group-by", stats.group_by,
+                          "Index column: label, source, method, or a metadata column of the "
+                          "run's CSV manifest")
+        ->capture_default_str();
     stats_cmd->add_option("--out-dir", stats.out_dir,
                           "Write <column>_<group>.mean.coefficients.csv and .mean_L<N>.<fmt>");
     stats_cmd->add_option("--level", stats.level, "Icosphere level of the mean reconstructions")
@@ -183,6 +229,12 @@ int main(int argc, char** argv) {
         ->check(CLI::IsMember({"ply", "obj"}));
     stats_cmd->add_flag("--json", stats.json, "One JSON object per group and line");
     stats_cmd->footer(kExitCodes);
+
+    std::string compact_store;
+    auto* compact_cmd = app.add_subcommand(
+        "compact", "Merge the objects an interrupted run committed (STORE.parts/) into STORE");
+    compact_cmd->add_option("store", compact_store, "HDF5 store")->required();
+    compact_cmd->footer(kExitCodes);
 
     apps::ReportRequest report;
     auto* report_cmd = app.add_subcommand(
@@ -218,9 +270,13 @@ int main(int argc, char** argv) {
     try {
         if (*run_cmd) {
             run.config = make_config(run_cfg);
+            if (!memory_limit.empty()) run.config.run.memory_limit_mib = parse_memory_mib(memory_limit);
             run.quiet = quiet;
+            run.mpi = &mpi;
             return apps::run_command(run);
         }
+        if (*demo_cmd && demo_generate > 0)
+            return apps::generate_command(demo_dir, demo_generate, demo_seed, quiet);
         if (*demo_cmd)
             return apps::demo_command(demo_dir, make_config(demo_cfg), quiet, demo_stress,
                                       demo_report);
@@ -238,6 +294,7 @@ int main(int argc, char** argv) {
             return apps::report_command(report);
         }
         if (*stats_cmd) return apps::stats_command(stats);
+        if (*compact_cmd) return apps::compact_command(compact_store, quiet);
         if (*index_cmd) return apps::index_command(index_store, index_nlist, quiet);
         if (*export_cmd) {
             ex.what.clear();

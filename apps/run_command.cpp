@@ -4,14 +4,19 @@
 #include <filesystem>
 #include <memory>
 #include <set>
+#include <unistd.h>
+#include <unordered_map>
+#include <unordered_set>
 
 #include "apps/commands.h"
 #include "apps/inputs.h"
+#include "apps/mpi.h"
 #include "apps/progress.h"
 #include "engine/errors.h"
 #include "engine/phantoms.h"
 #include "engine/run_graph.h"
 #include "io/image_io.h"
+#include "io/run_store.h"
 #include "io/store.h"
 #include "stages/extract.h"
 #include "stages/pipeline.h"
@@ -23,8 +28,12 @@ namespace {
 /// Produces the object tasks: one file at a time is read; a label map gives one task per label.
 class TaskSource {
 public:
-    TaskSource(std::vector<InputFile> files, const engine::Config& config, Progress& progress)
-        : files_(std::move(files)), config_(config), progress_(progress) {}
+    /// `finished`: ids already in the store (skipped); objects are numbered in input order
+    /// and rank `rank` of `ranks` takes those with number % ranks == rank.
+    TaskSource(std::vector<InputFile> files, const engine::Config& config, Progress& progress,
+               const std::unordered_set<std::string>& finished, int rank, int ranks)
+        : files_(std::move(files)), config_(config), progress_(progress), finished_(finished),
+          rank_(rank), ranks_(ranks) {}
 
     std::optional<engine::ObjectTask> next() {
         while (pending_.empty()) {
@@ -41,15 +50,40 @@ public:
         return task;
     }
 
+    [[nodiscard]] int64_t skipped() const { return skipped_; }
+
 private:
     void add(engine::ObjectTask task) {
-        if (!ids_.insert(task.id).second && task.error.empty())
+        const bool duplicate = !ids_.insert(task.id).second;
+        const int64_t number = number_++;
+        if (number % ranks_ != rank_) return;  // another MPI rank's object
+        if (!duplicate && finished_.count(task.id) != 0) {
+            ++skipped_;  // in the store already: a resumed run does not redo it
+            return;
+        }
+        if (duplicate && task.error.empty())
             task.error = "duplicate object id '" + task.id + "' (ids must be unique in a run)";
+        // A duplicate's failure record cannot enter the store under the same id: it is reported
+        // under a derived id.
+        if (duplicate) task.id += "#" + std::to_string(number);
+        task.sequence = number;
+        task.metadata = current_metadata_;
         pending_.push_back(std::move(task));
     }
 
     void load(const InputFile& file) {
         const std::string stem = file.id.empty() ? io::file_stem(file.path) : file.id;
+        current_metadata_ = file.metadata;
+        // A file of one object (binary mask, or a manifest row with label and id) whose id is in
+        // the store already is not even read.
+        if (config_.input.binary || (file.label >= 0 && !file.id.empty())) {
+            if (finished_.count(stem) != 0 && ids_.count(stem) == 0) {
+                ids_.insert(stem);
+                const int64_t number = number_++;
+                if (number % ranks_ == rank_) ++skipped_;
+                return;
+            }
+        }
         std::shared_ptr<engine::LabelImage> image;
         try {
             io::ReadOptions ro;
@@ -113,18 +147,51 @@ private:
     std::vector<InputFile> files_;
     const engine::Config& config_;
     Progress& progress_;
+    const std::unordered_set<std::string>& finished_;
+    int rank_ = 0, ranks_ = 1;
     size_t file_ = 0;
-    int64_t emitted_ = 0;
+    int64_t emitted_ = 0, number_ = 0, skipped_ = 0;
     std::deque<engine::ObjectTask> pending_;
     std::set<std::string> ids_;
+    std::string current_metadata_;
 };
+
+/// Rough peak bytes of one object, from its voxel box (DESIGN §3's bounded memory): the cropped
+/// masks (~16 bytes per voxel of the box with its margin) and the surface's arrays and solver
+/// state, ~2 KiB per vertex (README, optimizer memory), with at most one vertex per boundary
+/// face of the box's voxels: 2 × the faces of the box's surface as a guess for a compact object.
+int64_t estimate_bytes(const engine::ObjectTask& task) {
+    if (!task.image) return 0;
+    std::array<double, 3> n{};
+    for (int a = 0; a < 3; ++a)
+        n[a] = task.box_hi[a] >= task.box_lo[a]
+                   ? static_cast<double>(task.box_hi[a] - task.box_lo[a] + 3)
+                   : static_cast<double>(task.image->frame.size[a] + 2);
+    const double voxels = n[0] * n[1] * n[2];
+    const double vertices = 4.0 * (n[0] * n[1] + n[1] * n[2] + n[0] * n[2]);
+    return static_cast<int64_t>(16.0 * voxels + 2048.0 * vertices);
+}
+
+/// The config without its [run] section: what decides the results (the config hash).
+engine::Config results_config(engine::Config config) {
+    config.run = engine::Config::Run{};
+    return config;
+}
+
+std::string host_name() {
+    char buffer[256] = {0};
+    if (gethostname(buffer, sizeof buffer - 1) != 0) return "";
+    return buffer;
+}
 
 }  // namespace
 
 int run_command(const RunRequest& request) {
     std::vector<InputFile> files;
+    std::string store_path;
     try {
         files = expand_inputs(request.inputs);
+        store_path = io::experiment_path(request.store, request.experiment);
     } catch (const std::exception& e) {
         std::fprintf(stderr, "voxsphere: %s\n", e.what());
         return kExitError;
@@ -133,11 +200,33 @@ int run_command(const RunRequest& request) {
         std::fprintf(stderr, "voxsphere: no input images found\n");
         return kExitError;
     }
-    Progress progress(request.config.run.progress, request.quiet);
+    const Mpi& mpi = request.mpi != nullptr ? *request.mpi : Mpi::none();
+    const std::string toml = engine::to_toml(request.config);
+    const std::string hash = io::config_hash(engine::to_toml(results_config(request.config)));
+    const bool durable = request.config.run.fsync;
+    Progress progress(request.config.run.progress, request.quiet || mpi.rank() != 0);
     engine::RunSummary summary;
+    int64_t skipped = 0, merged = 0;
+    std::string error;
+    std::unique_ptr<io::StoreLock> lock;  // rank 0 holds it from preparing to merging
+    std::unique_ptr<io::RunStore> store;
     try {
-        io::StoreWriter store(request.store, engine::to_toml(request.config), request.overwrite);
-        TaskSource source(std::move(files), request.config, progress);
+        // Rank 0 creates the store or compacts what an interrupted run left; the others wait.
+        if (mpi.rank() == 0) {
+            try {
+                lock = std::make_unique<io::StoreLock>(store_path);
+                io::prepare_store(store_path, toml, hash, request.overwrite, durable);
+            } catch (...) {
+                mpi.barrier_or_abort(false);
+                throw;
+            }
+        }
+        if (!mpi.barrier_or_abort(true))
+            throw engine::IoError(store_path + ": rank 0 could not prepare the store");
+        store = std::make_unique<io::RunStore>(store_path, toml, hash, durable, mpi.rank() == 0);
+        TaskSource source(std::move(files), request.config, progress, store->finished(),
+                          mpi.rank(), mpi.size());
+        const std::string host = host_name();
         engine::RunCallbacks callbacks;
         callbacks.next = [&] { return source.next(); };
         callbacks.process = [&](const engine::ObjectTask& task, engine::ObjectRecord& record) {
@@ -148,28 +237,102 @@ int run_command(const RunRequest& request) {
             stages::run_pipeline(*task.image, task.label, request.config, record,
                                  known ? &box : nullptr);
         };
-        callbacks.write = [&](const engine::ObjectRecord& record) {
-            store.append(record);
+        callbacks.write = [&](engine::ObjectRecord& record) {
+            record.rank = mpi.rank();
+            record.host = host;
+            store->commit(record, record.sequence);
             progress.object_finished(record.id, record.status == engine::ObjectStatus::done,
                                      record.failed_stage + ": " + record.reason);
         };
+        if (request.config.run.memory_limit_mib > 0) callbacks.estimate_bytes = estimate_bytes;
         engine::RunOptions options;
         options.threads = request.config.run.threads;
         options.max_in_flight = request.config.run.max_in_flight;
-        summary = engine::run_objects(callbacks, options);
-        store.close();
+        options.memory_limit_bytes = request.config.run.memory_limit_mib * 1024 * 1024;
+        try {
+            summary = engine::run_objects(callbacks, options);
+        } catch (const std::exception& e) {
+            error = e.what();
+        }
+        skipped = source.skipped();
     } catch (const std::exception& e) {
-        progress.finish();
+        error = e.what();
+    }
+    progress.finish();
+    // Every rank's objects are committed (or its run failed) before rank 0 merges the parts.
+    const bool all_ok = mpi.all_true(error.empty());
+    if (!error.empty()) {
+        std::fprintf(stderr, "voxsphere: %s\n", error.c_str());
+        if (summary.done + summary.failed > 0 || skipped > 0)
+            std::fprintf(stderr, "voxsphere: %s: the objects finished so far are kept; run the "
+                                 "same command again to complete the store\n",
+                         store_path.c_str());
+        return kExitError;
+    }
+    if (!all_ok) return kExitError;  // another rank reported its error
+    if (mpi.rank() == 0) {
+        try {
+            merged = store->finish();
+        } catch (const std::exception& e) {
+            std::fprintf(stderr, "voxsphere: %s (the objects are kept in %s; run again to "
+                                 "merge them)\n",
+                         e.what(), io::parts_folder(store_path).c_str());
+            return kExitError;
+        }
+    }
+    const int64_t done = mpi.sum(summary.done), failed = mpi.sum(summary.failed),
+                  skipped_all = mpi.sum(skipped);
+    if (!request.quiet && mpi.rank() == 0) {
+        std::fprintf(stderr, "voxsphere: %lld done, %lld failed", static_cast<long long>(done),
+                     static_cast<long long>(failed));
+        if (skipped_all > 0)
+            std::fprintf(stderr, ", %lld already in the store", static_cast<long long>(skipped_all));
+        if (mpi.size() > 1) std::fprintf(stderr, " by %d ranks", mpi.size());
+        std::fprintf(stderr, " in %.2f s -> %s\n", summary.seconds, store_path.c_str());
+    }
+    (void)merged;
+    if (done == 0 && failed > 0) return kExitError;
+    return failed > 0 ? kExitObjectsFailed : kExitOk;
+}
+
+int compact_command(const std::string& store, bool quiet) {
+    try {
+        const io::StoreLock lock(store);
+        const int64_t added = io::compact_store(store, /*durable=*/true);
+        if (!quiet)
+            std::fprintf(stderr, "voxsphere: %s: %lld objects merged\n", store.c_str(),
+                         static_cast<long long>(added));
+    } catch (const std::exception& e) {
         std::fprintf(stderr, "voxsphere: %s\n", e.what());
         return kExitError;
     }
-    progress.finish();
-    if (!request.quiet)
-        std::fprintf(stderr, "voxsphere: %lld done, %lld failed in %.2f s -> %s\n",
-                     static_cast<long long>(summary.done), static_cast<long long>(summary.failed),
-                     summary.seconds, request.store.c_str());
-    if (summary.done == 0 && summary.failed > 0) return kExitError;
-    return summary.failed > 0 ? kExitObjectsFailed : kExitOk;
+    return kExitOk;
+}
+
+int generate_command(const std::string& dir, int64_t count, uint64_t seed, bool quiet) {
+    namespace fs = std::filesystem;
+    try {
+        const fs::path folder = fs::path(dir) / "generated";
+        fs::create_directories(folder);
+        const std::string manifest = (folder / "manifest.csv").string();
+        std::FILE* out = std::fopen(manifest.c_str(), "w");
+        if (out == nullptr) throw engine::IoError(manifest + ": cannot write");
+        std::fprintf(out, "path,id,label,shape\n");
+        for (int64_t i = 0; i < count; ++i) {
+            std::string shape;
+            const engine::Phantom p = engine::generated_phantom(i, seed, shape);
+            io::write_label_image(p.image, (folder / (p.id + ".nii.gz")).string());
+            std::fprintf(out, "%s.nii.gz,%s,1,%s\n", p.id.c_str(), p.id.c_str(), shape.c_str());
+        }
+        if (std::fclose(out) != 0) throw engine::IoError(manifest + ": write failed");
+        if (!quiet)
+            std::fprintf(stderr, "voxsphere: %lld phantoms -> %s\n",
+                         static_cast<long long>(count), manifest.c_str());
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "voxsphere: demo --generate: %s\n", e.what());
+        return kExitError;
+    }
+    return kExitOk;
 }
 
 int demo_command(const std::string& dir, engine::Config config, bool quiet, bool stress,

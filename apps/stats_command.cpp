@@ -20,8 +20,15 @@ std::string group_key(const io::IndexRow& r, const std::string& column) {
     if (column == "label") return std::to_string(r.label);
     if (column == "method") return r.method;
     if (column == "source") return io::file_stem(r.source);
-    throw engine::InvalidInput("--group-by: unknown column '" + column +
-                               "' (label, source, method)");
+    // Any other name: a metadata column of the manifest (issue #8).
+    const auto metadata = nlohmann::json::parse(r.metadata.empty() ? "{}" : r.metadata, nullptr,
+                                                /*allow_exceptions=*/false);
+    if (metadata.is_object() && metadata.contains(column)) {
+        const auto& v = metadata[column];
+        return v.is_string() ? v.get<std::string>() : v.dump();
+    }
+    throw engine::InvalidInput("--group-by: object '" + r.id + "' has no column '" + column +
+                               "' (label, source, method, or a manifest column)");
 }
 
 /// A group name usable in a file name.

@@ -93,6 +93,8 @@ std::vector<Field> fields(Config& c) {
         {"run.threads", &c.run.threads},
         {"run.max_in_flight", &c.run.max_in_flight},
         {"run.progress", &c.run.progress},
+        {"run.memory_limit_mib", &c.run.memory_limit_mib},
+        {"run.fsync", &c.run.fsync},
     };
 }
 
@@ -325,6 +327,7 @@ void validate(const Config& c) {
         bad("descriptors.scale", "must be none, area or ellipsoid");
     if (c.run.threads < 0) bad("run.threads", "must be >= 0");
     if (c.run.max_in_flight < 0) bad("run.max_in_flight", "must be >= 0");
+    if (c.run.memory_limit_mib < 0) bad("run.memory_limit_mib", "must be >= 0");
 }
 
 std::string to_toml(const Config& config) {

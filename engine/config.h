@@ -124,6 +124,10 @@ struct Config {
         int32_t threads = 0;                ///< 0 = all cores
         int32_t max_in_flight = 0;          ///< objects in flight; 0 = 2 × threads
         bool progress = true;
+        /// Memory budget of the objects in flight (MiB, estimated per object from its voxel
+        /// box; engine/run_graph.h); 0 = no budget beyond max_in_flight.
+        int64_t memory_limit_mib = 0;
+        bool fsync = true;                  ///< each committed object reaches the disk (fsync)
     } run;
 };
 

@@ -170,6 +170,7 @@ struct ObjectRecord {
     std::string reason;         ///< one line, for failures
     std::string failed_stage;   ///< stage that failed
     std::string method;         ///< parameterization method used
+    int64_t sequence = -1;      ///< number in the run's input order (names its part; not stored)
 
     ImageFrame frame;           ///< frame of the source image
     ExtractReport extract;
@@ -214,6 +215,12 @@ struct ObjectRecord {
     RepairReport repair;
     std::vector<int32_t> repair_changes;
     std::vector<int32_t> repair_runs;
+
+    // provenance of the run (issue #8): free metadata columns of the manifest row as a JSON
+    // object ("{}" or empty when none), the MPI rank and host that computed the object
+    std::string metadata;
+    int32_t rank = 0;
+    std::string host;
 
     /// Bytes held by the record's arrays (for the per-stage memory figure).
     [[nodiscard]] int64_t array_bytes() const;

@@ -1,6 +1,9 @@
 #include "engine/phantoms.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <random>
 
 #include "engine/errors.h"
 
@@ -123,6 +126,79 @@ LabelImage star_blob(double radius, double amplitude) {
         const double cos3t = 4.0 * cos_t * cos_t * cos_t - 3.0 * cos_t;
         return d <= radius * (1.0 + amplitude * (0.6 * sin2_t * std::cos(4.0 * phi) + 0.4 * cos3t));
     });
+}
+
+Phantom generated_phantom(int64_t index, uint64_t seed, std::string& shape,
+                          double min_vertices, double max_vertices) {
+    // One generator per phantom: phantom i does not depend on how many came before.
+    std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ULL + static_cast<uint64_t>(index));
+    auto uniform = [&](double lo, double hi) {
+        return lo + (hi - lo) * static_cast<double>(rng() >> 11) * 0x1.0p-53;
+    };
+    const double vertices = std::exp(uniform(std::log(min_vertices), std::log(max_vertices)));
+    const double q1 = uniform(0.5, 1.0), q2 = uniform(0.4, 1.0);
+    char id[32];
+    std::snprintf(id, sizeof id, "gen_%05lld", static_cast<long long>(index));
+    // Voxel-face surfaces have ~1.5 vertices per unit of a smooth surface's area (staircase),
+    // ~1 per unit of a box's: the scale s follows from the wanted vertex count.
+    auto cube = [](double half) { return static_cast<int64_t>(std::ceil(2.0 * half)) + 6; };
+    switch (index % 5) {
+        case 0: {  // ellipsoid, semi-axes s, q1 s, q2 s
+            shape = "ellipsoid";
+            const double p = 1.6075, k = 4.0 * M_PI *
+                std::pow((std::pow(q1, p) + std::pow(q2, p) + std::pow(q1 * q2, p)) / 3.0, 1.0 / p);
+            const double a = std::sqrt(vertices / (1.5 * k)), b = q1 * a, c = q2 * a;
+            const int64_t n = cube(a);
+            const double m = 0.5 * static_cast<double>(n - 1);
+            return {id, make_binary_image({n, n, n}, [&](auto x, auto y, auto z) {
+                        const double dx = static_cast<double>(x) - m, dy = static_cast<double>(y) - m,
+                                     dz = static_cast<double>(z) - m;
+                        return dx * dx / (a * a) + dy * dy / (b * b) + dz * dz / (c * c) <= 1.0;
+                    })};
+        }
+        case 1: {  // bumpy star-shaped blob
+            shape = "blob";
+            const double amplitude = uniform(0.1, 0.3);
+            return {id, star_blob(std::sqrt(vertices / (1.5 * 4.0 * M_PI * (1.0 + amplitude))),
+                                  amplitude)};
+        }
+        case 2: {  // box s × q1 s × q2 s
+            shape = "box";
+            const double s = std::sqrt(vertices / (2.0 * (q1 + q2 + q1 * q2)));
+            const auto sx = std::max<int64_t>(2, std::lround(s)),
+                       sy = std::max<int64_t>(2, std::lround(q1 * s)),
+                       sz = std::max<int64_t>(2, std::lround(q2 * s));
+            return {id, make_binary_image({sx + 4, sy + 4, sz + 4}, [&](auto x, auto y, auto z) {
+                        return in_box(x, y, z, 2, 2, 2, sx, sy, sz);
+                    })};
+        }
+        case 3: {  // capsule: radius r, straight length L = (4 + 4 q1) r along z
+            shape = "capsule";
+            const double ratio = 4.0 + 4.0 * q1;
+            const double r = std::sqrt(vertices / (1.5 * (2.0 * M_PI * ratio + 4.0 * M_PI)));
+            const double length = ratio * r;
+            const int64_t nxy = cube(r), nz = cube(0.5 * length + r);
+            const double mxy = 0.5 * static_cast<double>(nxy - 1), mz = 0.5 * static_cast<double>(nz - 1);
+            return {id, make_binary_image({nxy, nxy, nz}, [&](auto x, auto y, auto z) {
+                        const double dx = static_cast<double>(x) - mxy,
+                                     dy = static_cast<double>(y) - mxy;
+                        const double t = std::clamp(static_cast<double>(z) - mz, -0.5 * length,
+                                                    0.5 * length);
+                        const double dz = static_cast<double>(z) - mz - t;
+                        return dx * dx + dy * dy + dz * dz <= r * r;
+                    })};
+        }
+        default: {  // bent bar: an L of two w × w bars of lengths a and q1 a
+            shape = "bent_bar";
+            const double w = std::max(3.0, std::sqrt(vertices) * 0.12 * q2 + 2.0);
+            const double a = std::max(2.0 * w, vertices / (4.0 * w * (1.0 + q1)));
+            const auto iw = std::lround(w), ia = std::lround(a), ib = std::max(iw, std::lround(q1 * a));
+            return {id, make_binary_image({ib + 4, iw + 4, ia + 4}, [&](auto x, auto y, auto z) {
+                        return in_box(x, y, z, 2, 2, 2, iw, iw, ia) ||
+                               in_box(x, y, z, 2, 2, 2, ib, iw, iw);
+                    })};
+        }
+    }
 }
 
 }  // namespace voxsphere::engine

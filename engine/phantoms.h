@@ -36,6 +36,14 @@ struct Phantom {
 /// well below 1. Spacing 1, margin ≥ 2. \throws InvalidInput for radius ≤ 0 or amplitude ∉ [0, 0.5].
 [[nodiscard]] LabelImage star_blob(double radius, double amplitude);
 
+/// Phantom `index` of a batch of varied shapes and sizes for throughput runs (`voxsphere demo
+/// --generate N`, scripts/bench_batch.sh): id `gen_<index>`, shape cycling through ellipsoid,
+/// blob (star_blob), box, capsule and bent bar, with random proportions and a size drawn
+/// log-uniformly so that the voxel-face surface has ~[min_vertices, max_vertices] vertices.
+/// `shape` receives the shape's name. Deterministic in (index, seed).
+[[nodiscard]] Phantom generated_phantom(int64_t index, uint64_t seed, std::string& shape,
+                                        double min_vertices = 2000, double max_vertices = 30000);
+
 /// A binary image of `size` voxels (spacing 1) whose voxel (x,y,z) is set when inside(x,y,z).
 template <class Inside>
 LabelImage make_binary_image(std::array<int64_t, 3> size, Inside inside) {

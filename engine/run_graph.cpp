@@ -1,12 +1,15 @@
 #include "engine/run_graph.h"
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <exception>
 #include <mutex>
 #include <oneapi/tbb/flow_graph.h>
 #include <oneapi/tbb/global_control.h>
 #include <oneapi/tbb/info.h>
+#include <oneapi/tbb/task_arena.h>
 
 namespace voxsphere::engine {
 
@@ -16,6 +19,36 @@ struct Message {
     size_t sequence = 0;
     std::shared_ptr<ObjectTask> task;
     std::shared_ptr<ObjectRecord> record;
+};
+
+/// The memory budget of RunOptions::memory_limit_bytes. A waiting object blocks its worker
+/// thread; the holders it waits for run on other threads (process bodies are isolated, so no
+/// holder's thread can be waiting inside another object's body), hence no deadlock.
+class MemoryBudget {
+public:
+    explicit MemoryBudget(int64_t limit) : limit_(limit) {}
+    int64_t acquire(int64_t bytes) {
+        if (limit_ <= 0) return 0;
+        bytes = std::clamp<int64_t>(bytes, 0, limit_);
+        std::unique_lock lock(mutex_);
+        freed_.wait(lock, [&] { return used_ == 0 || used_ + bytes <= limit_; });
+        used_ += bytes;
+        return bytes;
+    }
+    void release(int64_t bytes) {
+        if (limit_ <= 0) return;
+        {
+            std::lock_guard lock(mutex_);
+            used_ -= bytes;
+        }
+        freed_.notify_all();
+    }
+
+private:
+    int64_t limit_;
+    int64_t used_ = 0;
+    std::mutex mutex_;
+    std::condition_variable freed_;
 };
 
 }  // namespace
@@ -40,6 +73,7 @@ RunSummary run_objects(const RunCallbacks& callbacks, const RunOptions& options)
     };
     RunSummary summary;
     size_t sequence = 0;
+    MemoryBudget budget(callbacks.estimate_bytes ? options.memory_limit_bytes : 0);
 
     flow::graph g;
     flow::input_node<Message> source(g, [&](oneapi::tbb::flow_control& fc) -> Message {
@@ -67,13 +101,18 @@ RunSummary run_objects(const RunCallbacks& callbacks, const RunOptions& options)
             record->id = m.task->id;
             record->source = m.task->source;
             record->label = m.task->label;
+            record->sequence = m.task->sequence;
+            record->metadata = m.task->metadata;
             if (!m.task->error.empty()) {
                 record->status = ObjectStatus::failed;
                 record->failed_stage = "load";
                 record->reason = m.task->error;
             } else if (!stop) {
+                const int64_t held =
+                    budget.acquire(callbacks.estimate_bytes ? callbacks.estimate_bytes(*m.task) : 0);
                 try {
-                    callbacks.process(*m.task, *record);
+                    oneapi::tbb::this_task_arena::isolate(
+                        [&] { callbacks.process(*m.task, *record); });
                     record->status = ObjectStatus::done;
                 } catch (const std::exception& e) {
                     record->status = ObjectStatus::failed;
@@ -82,6 +121,7 @@ RunSummary run_objects(const RunCallbacks& callbacks, const RunOptions& options)
                     record->status = ObjectStatus::failed;
                     record->reason = "unknown error";
                 }
+                budget.release(held);
             }
             m.task.reset();  // releases the image once its last object is processed
             m.record = std::move(record);

@@ -22,6 +22,8 @@ struct ObjectTask {
     std::string id;
     std::string source;
     std::string error;      ///< non-empty: the object fails with this reason at stage "load"
+    int64_t sequence = -1;  ///< copied to ObjectRecord::sequence
+    std::string metadata;   ///< copied to ObjectRecord::metadata
     /// Bounding box of the object's voxels in the image (inclusive), when known; hi < lo: unknown.
     std::array<int64_t, 3> box_lo{0, 0, 0}, box_hi{-1, -1, -1};
 };
@@ -32,13 +34,21 @@ struct RunCallbacks {
     /// Runs the pipeline; throws on failure (the engine turns it into a failure record).
     /// Called concurrently for different objects.
     std::function<void(const ObjectTask&, ObjectRecord&)> process;
-    /// Writes one finished record; called serially, in task order. A throw stops the run.
-    std::function<void(const ObjectRecord&)> write;
+    /// Writes one finished record (it may still fill in fields); called serially, in task
+    /// order. A throw stops the run.
+    std::function<void(ObjectRecord&)> write;
+    /// Estimated peak bytes of processing a task (for RunOptions::memory_limit_bytes); empty:
+    /// no memory budget.
+    std::function<int64_t(const ObjectTask&)> estimate_bytes;
 };
 
 struct RunOptions {
     int32_t threads = 0;        ///< 0 = all cores
     int32_t max_in_flight = 0;  ///< 0 = 2 × threads
+    /// Budget of the estimated bytes of the objects being processed at once (0 = none): an
+    /// object waits until its estimate fits beside the others; one larger than the whole budget
+    /// runs alone.
+    int64_t memory_limit_bytes = 0;
 };
 
 struct RunSummary {
@@ -47,7 +57,8 @@ struct RunSummary {
     double seconds = 0.0;
 };
 
-/// Streams every task through process → write. One failing object never stops the run; a
+/// Streams every task through process → write. `process` runs isolated (this_task_arena::
+/// isolate): a thread waiting inside an object's parallel loop never picks up another object. One failing object never stops the run; a
 /// throw from `write` (or from `next`) does: the graph drains and the exception is rethrown.
 RunSummary run_objects(const RunCallbacks& callbacks, const RunOptions& options);
 

@@ -256,7 +256,9 @@ const Schema& schema() {
          VS_COL("hierarchy_flips", hierarchy_flips),
          VS_COL("hierarchy_area_distortion", hierarchy_area_distortion),
          VS_COL("hierarchy_iterations", hierarchy_iterations),
-         VS_COL("hierarchy_seconds", hierarchy_seconds), VS_COL("repair_mode", repair.mode)},
+         VS_COL("hierarchy_seconds", hierarchy_seconds), VS_COL("repair_mode", repair.mode),
+         // run provenance (issue #8)
+         VS_COL("metadata", metadata), VS_COL("host", host)},
         {VS_COL("label", label), VS_COL("vertices", vertices), VS_COL("triangles", triangles),
          VS_COL("vertex_offset", vertex_offset), VS_COL("triangle_offset", triangle_offset),
          VS_COL("coefficient_offset", coefficient_offset),
@@ -321,7 +323,7 @@ const Schema& schema() {
          VS_COL("hierarchy_levels", hierarchy.levels),
          VS_COL("hierarchy_cluster_vertices", hierarchy.cluster_vertices),
          VS_COL("hierarchy_clusters_left", hierarchy.clusters_left),
-         VS_COL("hierarchy_refused", hierarchy.refused)},
+         VS_COL("hierarchy_refused", hierarchy.refused), VS_COL("rank", rank)},
         {VS_COL("area_distortion", metrics.area_distortion),
          VS_COL("area_ratio_min", metrics.area_ratio_min),
          VS_COL("area_ratio_max", metrics.area_ratio_max),
@@ -569,6 +571,29 @@ void write_int_attr(const Ctx& ctx, hid_t obj, const char* name, int32_t value) 
 
 bool has_attr(hid_t obj, const char* name) { return H5Aexists(obj, name) > 0; }
 
+/// Writes (or, with `exists`, rewrites) a scalar int64 attribute.
+void write_i64_attr(const Ctx& ctx, hid_t obj, const char* name, int64_t value, bool exists) {
+    const std::string what = std::string("attribute ") + name;
+    Hid attr;
+    if (exists) {
+        attr = checked(ctx, H5Aopen(obj, name, H5P_DEFAULT), H5Aclose, what, "open");
+    } else {
+        Hid space = checked(ctx, H5Screate(H5S_SCALAR), H5Sclose, what, "write");
+        attr = checked(ctx, H5Acreate2(obj, name, H5T_STD_I64LE, space.get(), H5P_DEFAULT,
+                                       H5P_DEFAULT),
+                       H5Aclose, what, "write");
+    }
+    ctx.call([&] { return H5Awrite(attr.get(), H5T_NATIVE_INT64, &value); }, what, "write");
+}
+
+int64_t read_i64_attr(const Ctx& ctx, hid_t obj, const char* name) {
+    const std::string what = std::string("attribute ") + name;
+    int64_t value = 0;
+    Hid attr = checked(ctx, H5Aopen(obj, name, H5P_DEFAULT), H5Aclose, what, "open");
+    ctx.call([&] { return H5Aread(attr.get(), H5T_NATIVE_INT64, &value); }, what, "read");
+    return value;
+}
+
 std::string read_string_attr(const Ctx& ctx, hid_t obj, const char* name) {
     const std::string what = std::string("attribute ") + name;
     Hid attr = checked(ctx, H5Aopen(obj, name, H5P_DEFAULT), H5Aclose, what, "open");
@@ -591,6 +616,47 @@ std::string read_string_attr(const Ctx& ctx, hid_t obj, const char* name) {
     ctx.call([&] { return H5Aread(attr.get(), mem.get(), s.data()); }, what, "read");
     s.resize(std::strlen(s.c_str()));
     return s;
+}
+
+/// Opens the existing file ctx.path. \throws engine::IoError ("no such file", HDF5's reason).
+Hid open_existing(const Ctx& ctx, unsigned flags) {
+    std::error_code ec;
+    if (!fs::exists(ctx.path, ec)) throw engine::IoError(ctx.path + ": no such file");
+    return checked(ctx, H5Fopen(ctx.path.c_str(), flags, H5P_DEFAULT), H5Fclose, "", "open");
+}
+
+/// Checks the format attributes of an opened store file and returns its format version.
+/// \throws engine::IoError for a file that is not a store of this format version.
+int32_t check_store_header(const Ctx& ctx, hid_t root) {
+    const std::string& path = ctx.path;
+    int32_t version = 0;
+    if (!has_attr(root, "format")) {
+        throw engine::IoError(path + ": not a voxsphere store (no format attribute)");
+    }
+    const std::string format = read_string_attr(ctx, root, "format");
+    if (format != kFormatName) {
+        throw engine::IoError(path + ": not a voxsphere store (format '" + format + "')");
+    }
+    if (!has_attr(root, "format_version")) {
+        throw engine::IoError(path + ": not a voxsphere store (no format_version attribute)");
+    }
+    {
+        Hid attr = checked(ctx, H5Aopen(root, "format_version", H5P_DEFAULT), H5Aclose,
+                           "attribute format_version", "open");
+        ctx.call([&] { return H5Aread(attr.get(), H5T_NATIVE_INT32, &version); },
+                 "attribute format_version", "read");
+    }
+    if (version > kStoreFormatVersion) {
+        throw engine::IoError(path + ": store format version " + std::to_string(version) +
+                              " is newer than this voxsphere (" +
+                              std::to_string(kStoreFormatVersion) + ")");
+    }
+    if (version < kStoreFormatVersion) {
+        throw engine::IoError(path + ": store format version " + std::to_string(version) +
+                              " is older than this voxsphere reads (" +
+                              std::to_string(kStoreFormatVersion) + "); run again to rewrite it");
+    }
+    return version;
 }
 
 /// An opened dataset of a store being read.
@@ -718,13 +784,17 @@ struct StoreWriter::Impl {
     bool broken = false;
     Appendable descriptors;        ///< created with the first object that has descriptors
     hsize_t objects = 0;           ///< objects appended (rows of the index)
+    // Chunk rows: a part (StoreTags::part, one object) gets small chunks, since HDF5 allocates
+    // whole chunks (a part of a small object took 2.8 MB with the main file's chunks).
+    hsize_t index_chunk = kIndexChunkRows, small_chunk = kSmallChunkRows;
+    bool part = false;
 
     template <class T>
     void create_columns(const std::vector<Column<T>>& cols, std::vector<Appendable>& out) {
         for (const auto& c : cols) {
             out.push_back(create_appendable(ctx, file.get(), index_name(c.name),
                                             file_type<Stored<T>>(), native_type<Stored<T>>(),
-                                            c.width, kIndexChunkRows, false));
+                                            c.width, index_chunk, false));
         }
     }
 
@@ -740,7 +810,7 @@ struct StoreWriter::Impl {
 };
 
 StoreWriter::StoreWriter(const std::string& path, const std::string& config_toml,
-                         bool overwrite)
+                         bool overwrite, const StoreTags& tags)
     : impl_(std::make_unique<Impl>()) {
     silence_hdf5();
     Impl& s = *impl_;
@@ -750,8 +820,15 @@ StoreWriter::StoreWriter(const std::string& path, const std::string& config_toml
         throw engine::IoError(path + ": exists (use --overwrite)");
     }
     errno = 0;
+    // Parts use HDF5's 1.10 file format: its chunk indexes of one-chunk datasets take a few
+    // bytes where the 1.8 format's B-trees took ~2 KiB per dataset (parts have ~170 datasets).
+    Hid fapl = checked(s.ctx, H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "", "create");
+    if (tags.part)
+        s.ctx.call([&] {
+            return H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_V110, H5F_LIBVER_V110);
+        }, "", "create");
     const hid_t f = H5Fcreate(path.c_str(), overwrite ? H5F_ACC_TRUNC : H5F_ACC_EXCL,
-                              H5P_DEFAULT, H5P_DEFAULT);
+                              H5P_DEFAULT, fapl.get());
     if (f < 0) {
         const int saved = errno;
         const ErrorInfo info = take_error();
@@ -773,11 +850,18 @@ StoreWriter::StoreWriter(const std::string& path, const std::string& config_toml
     write_string_attr(s.ctx, root, "software_version", VOXSPHERE_VERSION);
     write_string_attr(s.ctx, root, "config", config_toml);
     write_string_attr(s.ctx, root, "created", iso_now());
+    write_string_attr(s.ctx, root, "config_hash", tags.config_hash);
+    write_i64_attr(s.ctx, root, "generation", tags.generation, false);
+    if (tags.part) {
+        s.part = true;
+        s.index_chunk = 1;
+        s.small_chunk = 64;
+    }
 
     const Schema& sc = schema();
     for (const auto& c : sc.str) {
         s.str_cols.push_back(create_appendable(s.ctx, root, index_name(c.name), s.vlen.get(),
-                                               s.vlen.get(), 1, kIndexChunkRows, false));
+                                               s.vlen.get(), 1, s.index_chunk, false));
     }
     s.create_columns(sc.i64, s.i64_cols);
     s.create_columns(sc.i32, s.i32_cols);
@@ -787,14 +871,79 @@ StoreWriter::StoreWriter(const std::string& path, const std::string& config_toml
         s.ragged.push_back(create_appendable(s.ctx, root, r.name, kind_file(r.kind),
                                              kind_native(r.kind), r.width,
                                              r.compress
-                                                 ? chunk_rows_for(r.width * kind_size(r.kind))
-                                                 : kSmallChunkRows,
+                                                 ? (s.part ? 1024 : chunk_rows_for(
+                                                                        r.width * kind_size(r.kind)))
+                                                 : s.small_chunk,
                                              r.compress));
     }
     s.timing_stage = create_appendable(s.ctx, root, kTimingStage, s.vlen.get(), s.vlen.get(), 1,
-                                       kSmallChunkRows, false);
+                                       s.small_chunk, false);
     s.ctx.call([&] { return H5Fflush(root, H5F_SCOPE_LOCAL); }, "", "flush");
 }
+
+StoreWriter::StoreWriter(const std::string& path, AppendExisting)
+    : impl_(std::make_unique<Impl>()) {
+    silence_hdf5();
+    Impl& s = *impl_;
+    s.ctx.path = path;
+    s.file = open_existing(s.ctx, H5F_ACC_RDWR);
+    const hid_t root = s.file.get();
+    (void)check_store_header(s.ctx, root);
+    s.vlen = vlen_string_type();
+    s.dxpl = small_buffer_dxpl(s.ctx);
+    auto reopen = [&](const std::string& name, hid_t mem_type) {
+        Opened o = open_dataset(s.ctx, root, name);
+        Appendable a;
+        a.name = name;
+        a.ds = std::move(o.ds);
+        a.mem_type = mem_type;
+        a.width = o.width;
+        a.rows = o.rows;
+        return a;
+    };
+    const Schema& sc = schema();
+    for (const auto& c : sc.str) s.str_cols.push_back(reopen(index_name(c.name), s.vlen.get()));
+    auto reopen_columns = [&](const auto& cols, std::vector<Appendable>& out, auto tag) {
+        using T = decltype(tag);
+        for (const auto& c : cols)
+            out.push_back(reopen(index_name(c.name), native_type<Stored<T>>()));
+    };
+    reopen_columns(sc.i64, s.i64_cols, int64_t{});
+    reopen_columns(sc.i32, s.i32_cols, int32_t{});
+    reopen_columns(sc.f64, s.f64_cols, double{});
+    reopen_columns(sc.flag, s.flag_cols, bool{});
+    for (const auto& r : kRaggedSpecs) s.ragged.push_back(reopen(r.name, kind_native(r.kind)));
+    s.timing_stage = reopen(kTimingStage, s.vlen.get());
+    // A main file is only ever written whole (io/run_store): every index column has one length.
+    const hsize_t rows = s.str_cols.front().rows;
+    for (const auto* group : {&s.str_cols, &s.i64_cols, &s.i32_cols, &s.f64_cols, &s.flag_cols})
+        for (const auto& a : *group)
+            if (a.rows != rows)
+                throw engine::IoError(path + ": " + a.name + ": " + std::to_string(a.rows) +
+                                      " rows, the index has " + std::to_string(rows) +
+                                      " (damaged store?)");
+    s.objects = rows;
+    const Opened ids = open_dataset(s.ctx, root, index_name("id"));
+    for (auto& id : read_strings(s.ctx, ids, 0, rows)) s.ids.insert(std::move(id));
+    if (H5Lexists(root, "/descriptors", H5P_DEFAULT) > 0 &&
+        H5Lexists(root, kDescriptorMatrix, H5P_DEFAULT) > 0) {
+        s.descriptors = reopen(kDescriptorMatrix, H5T_NATIVE_FLOAT);
+        if (s.descriptors.rows != rows)
+            throw engine::IoError(path + ": " + kDescriptorMatrix + ": " +
+                                  std::to_string(s.descriptors.rows) + " rows, the index has " +
+                                  std::to_string(rows) + " (damaged store?)");
+    }
+    H5Eclear2(H5E_DEFAULT);
+}
+
+void StoreWriter::set_generation(int64_t generation) {
+    Impl& s = *impl_;
+    if (!s.file.valid()) throw engine::IoError(s.ctx.path + ": store is closed");
+    write_i64_attr(s.ctx, s.file.get(), "generation", generation,
+                   has_attr(s.file.get(), "generation"));
+}
+
+int64_t StoreWriter::objects() const { return static_cast<int64_t>(impl_->objects); }
 
 StoreWriter::~StoreWriter() {
     try {
@@ -838,6 +987,9 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     row.reason = rec.reason;
     row.failed_stage = rec.failed_stage;
     row.method = rec.method;
+    row.metadata = rec.metadata;
+    row.host = rec.host;
+    row.rank = rec.rank;
     row.label = rec.label;
     row.sh_degree = rec.sh_degree;
     row.metrics = rec.metrics;
@@ -979,8 +1131,8 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     // Descriptor matrix row (row i = index row i; NaN for objects without descriptors).
     if (dim > 0 && !s.descriptors.ds.valid()) {
         s.descriptors = create_appendable(c, s.file.get(), kDescriptorMatrix, H5T_IEEE_F32LE,
-                                          H5T_NATIVE_FLOAT, dim, descriptor_chunk_rows(dim),
-                                          false);
+                                          H5T_NATIVE_FLOAT, dim,
+                                          s.part ? 1 : descriptor_chunk_rows(dim), false);
         const std::vector<float> nan_rows(s.objects * dim, std::numeric_limits<float>::quiet_NaN());
         append_rows(c, s.dxpl.get(), s.descriptors, nan_rows.data(), s.objects);
     }
@@ -1037,8 +1189,9 @@ void StoreWriter::close() {
 struct StoreReader::Impl {
     Ctx ctx;
     Hid file;
-    std::string config, software, created;
+    std::string config, software, created, hash;
     int32_t version = 0;
+    int64_t generation = 0;
     std::vector<IndexRow> index;
     std::unordered_map<std::string, int64_t> by_id;
 
@@ -1075,37 +1228,14 @@ StoreReader::StoreReader(const std::string& path) : impl_(std::make_unique<Impl>
     s.file = checked(s.ctx, H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose, "",
                      "open");
     const hid_t root = s.file.get();
-    if (!has_attr(root, "format")) {
-        throw engine::IoError(path + ": not a voxsphere store (no format attribute)");
-    }
-    const std::string format = read_string_attr(s.ctx, root, "format");
-    if (format != kFormatName) {
-        throw engine::IoError(path + ": not a voxsphere store (format '" + format + "')");
-    }
-    if (!has_attr(root, "format_version")) {
-        throw engine::IoError(path + ": not a voxsphere store (no format_version attribute)");
-    }
-    {
-        Hid attr = checked(s.ctx, H5Aopen(root, "format_version", H5P_DEFAULT), H5Aclose,
-                           "attribute format_version", "open");
-        s.ctx.call([&] { return H5Aread(attr.get(), H5T_NATIVE_INT32, &s.version); },
-                   "attribute format_version", "read");
-    }
-    if (s.version > kStoreFormatVersion) {
-        throw engine::IoError(path + ": store format version " + std::to_string(s.version) +
-                              " is newer than this voxsphere (" +
-                              std::to_string(kStoreFormatVersion) + ")");
-    }
-    if (s.version < kStoreFormatVersion) {
-        throw engine::IoError(path + ": store format version " + std::to_string(s.version) +
-                              " is older than this voxsphere reads (" +
-                              std::to_string(kStoreFormatVersion) + "); run again to rewrite it");
-    }
+    s.version = check_store_header(s.ctx, root);
     if (has_attr(root, "config")) s.config = read_string_attr(s.ctx, root, "config");
     if (has_attr(root, "software_version")) {
         s.software = read_string_attr(s.ctx, root, "software_version");
     }
     if (has_attr(root, "created")) s.created = read_string_attr(s.ctx, root, "created");
+    if (has_attr(root, "config_hash")) s.hash = read_string_attr(s.ctx, root, "config_hash");
+    if (has_attr(root, "generation")) s.generation = read_i64_attr(s.ctx, root, "generation");
 
     // Objects = the shortest index column: a longer column is an interrupted append.
     const Schema& sc = schema();
@@ -1171,6 +1301,8 @@ std::string StoreReader::config_toml() const { return impl_->config; }
 std::string StoreReader::software_version() const { return impl_->software; }
 int32_t StoreReader::format_version() const { return impl_->version; }
 std::string StoreReader::created() const { return impl_->created; }
+int64_t StoreReader::generation() const { return impl_->generation; }
+std::string StoreReader::config_hash() const { return impl_->hash; }
 
 int64_t StoreReader::find(const std::string& id) const {
     const auto it = impl_->by_id.find(id);
@@ -1192,6 +1324,9 @@ engine::ObjectRecord StoreReader::read_object(const std::string& id, bool with_a
     rec.reason = r.reason;
     rec.failed_stage = r.failed_stage;
     rec.method = r.method;
+    rec.metadata = r.metadata;
+    rec.host = r.host;
+    rec.rank = r.rank;
     rec.frame = r.frame;
     rec.extract = r.extract;
     rec.north = r.north;
@@ -1292,10 +1427,7 @@ DescriptorMatrixReader::DescriptorMatrixReader(const std::string& path, int64_t 
     silence_hdf5();
     Impl& s = *impl_;
     s.ctx.path = path;
-    std::error_code ec;
-    if (!fs::exists(path, ec)) throw engine::IoError(path + ": no such file");
-    s.file = checked(s.ctx, H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose, "",
-                     "open");
+    s.file = open_existing(s.ctx, H5F_ACC_RDONLY);
     if (H5Lexists(s.file.get(), "/descriptors", H5P_DEFAULT) <= 0 ||
         H5Lexists(s.file.get(), kDescriptorMatrix, H5P_DEFAULT) <= 0) {
         H5Eclear2(H5E_DEFAULT);

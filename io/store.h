@@ -12,11 +12,13 @@
 
 namespace voxsphere::io {
 
-inline constexpr int32_t kStoreFormatVersion = 4;  ///< 2: optimization columns; 3: area-bound finish; 4: hierarchy and auto columns
+inline constexpr int32_t kStoreFormatVersion = 5;  ///< 2: optimization columns; 3: area-bound finish; 4: hierarchy and auto columns; 5: run provenance (metadata, rank, host), generation and config hash
 
 /// One row of the object index table.
 struct IndexRow {
     std::string id, source, status, reason, failed_stage, method;
+    std::string metadata, host;  ///< run provenance (engine::ObjectRecord)
+    int32_t rank = 0;
     int64_t label = 0;
     int64_t vertices = 0, triangles = 0;
     int64_t vertex_offset = 0, triangle_offset = 0, coefficient_offset = 0;
@@ -68,12 +70,26 @@ struct IndexRow {
     std::vector<engine::ReconstructionError> reconstruction;
 };
 
+/// Attributes of a store file beyond its config: the compaction generation of a logical store
+/// (io/run_store.h) and the hash of the config's result-relevant part.
+struct StoreTags {
+    int64_t generation = 0;
+    std::string config_hash;
+    bool part = false;  ///< a file of one object (io/run_store's parts): small chunks
+};
+
 class StoreWriter {
 public:
+    /// Opens an existing, whole store file for appending (io/run_store's compaction appends the
+    /// committed parts to a copy of the main file). \throws engine::IoError if it is not a
+    /// store of this format version or its index columns differ in length.
+    struct AppendExisting {};
+    StoreWriter(const std::string& path, AppendExisting);
     /// Creates `path` (truncating an existing store only if `overwrite`), writing the effective
     /// config (TOML text) and software version as attributes.
     /// \throws engine::IoError if the file cannot be created or exists and !overwrite.
-    StoreWriter(const std::string& path, const std::string& config_toml, bool overwrite);
+    StoreWriter(const std::string& path, const std::string& config_toml, bool overwrite,
+                const StoreTags& tags = {});
     ~StoreWriter();
     StoreWriter(const StoreWriter&) = delete;
     StoreWriter& operator=(const StoreWriter&) = delete;
@@ -84,6 +100,10 @@ public:
     ///         are not multiples of their widths, or a non-empty surface.ring_edge whose length
     ///         differs from surface.ring.neighbors.
     void append(const engine::ObjectRecord& record);
+    /// Rewrites the generation attribute. \throws engine::IoError.
+    void set_generation(int64_t generation);
+    /// Objects appended so far (the index rows).
+    [[nodiscard]] int64_t objects() const;
     /// Flushes and closes (also done by the destructor, which never throws).
     void close();
 
@@ -139,6 +159,9 @@ public:
     [[nodiscard]] int32_t format_version() const;
     /// Creation time of the store (ISO 8601, UTC).
     [[nodiscard]] std::string created() const;
+    /// StoreTags::generation (0 when absent) and StoreTags::config_hash ("" when absent).
+    [[nodiscard]] int64_t generation() const;
+    [[nodiscard]] std::string config_hash() const;
     /// Row of `id` in index(), or -1 if there is none.
     [[nodiscard]] int64_t find(const std::string& id) const;
     /// The whole record of one object (surface, sphere, coefficients, timings, metrics); reads

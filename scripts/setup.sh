@@ -11,6 +11,7 @@ PACKAGES=(
   libinsighttoolkit5-dev libtiff-dev
   libceres-dev libspdlog-dev libfmt-dev libtomlplusplus-dev
   nlohmann-json3-dev libfaiss-dev
+  libopenmpi-dev openmpi-bin
   python3-numpy python3-h5py python3-matplotlib
   chromium
 )

@@ -188,9 +188,23 @@ TEST(CliTest, bad_objects_become_failure_records) {
     EXPECT_NE(rows.at("broken")["reason"].get<std::string>().find("broken.nii.gz"),
               std::string::npos);
     EXPECT_EQ(rows.at("ellipsoid")["status"], "done");
-    // Rerunning into an existing store without --overwrite is refused.
-    EXPECT_EQ(run("run --quiet " + (good / "phantoms" / "ellipsoid.nii.gz").string() +
-                  " --out " + store).code, 1);
+    // Rerunning with the same config resumes: nothing is recomputed (the failed object is
+    // finished too), the store is unchanged.
+    const auto again = run("run " + (dir / "broken.nii.gz").string() + " " +
+                           (good / "phantoms" / "ellipsoid.nii.gz").string() + " --out " + store);
+    EXPECT_EQ(again.code, 0) << again.out;
+    EXPECT_NE(again.out.find("0 done, 0 failed, 2 already in the store"), std::string::npos)
+        << again.out;
+    const auto after = inspect(store);
+    ASSERT_EQ(after.size(), 2u);
+    EXPECT_EQ(after.at("ellipsoid").dump(), rows.at("ellipsoid").dump());
+    // Another config into the same store is refused, naming the store and the way out.
+    const auto other = run("run --quiet " + (good / "phantoms" / "ellipsoid.nii.gz").string() +
+                           " --out " + store + " --set descriptors.degree=8");
+    EXPECT_EQ(other.code, 1);
+    EXPECT_NE(other.out.find(store + ": holds results of another config"), std::string::npos)
+        << other.out;
+    EXPECT_NE(other.out.find("--new-experiment"), std::string::npos) << other.out;
 }
 
 TEST(CliTest, real_hippocampus_end_to_end) {
