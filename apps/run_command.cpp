@@ -263,7 +263,7 @@ int run_command(const RunRequest& request) {
     const bool all_ok = mpi.all_true(error.empty());
     if (!error.empty()) {
         std::fprintf(stderr, "voxsphere: %s\n", error.c_str());
-        if (summary.done + summary.failed > 0 || skipped > 0)
+        if (store != nullptr && store->committed() + skipped > 0)
             std::fprintf(stderr, "voxsphere: %s: the objects finished so far are kept; run the "
                                  "same command again to complete the store\n",
                          store_path.c_str());

@@ -36,9 +36,19 @@ constexpr unsigned kDeflateLevel = 1;
 
 // ---- errors --------------------------------------------------------------------------------
 
+/// HDF5 prints its error stack unless told not to, per thread in a thread-safe build: every
+/// thread that calls HDF5 (TBB's writer node runs on any worker) turns the printing off once.
 void silence_hdf5() {
+    // No clean-up of HDF5 at exit: after a failed close (disk full) HDF5 1.10 keeps the broken
+    // file in its tables and its atexit handler crashed closing it. Every store file is closed
+    // by its owner (RAII) before exit anyway. Must precede HDF5's initialization to work.
     static std::once_flag once;
-    std::call_once(once, [] { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); });
+    std::call_once(once, [] { H5dont_atexit(); });
+    thread_local bool silenced = false;
+    if (!silenced) {
+        H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+        silenced = true;
+    }
 }
 
 struct ErrorInfo {
@@ -955,6 +965,7 @@ StoreWriter::~StoreWriter() {
 }
 
 void StoreWriter::append(const engine::ObjectRecord& rec) {
+    silence_hdf5();
     Impl& s = *impl_;
     const std::string& path = s.ctx.path;
     if (!s.file.valid()) throw engine::IoError(path + ": store is closed");
@@ -1167,6 +1178,7 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
 
 void StoreWriter::close() {
     if (!impl_ || !impl_->file.valid()) return;
+    silence_hdf5();
     Impl& s = *impl_;
     s.str_cols.clear();
     s.i64_cols.clear();
@@ -1310,6 +1322,7 @@ int64_t StoreReader::find(const std::string& id) const {
 }
 
 engine::ObjectRecord StoreReader::read_object(const std::string& id, bool with_arrays) const {
+    silence_hdf5();
     const Impl& s = *impl_;
     const int64_t i = find(id);
     if (i < 0) throw engine::InvalidInput(s.ctx.path + ": no object '" + id + "'");

@@ -26,7 +26,7 @@ foreach(src ${VOXSPHERE_TEST_SOURCES})
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE voxsphere_io voxsphere_stages voxsphere_test_helpers
     GTest::gtest GTest::gtest_main)
-  if(name STREQUAL "cli_test" OR name MATCHES "^report_")
+  if(name STREQUAL "cli_test" OR name MATCHES "^(report_|store_resume|scale_)")
     add_dependencies(${name} voxsphere)  # runs the executable
   endif()
   if(name MATCHES "_slow_")
