@@ -45,7 +45,8 @@ int compact_command(const std::string& store, bool quiet);
 
 /// `voxsphere demo --generate N --out DIR`: writes engine::generated_phantom 0..N−1 as
 /// DIR/generated/<id>.nii.gz and the manifest DIR/generated/manifest.csv (path, id, shape).
-int generate_command(const std::string& dir, int64_t count, uint64_t seed, bool quiet);
+int generate_command(const std::string& dir, int64_t count, uint64_t seed, double min_vertices,
+                     double max_vertices, bool quiet);
 
 /// `voxsphere inspect STORE [ID] [--json]`.
 int inspect_command(const std::string& store, const std::string& id, bool json);

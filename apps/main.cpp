@@ -140,6 +140,12 @@ int main(int argc, char** argv) {
                          "scripts/bench_batch.sh), then stop")
         ->check(CLI::Range(int64_t{1}, int64_t{10000000}));
     demo_cmd->add_option("--seed", demo_seed, "Seed of --generate")->capture_default_str();
+    std::vector<double> demo_vertices{2000, 30000};
+    demo_cmd->add_option("--vertex-range", demo_vertices,
+                         "Surface sizes of --generate: LO,HI vertices (log-uniform)")
+        ->delimiter(',')
+        ->expected(2)
+        ->capture_default_str();
     bool demo_report = true;
     demo_cmd->add_flag("--no-report{false}", demo_report,
                        "Do not write the HTML report (DIR/report/index.html)");
@@ -276,7 +282,8 @@ int main(int argc, char** argv) {
             return apps::run_command(run);
         }
         if (*demo_cmd && demo_generate > 0)
-            return apps::generate_command(demo_dir, demo_generate, demo_seed, quiet);
+            return apps::generate_command(demo_dir, demo_generate, demo_seed, demo_vertices[0],
+                                          demo_vertices[1], quiet);
         if (*demo_cmd)
             return apps::demo_command(demo_dir, make_config(demo_cfg), quiet, demo_stress,
                                       demo_report);

@@ -309,9 +309,12 @@ int compact_command(const std::string& store, bool quiet) {
     return kExitOk;
 }
 
-int generate_command(const std::string& dir, int64_t count, uint64_t seed, bool quiet) {
+int generate_command(const std::string& dir, int64_t count, uint64_t seed, double min_vertices,
+                     double max_vertices, bool quiet) {
     namespace fs = std::filesystem;
     try {
+        if (!(min_vertices >= 50 && max_vertices >= min_vertices))
+            throw engine::InvalidInput("--vertex-range: need 50 <= LO <= HI");
         const fs::path folder = fs::path(dir) / "generated";
         fs::create_directories(folder);
         const std::string manifest = (folder / "manifest.csv").string();
@@ -320,7 +323,7 @@ int generate_command(const std::string& dir, int64_t count, uint64_t seed, bool 
         std::fprintf(out, "path,id,label,shape\n");
         for (int64_t i = 0; i < count; ++i) {
             std::string shape;
-            const engine::Phantom p = engine::generated_phantom(i, seed, shape);
+            const engine::Phantom p = engine::generated_phantom(i, seed, shape, min_vertices, max_vertices);
             io::write_label_image(p.image, (folder / (p.id + ".nii.gz")).string());
             std::fprintf(out, "%s.nii.gz,%s,1,%s\n", p.id.c_str(), p.id.c_str(), shape.c_str());
         }

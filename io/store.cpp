@@ -628,11 +628,33 @@ std::string read_string_attr(const Ctx& ctx, hid_t obj, const char* name) {
     return s;
 }
 
+/// File access properties of a writer, with bounded caches: HDF5's adaptive metadata cache grows
+/// to 32 MiB as a file's chunk indexes grow, and its chunk caches (below) grew too: a run's peak
+/// RSS grew with its object count (+29 % from 200 to 2,000 objects).
+Hid bounded_cache_fapl(const Ctx& ctx) {
+    Hid fapl = checked(ctx, H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "", "create");
+    H5AC_cache_config_t config{};
+    config.version = H5AC__CURR_CACHE_CONFIG_VERSION;
+    ctx.call([&] { return H5Pget_mdc_config(fapl.get(), &config); }, "", "create");
+    config.set_initial_size = 1;
+    config.initial_size = 1 << 20;
+    config.max_size = 4 << 20;
+    config.min_size = 1 << 20;
+    ctx.call([&] { return H5Pset_mdc_config(fapl.get(), &config); }, "", "create");
+    // No raw-data chunk cache for writers: it (1 MiB per dataset by default, ~170 datasets)
+    // kept filling with chunks that appends never touch again. An append reads back at most the
+    // last partial chunk, which the OS has cached; the run of 1,200 small objects got faster.
+    ctx.call([&] { return H5Pset_cache(fapl.get(), 0, 521, 0, 1.0); }, "", "create");
+    return fapl;
+}
+
 /// Opens the existing file ctx.path. \throws engine::IoError ("no such file", HDF5's reason).
 Hid open_existing(const Ctx& ctx, unsigned flags) {
     std::error_code ec;
     if (!fs::exists(ctx.path, ec)) throw engine::IoError(ctx.path + ": no such file");
-    return checked(ctx, H5Fopen(ctx.path.c_str(), flags, H5P_DEFAULT), H5Fclose, "", "open");
+    const Hid fapl = (flags & H5F_ACC_RDWR) != 0 ? bounded_cache_fapl(ctx) : Hid{};
+    return checked(ctx, H5Fopen(ctx.path.c_str(), flags, fapl.valid() ? fapl.get() : H5P_DEFAULT),
+                   H5Fclose, "", "open");
 }
 
 /// Checks the format attributes of an opened store file and returns its format version.
@@ -832,7 +854,7 @@ StoreWriter::StoreWriter(const std::string& path, const std::string& config_toml
     errno = 0;
     // Parts use HDF5's 1.10 file format: its chunk indexes of one-chunk datasets take a few
     // bytes where the 1.8 format's B-trees took ~2 KiB per dataset (parts have ~170 datasets).
-    Hid fapl = checked(s.ctx, H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "", "create");
+    Hid fapl = bounded_cache_fapl(s.ctx);
     if (tags.part)
         s.ctx.call([&] {
             return H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_V110, H5F_LIBVER_V110);

@@ -108,3 +108,33 @@ TEST(RunGraphTest, load_errors_and_writer_failure) {
     }
     EXPECT_EQ(writes, 10);  // nothing is written after the failure
 }
+
+TEST(RunGraphTest, memory_budget_bounds_the_objects_processed_at_once) {
+    // Estimates of 40 units against budgets of 100, 40 and 10: at most 2, 1 and 1 objects at a
+    // time (an object larger than the whole budget runs alone); without a budget, several.
+    for (const auto& [budget, expected] :
+         std::vector<std::pair<int64_t, int>>{{100, 2}, {40, 1}, {10, 1}, {0, 4}}) {
+        Counter source(40);
+        std::atomic<int> running{0}, peak{0};
+        RunCallbacks cb;
+        cb.next = [&] { return source(); };
+        cb.process = [&](const ObjectTask&, ObjectRecord&) {
+            const int now = ++running;
+            int seen = peak.load();
+            while (now > seen && !peak.compare_exchange_weak(seen, now)) {
+            }
+            std::this_thread::sleep_for(std::chrono::milliseconds(5));
+            --running;
+        };
+        cb.write = [](const ObjectRecord&) {};
+        cb.estimate_bytes = [](const ObjectTask&) { return int64_t{40}; };
+        RunOptions o;
+        o.threads = 4;  // more workers than the budget admits
+        o.max_in_flight = 8;
+        o.memory_limit_bytes = budget;
+        const auto summary = run_objects(cb, o);
+        EXPECT_EQ(summary.done, 40) << budget;
+        if (budget > 0) EXPECT_EQ(peak.load(), expected) << budget;
+        else EXPECT_GE(peak.load(), 2);  // unbounded: the sleeps overlap
+    }
+}
