@@ -206,7 +206,7 @@ int run_command(const RunRequest& request) {
     const bool durable = request.config.run.fsync;
     Progress progress(request.config.run.progress, request.quiet || mpi.rank() != 0);
     engine::RunSummary summary;
-    int64_t skipped = 0, merged = 0;
+    int64_t skipped = 0;
     std::string error;
     std::unique_ptr<io::StoreLock> lock;  // rank 0 holds it from preparing to merging
     std::unique_ptr<io::RunStore> store;
@@ -270,19 +270,20 @@ int run_command(const RunRequest& request) {
         return kExitError;
     }
     if (!all_ok) return kExitError;  // another rank reported its error
-    if (mpi.rank() == 0) {
-        try {
-            merged = store->finish();
-        } catch (const std::exception& e) {
-            std::fprintf(stderr, "voxsphere: %s (the objects are kept in %s; run again to "
-                                 "merge them)\n",
-                         e.what(), io::parts_folder(store_path).c_str());
-            return kExitError;
-        }
-    }
+    // The last collective before rank 0 merges alone (a failed merge must not leave the other
+    // ranks waiting).
     const int64_t done = mpi.sum(summary.done), failed = mpi.sum(summary.failed),
                   skipped_all = mpi.sum(skipped);
-    if (!request.quiet && mpi.rank() == 0) {
+    if (mpi.rank() != 0) return failed > 0 ? kExitObjectsFailed : kExitOk;
+    try {
+        store->finish();
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "voxsphere: %s (the objects are kept in %s; run again to merge "
+                             "them)\n",
+                     e.what(), io::parts_folder(store_path).c_str());
+        return kExitError;
+    }
+    if (!request.quiet) {
         std::fprintf(stderr, "voxsphere: %lld done, %lld failed", static_cast<long long>(done),
                      static_cast<long long>(failed));
         if (skipped_all > 0)
@@ -290,7 +291,6 @@ int run_command(const RunRequest& request) {
         if (mpi.size() > 1) std::fprintf(stderr, " by %d ranks", mpi.size());
         std::fprintf(stderr, " in %.2f s -> %s\n", summary.seconds, store_path.c_str());
     }
-    (void)merged;
     if (done == 0 && failed > 0) return kExitError;
     return failed > 0 ? kExitObjectsFailed : kExitOk;
 }

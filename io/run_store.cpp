@@ -285,12 +285,17 @@ RunStore::RunStore(const std::string& path, const std::string& config_toml,
     std::error_code ec;
     fs::create_directories(parts_, ec);
     if (ec) throw engine::IoError(parts_ + ": cannot create: " + ec.message());
-    if (merges) {
-        work_path_ = path + ".work.tmp";
-        fs::copy_file(path, work_path_, fs::copy_options::overwrite_existing, ec);
-        if (ec) fail_io(work_path_ + ": copy of the main file", ec.value());
-        work_ = std::make_unique<StoreWriter>(work_path_, StoreWriter::AppendExisting{});
-    }
+    merges_ = merges;
+    if (merges) work_path_ = path + ".work.tmp";
+}
+
+void RunStore::open_work() {
+    if (work_ || !merges_) return;
+    // Made on the first object: a resumed run with nothing left to do copies nothing.
+    std::error_code ec;
+    fs::copy_file(path_, work_path_, fs::copy_options::overwrite_existing, ec);
+    if (ec) fail_io(work_path_ + ": copy of the main file", ec.value());
+    work_ = std::make_unique<StoreWriter>(work_path_, StoreWriter::AppendExisting{});
 }
 
 RunStore::~RunStore() {
@@ -313,7 +318,10 @@ void RunStore::commit(const engine::ObjectRecord& record, int64_t sequence) {
         finished_.insert(record.id);
         ++committed_;
         // The working copy needs no fsync per object: after a kill the parts are the truth.
-        if (work_ && in_work_.insert(record.id).second) work_->append(record);
+        if (merges_ && in_work_.insert(record.id).second) {
+            open_work();
+            work_->append(record);
+        }
     } catch (const engine::IoError& e) {
         remove_quietly(tmp);
         // Name the store, not the temporary part, and keep HDF5's reason.
@@ -328,11 +336,17 @@ void RunStore::commit(const engine::ObjectRecord& record, int64_t sequence) {
 }
 
 int64_t RunStore::finish() {
-    if (!work_) throw engine::InvalidInput(path_ + ": finish() on a process that does not merge");
-    const int64_t before = work_->objects();
+    if (!merges_)
+        throw engine::InvalidInput(path_ + ": finish() on a process that does not merge");
+    std::vector<std::string> foreign;
+    for (const auto& part : pending_parts(path_, generation_))
+        if (own_parts_.count(part) == 0) foreign.push_back(part);  // own: appended already
+    if (!work_ && foreign.empty()) return 0;  // nothing new: the main file stays as it is
+    int64_t before = 0;
     try {
-        for (const auto& part : pending_parts(path_, generation_)) {
-            if (own_parts_.count(part) != 0) continue;  // appended when committed
+        open_work();
+        before = work_->objects();
+        for (const auto& part : foreign) {
             const StoreReader store(part);
             check_hash(part, store, config_hash_);
             for (const auto& row : store.index())

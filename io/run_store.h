@@ -98,8 +98,11 @@ public:
     [[nodiscard]] int64_t committed() const { return committed_; }
 
 private:
+    void open_work();
+
     std::string path_, parts_, config_toml_, config_hash_, work_path_;
     bool durable_ = true;
+    bool merges_ = true;
     int64_t generation_ = 0;
     int64_t committed_ = 0;
     std::unordered_set<std::string> finished_;
