@@ -23,6 +23,7 @@
 #include <limits>
 #include <mutex>
 #include <sstream>
+#include <vector>
 
 #include "engine/errors.h"
 #include "io/mgh_reader.h"
@@ -121,24 +122,33 @@ void register_itk_factories() {
     });
 }
 
-// ITK's exception text is multi-line (file, line, class); keep the first meaningful line.
+// ITK's exception text is multi-line (file, line, class; teem's NRRD errors add a chain of
+// "[nrrd] function: why" lines): one line of the first meaningful line, without the
+// "ITK ERROR: Class(0x...): " / "itk::ERROR: Class(0x...): " prefix, and, when it ends with ':',
+// the last line of the chain (the root cause).
 std::string one_line(const itk::ExceptionObject& e) {
     std::string text = e.GetDescription();
     if (text.empty()) text = e.what();
     std::istringstream in(text);
+    std::vector<std::string> lines;
     for (std::string line; std::getline(in, line);) {
         const auto b = line.find_first_not_of(" \t\r");
         if (b == std::string::npos) continue;
         const auto last = line.find_last_not_of(" \t\r");
         line = line.substr(b, last - b + 1);
-        // "ITK ERROR: NiftiImageIO(0x55d0c3a0): reason" → "reason"
-        if (line.rfind("ITK ERROR: ", 0) == 0) {
-            const auto close = line.find("): ");
-            line = close == std::string::npos ? line.substr(11) : line.substr(close + 3);
+        for (const char* prefix : {"ITK ERROR: ", "itk::ERROR: "}) {
+            if (line.rfind(prefix, 0) == 0) {
+                const auto close = line.find("): ");
+                line = close == std::string::npos ? line.substr(std::strlen(prefix))
+                                                  : line.substr(close + 3);
+            }
         }
-        return line;
+        lines.push_back(line);
     }
-    return "ITK error";
+    if (lines.empty()) return "ITK error";
+    std::string first = lines.front();
+    if (first.back() == ':' && lines.size() > 1) first += " " + lines.back();
+    return first;
 }
 
 uint64_t file_size_or_zero(const std::string& path) {
@@ -269,6 +279,34 @@ void check_metaimage_complete(const std::string& path, uint64_t data_bytes) {
     if (available < need) {
         throw engine::IoError(path + ": truncated MetaImage data (" + std::to_string(available) +
                               " of " + std::to_string(need) + " bytes)");
+    }
+}
+
+// NRRD with raw data in the same file (no "data file:" line): the data after the header's
+// blank line must hold every voxel; teem reports a short read only as a chain of messages.
+void check_nrrd_complete(const std::string& path, uint64_t data_bytes) {
+    std::ifstream in(path, std::ios::binary);
+    std::string line;
+    std::string encoding;
+    while (std::getline(in, line)) {
+        if (!line.empty() && line.back() == '\r') line.pop_back();
+        if (line.empty()) break;  // end of the header
+        const auto colon = line.find(':');
+        if (colon == std::string::npos) continue;
+        std::string key = lower(line.substr(0, colon));
+        std::string value = line.substr(colon + 1);
+        const auto b = value.find_first_not_of(" \t");
+        value = b == std::string::npos ? std::string() : lower(value.substr(b));
+        if (key == "data file" || key == "datafile") return;  // detached: left to ITK
+        if (key == "encoding") encoding = value;
+    }
+    if (!in || encoding != "raw") return;  // header problems and compressed data: ITK
+    const uint64_t start = static_cast<uint64_t>(in.tellg());
+    const uint64_t size = file_size_or_zero(path);
+    const uint64_t available = size - std::min(size, start);
+    if (available < data_bytes) {
+        throw engine::IoError(path + ": truncated NRRD data (" + std::to_string(available) +
+                              " of " + std::to_string(data_bytes) + " bytes)");
     }
 }
 
@@ -474,6 +512,7 @@ engine::LabelImage read_with_itk(const std::string& path, const std::string& ext
     const uint64_t data_bytes = static_cast<uint64_t>(n) * io->GetComponentSize();
     if (ext == ".nii" || ext == ".nii.gz") check_nifti_header(path, ext == ".nii.gz", data_bytes);
     if (ext == ".mha" || ext == ".mhd") check_metaimage_complete(path, data_bytes);
+    if (ext == ".nrrd") check_nrrd_complete(path, data_bytes);
     using C = itk::IOComponentEnum;
     if ((ext == ".tif" || ext == ".tiff") &&
         (io->GetComponentType() == C::INT || io->GetComponentType() == C::UINT)) {

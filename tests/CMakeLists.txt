@@ -21,16 +21,23 @@ if(VOXSPHERE_SANITIZE)
     "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/sanitizers/lsan.supp")
 endif()
 
+# Quick tests left out of the sanitizer run in CI (scripts/sanitize.sh: ctest -LE 'slow|asan_skip')
+# because they take minutes under ASan; each is named with its reason in the README (issue #11).
+set(VOXSPHERE_ASAN_SKIP "")
+
 foreach(src ${VOXSPHERE_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE voxsphere_io voxsphere_stages voxsphere_test_helpers
     GTest::gtest GTest::gtest_main)
-  if(name STREQUAL "cli_test" OR name MATCHES "^report_")
+  if(name STREQUAL "cli_test" OR name STREQUAL "bad_input_test" OR name MATCHES "^report_")
     add_dependencies(${name} voxsphere)  # runs the executable
   endif()
   if(name MATCHES "_slow_")
     gtest_discover_tests(${name} PROPERTIES LABELS slow TIMEOUT 3600
+      ENVIRONMENT "${VOXSPHERE_TEST_ENV}" DISCOVERY_TIMEOUT 60)
+  elseif(name IN_LIST VOXSPHERE_ASAN_SKIP)
+    gtest_discover_tests(${name} PROPERTIES LABELS asan_skip TIMEOUT 600
       ENVIRONMENT "${VOXSPHERE_TEST_ENV}" DISCOVERY_TIMEOUT 60)
   else()
     gtest_discover_tests(${name} PROPERTIES TIMEOUT 600 ENVIRONMENT "${VOXSPHERE_TEST_ENV}"
