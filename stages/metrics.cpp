@@ -110,8 +110,9 @@ int64_t count_flips(std::span<const double> sphere, std::span<const int32_t> tri
         tbb::blocked_range<size_t>(0, triangles.size() / 3, kGrain), int64_t{0},
         [&](const tbb::blocked_range<size_t>& r, int64_t n) {
             for (size_t t = r.begin(); t != r.end(); ++t)
-                n += det3(at(sphere, triangles[3 * t]), at(sphere, triangles[3 * t + 1]),
-                          at(sphere, triangles[3 * t + 2])) <= 0.0
+                // !(det > 0): a NaN determinant (a non-finite point) is a flip too.
+                n += !(det3(at(sphere, triangles[3 * t]), at(sphere, triangles[3 * t + 1]),
+                            at(sphere, triangles[3 * t + 2])) > 0.0)
                          ? 1
                          : 0;
             return n;
@@ -154,7 +155,7 @@ engine::MapMetrics compute_map_metrics(std::span<const double> vertices,
                               const Vec3 ua = at(sphere, ia);
                               const Vec3 ub = at(sphere, ib);
                               const Vec3 uc = at(sphere, ic);
-                              flipped[t] = det3(ua, ub, uc) <= 0.0 ? 1 : 0;
+                              flipped[t] = !(det3(ua, ub, uc) > 0.0) ? 1 : 0;  // NaN: flip
                               sphere_area[t] = spherical_triangle_area(
                                   sphere.data() + 3 * ia, sphere.data() + 3 * ib,
                                   sphere.data() + 3 * ic);

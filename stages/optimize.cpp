@@ -237,7 +237,7 @@ double MapEnergy::evaluate(std::span<const double> x, double* gradient, int64_t*
             d_det += wb * l / (s * target);
         }
         tri_value_[t] = value;
-        tri_flip_[t] = det <= 0.0;
+        tri_flip_[t] = !(det > 0.0);  // a NaN determinant is a flip too
         if (gradient != nullptr) {
             double* g = &tri_grad_[9 * t];
             store(g, d_det, bc, d_den, {b[0] + c[0], b[1] + c[1], b[2] + c[2]});
@@ -308,7 +308,7 @@ int64_t MapEnergy::count_flips(std::span<const double> x) const {
                 const Vec3 a = load(&x[3 * static_cast<size_t>(triangles_[3 * t])]);
                 const Vec3 b = load(&x[3 * static_cast<size_t>(triangles_[3 * t + 1])]);
                 const Vec3 c = load(&x[3 * static_cast<size_t>(triangles_[3 * t + 2])]);
-                n += dot(a, cross(b, c)) <= 0.0;
+                n += !(dot(a, cross(b, c)) > 0.0);  // NaN: flip
             }
             return n;
         },
@@ -923,6 +923,11 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
         throw engine::InvalidInput("optimize: " + std::to_string(sphere.size() / 3) +
                                    " map points for " + std::to_string(vertices.size() / 3) +
                                    " vertices");
+    // A non-finite start makes every objective value and gradient NaN: refuse it (issue #11).
+    for (size_t i = 0; i < sphere.size(); ++i)
+        if (!std::isfinite(sphere[i]))
+            throw engine::NumericalError("optimize: the starting map has a non-finite point (vertex " +
+                                         std::to_string(i / 3) + ")");
     const auto start = std::chrono::steady_clock::now();
     const auto elapsed = [&] {
         return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -557,7 +557,47 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
             record.shape_scale = n.scale;
         });
     }
+    record.failed_stage = "check";
+    check_record_finite(record);
     record.failed_stage.clear();
+}
+
+void check_record_finite(const engine::ObjectRecord& record) {
+    auto fail = [](const std::string& what) {
+        throw engine::NumericalError("non-finite result refused: " + what);
+    };
+    auto all_finite = [&](const auto& v, const char* name) {
+        for (size_t i = 0; i < v.size(); ++i)
+            if (!std::isfinite(v[i])) fail(std::string(name) + "[" + std::to_string(i) + "] = " +
+                                           std::to_string(v[i]));
+    };
+    const auto& u = record.sphere;
+    if (u.size() != record.surface.vertices.size() || u.empty())
+        fail("sphere has " + std::to_string(u.size() / 3) + " points for " +
+             std::to_string(record.surface.vertex_count()) + " vertices");
+    all_finite(u, "sphere");
+    for (size_t i = 0; i + 2 < u.size(); i += 3) {
+        const double len = std::sqrt(u[i] * u[i] + u[i + 1] * u[i + 1] + u[i + 2] * u[i + 2]);
+        if (std::abs(len - 1.0) > 1e-6)
+            fail("sphere point " + std::to_string(i / 3) + " has length " + std::to_string(len));
+    }
+    all_finite(record.theta, "theta");
+    all_finite(record.phi, "phi");
+    all_finite(record.coefficients, "coefficients");
+    all_finite(record.normalized_coefficients, "normalized_coefficients");
+    all_finite(record.descriptors, "descriptors");
+    const auto& m = record.metrics;
+    for (const auto& [name, value] :
+         {std::pair<const char*, double>{"spherical_area_sum", m.spherical_area_sum},
+          {"area_distortion", m.area_distortion},
+          {"area_ratio_min", m.area_ratio_min},
+          {"area_ratio_max", m.area_ratio_max},
+          {"length_distortion", m.length_distortion},
+          {"surface_area", m.surface_area}})
+        if (!std::isfinite(value)) fail(std::string("metrics.") + name + " = " + std::to_string(value));
+    for (const auto& e : record.reconstruction)
+        if (!std::isfinite(e.rms) || !std::isfinite(e.max))
+            fail("reconstruction error at degree " + std::to_string(e.degree));
 }
 
 }  // namespace voxsphere::stages

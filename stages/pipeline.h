@@ -21,6 +21,12 @@ namespace voxsphere::stages {
 void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::Config& config,
                   engine::ObjectRecord& record, const LabelBox* box = nullptr);
 
+/// The last check of a record before it may be `done` (issue #11): every sphere point is a
+/// finite unit vector, theta/phi, the coefficients, the map metrics, the descriptors and the
+/// reconstruction errors are finite (NaN marks "not computed" only where no value was made).
+/// \throws engine::NumericalError naming the first offending array and index.
+void check_record_finite(const engine::ObjectRecord& record);
+
 /// The star-shaped parameterization (thesis §3.1, Paper I) of an object whose surface passed
 /// topology: the kernel of `mask` (stage "kernel": record.kernel, record.kernel_runs, filled
 /// either way), then the radial projection from the kernel's barycentre (stage "radial":
