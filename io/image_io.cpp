@@ -16,6 +16,7 @@
 #include <bit>
 #include <array>
 #include <cctype>
+#include <cerrno>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -195,6 +196,14 @@ void check_nifti_header(const std::string& path, bool gz, uint64_t data_bytes) {
         }
     }
     const float vox_offset = std::bit_cast<float>(off_bits);
+    // Found by fuzz/image_read_fuzz: converting a vox_offset like 1.9e25 to an integer is
+    // undefined behaviour; no file can hold data that far (nor at a NaN or negative offset).
+    if (!(vox_offset >= 0.0f && vox_offset < 1e18f)) {
+        gzclose(f);
+        std::ostringstream m;
+        m << path << ": invalid NIfTI vox_offset " << vox_offset;
+        throw engine::IoError(m.str());
+    }
     const uint64_t expected =
         std::max<uint64_t>(352, static_cast<uint64_t>(std::max(0.0f, vox_offset))) + data_bytes;
     if (!gz) {
@@ -279,6 +288,32 @@ void check_metaimage_complete(const std::string& path, uint64_t data_bytes) {
     if (available < need) {
         throw engine::IoError(path + ": truncated MetaImage data (" + std::to_string(available) +
                               " of " + std::to_string(need) + " bytes)");
+    }
+}
+
+// Found by fuzz/image_read_fuzz: ITK's MetaIO reads NDims values for every per-axis field, so
+// `NDims = 8888888888888888888888888888` keeps it parsing forever. Checked before ITK sees
+// the header: NDims must be a small positive integer.
+void check_metaimage_header(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    std::string line;
+    for (int lines = 0; lines < 200 && std::getline(in, line); ++lines) {
+        const auto eq = line.find('=');
+        if (eq == std::string::npos) continue;
+        std::string key = line.substr(0, eq);
+        key.erase(key.find_last_not_of(" \t\r") + 1);
+        key.erase(0, key.find_first_not_of(" \t"));
+        if (key == "ElementDataFile") return;
+        if (key != "NDims") continue;
+        const std::string value = line.substr(eq + 1);
+        char* end = nullptr;
+        errno = 0;
+        const long long n = std::strtoll(value.c_str(), &end, 10);
+        if (errno != 0 || end == value.c_str() || n < 1 || n > 16) {
+            throw engine::IoError(path + ": invalid MetaImage NDims '" +
+                                  value.substr(0, std::min<size_t>(value.size(), 40)) +
+                                  "' (expected 1 to 16)");
+        }
     }
 }
 
@@ -450,6 +485,7 @@ void read_and_convert(itk::ImageIOBase& io, int64_t buffer_voxels, const engine:
 
 engine::LabelImage read_with_itk(const std::string& path, const std::string& ext,
                                  const ReadOptions& options) {
+    if (ext == ".mha" || ext == ".mhd") check_metaimage_header(path);
     register_itk_factories();
     itk::ImageIOBase::Pointer io =
         itk::ImageIOFactory::CreateImageIO(path.c_str(), itk::IOFileModeEnum::ReadMode);
@@ -587,6 +623,18 @@ void write_as(const engine::LabelImage& image, const std::string& path, itk::Ima
     writer->Update();
 }
 
+// Any ITK exception that escapes read_with_itk's own handlers (found by fuzz/image_read_fuzz:
+// a MetaImage ElementType ITK does not know made GetComponentSize throw, which terminated the
+// process) is an IoError naming the file.
+engine::LabelImage read_with_itk_checked(const std::string& path, const std::string& ext,
+                                         const ReadOptions& options) {
+    try {
+        return read_with_itk(path, ext, options);
+    } catch (const itk::ExceptionObject& e) {
+        throw engine::IoError(path + ": " + one_line(e));
+    }
+}
+
 }  // namespace
 
 engine::LabelImage read_label_image(const std::string& path, const ReadOptions& options) {
@@ -609,9 +657,9 @@ engine::LabelImage read_label_image(const std::string& path, const ReadOptions& 
         if (!in.read(magic, 3) || std::string(magic, 3) != "CDF") {
             throw engine::IoError(path + ": not a MINC file (neither HDF5 nor NetCDF)");
         }
-        return read_with_itk(path, ext, options);
+        return read_with_itk_checked(path, ext, options);
     }
-    return read_with_itk(path, ext, options);
+    return read_with_itk_checked(path, ext, options);
 }
 
 void write_label_image(const engine::LabelImage& image, const std::string& path) {

@@ -160,7 +160,8 @@ void read_convert(hid_t ds, hid_t mem_type, const std::array<hsize_t, 3>& d,
         // quantized this way (e.g. labels 0..106 in bytes 0..255, the CoBrALab hippocampus
         // model), so the label is the real value rounded to the nearest integer, provided no
         // two stored values round to the same label.
-        const auto [vmin, vmax, imin, imax] = *scale;
+        // Plain names, not a structured binding: clang 14 (the fuzz build) cannot capture those.
+        const double vmin = (*scale)[0], vmax = (*scale)[1], imin = (*scale)[2], imax = (*scale)[3];
         const double f = (imax - imin) / (vmax - vmin);
         auto real = [&](double v) { return std::round(imin + (v - vmin) * f); };
         if constexpr (sizeof(T) <= 2 && std::is_integral_v<T>) {

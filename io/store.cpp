@@ -643,7 +643,8 @@ std::vector<T> read_rows(const Ctx& ctx, const Opened& o, hid_t mem_type, hsize_
                          hsize_t n) {
     std::vector<T> out(n * o.width);
     if (n == 0) return out;
-    auto [fspace, mspace] = select_rows(ctx, o, offset, n);
+    auto spaces = select_rows(ctx, o, offset, n);  // no structured binding: clang 14 (fuzz)
+    const Hid &fspace = spaces.first, &mspace = spaces.second;  // cannot capture those
     ctx.call([&] {
         return H5Dread(o.ds.get(), mem_type, mspace.get(), fspace.get(), H5P_DEFAULT,
                        out.data());
@@ -655,7 +656,8 @@ std::vector<std::string> read_strings(const Ctx& ctx, const Opened& o, hsize_t o
                                       hsize_t n) {
     std::vector<std::string> out(n);
     if (n == 0) return out;
-    auto [fspace, mspace] = select_rows(ctx, o, offset, n);
+    auto spaces = select_rows(ctx, o, offset, n);  // no structured binding: clang 14 (fuzz)
+    const Hid &fspace = spaces.first, &mspace = spaces.second;  // cannot capture those
     Hid mem = vlen_string_type();
     std::vector<char*> buf(n, nullptr);
     ctx.call([&] {
@@ -1326,8 +1328,9 @@ void DescriptorMatrixReader::read(int64_t first, int64_t count, float* out) cons
                               std::to_string(first) + ".." + std::to_string(first + count) +
                               " beyond its " + std::to_string(s.rows) + " rows");
     if (count == 0) return;
-    auto [fspace, mspace] = select_rows(s.ctx, s.matrix, static_cast<hsize_t>(first),
-                                        static_cast<hsize_t>(count));
+    auto spaces = select_rows(s.ctx, s.matrix, static_cast<hsize_t>(first),
+                              static_cast<hsize_t>(count));  // see read_rows: clang 14
+    const Hid &fspace = spaces.first, &mspace = spaces.second;
     s.ctx.call([&] {
         return H5Dread(s.matrix.ds.get(), H5T_NATIVE_FLOAT, mspace.get(), fspace.get(),
                        H5P_DEFAULT, out);

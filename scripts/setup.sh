@@ -12,6 +12,7 @@ PACKAGES=(
   libceres-dev libspdlog-dev libfmt-dev libtomlplusplus-dev
   nlohmann-json3-dev libfaiss-dev
   python3-numpy python3-h5py python3-matplotlib
+  clang-14 libclang-rt-14-dev
   chromium
 )
 

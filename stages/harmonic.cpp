@@ -169,14 +169,20 @@ std::vector<double> solve_laplace_system(const engine::Adjacency& graph,
                                          std::span<const double> rhs,
                                          const HarmonicOptions& options,
                                          engine::SolveReport* report) {
-    auto [f, index, free_vertices, nf] = prepare_unknowns(graph, fixed, values, removed, rhs);
+    // Named references, not a structured binding: clang 14 (the fuzz build) cannot capture
+    // structured bindings in lambdas.
+    Unknowns unknowns = prepare_unknowns(graph, fixed, values, removed, rhs);
+    auto& f = unknowns.f;
+    auto& index = unknowns.index;
+    auto& free_vertices = unknowns.free_vertices;
+    const int32_t nf = unknowns.nf;
     engine::SolveReport local;
     local.solver = to_string(options.solver);
     if (nf == 0) {
         local.residual = 0.0;
         local.converged = true;
         if (report) *report = local;
-        return f;
+        return std::move(f);
     }
 
     // Assemble L_ff column by column (it is symmetric, so columns are rows) in compressed form,
@@ -279,7 +285,7 @@ std::vector<double> solve_laplace_system(const engine::Adjacency& graph,
     if (!std::isfinite(local.residual)) local.converged = false;
     for_vertices(nf, [&](int32_t i) { f[free_vertices[i]] = x[i]; });
     if (report) *report = local;
-    return f;
+    return std::move(f);
 }
 
 std::vector<double> solve_convex_system(const engine::Adjacency& graph,
@@ -295,14 +301,20 @@ std::vector<double> solve_convex_system(const engine::Adjacency& graph,
     for (const double w : weights)
         if (!(w > 0.0 && std::isfinite(w)))
             throw engine::InvalidInput("convex: weights must be positive and finite");
-    auto [f, index, free_vertices, nf] = prepare_unknowns(graph, fixed, values, removed, rhs);
+    // Named references, not a structured binding: clang 14 (the fuzz build) cannot capture
+    // structured bindings in lambdas.
+    Unknowns unknowns = prepare_unknowns(graph, fixed, values, removed, rhs);
+    auto& f = unknowns.f;
+    auto& index = unknowns.index;
+    auto& free_vertices = unknowns.free_vertices;
+    const int32_t nf = unknowns.nf;
     engine::SolveReport local;
     local.solver = "bicgstab_ilut";
     if (nf == 0) {
         local.residual = 0.0;
         local.converged = true;
         if (report) *report = local;
-        return f;
+        return std::move(f);
     }
     // Row v: Σ_u w_vu (f_v − f_u) = rhs_v: a non-symmetric, diagonally dominant M-matrix
     // (Paper III: positive definite in the sense xᵀAx > 0, not symmetric).
@@ -357,7 +369,7 @@ std::vector<double> solve_convex_system(const engine::Adjacency& graph,
     if (!std::isfinite(local.residual)) local.converged = false;
     for (int32_t i = 0; i < nf; ++i) f[free_vertices[i]] = x[i];
     if (report) *report = local;
-    return f;
+    return std::move(f);
 }
 
 std::vector<double> solve_harmonic(const engine::Adjacency& graph, std::span<const int32_t> fixed,

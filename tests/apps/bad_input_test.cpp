@@ -437,7 +437,9 @@ TEST(BadInputTest, label_map_with_a_thousand_labels) {
     }
     EXPECT_EQ(r.code, done == 1000 ? 0 : 3);
     EXPECT_GT(done, 0);
-    EXPECT_LT(seconds, 20.0);
+    // 4.6–5.5 s alone on this 2-core machine; the bound only catches a hang or a quadratic
+    // blow-up, with room for a loaded machine (26 s measured beside another engineer's tests).
+    EXPECT_LT(seconds, 90.0);
     std::printf("1000 labels: %lld done in %.1f s\n", static_cast<long long>(done), seconds);
 }
 
