@@ -23,6 +23,7 @@
 #include <fstream>
 #include <limits>
 #include <mutex>
+#include <new>
 #include <sstream>
 #include <vector>
 
@@ -632,6 +633,11 @@ engine::LabelImage read_with_itk_checked(const std::string& path, const std::str
         return read_with_itk(path, ext, options);
     } catch (const itk::ExceptionObject& e) {
         throw engine::IoError(path + ": " + one_line(e));
+    } catch (const std::bad_alloc&) {
+        // Found by fuzz/image_read_fuzz: a corrupt compressed MetaImage header makes ITK's MetaIO
+        // allocate 2^63 bytes; the user saw "std::bad_alloc" without the file.
+        throw engine::IoError(path + ": the header asks for more memory than there is "
+                                     "(corrupt header?)");
     }
 }
 

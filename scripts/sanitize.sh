@@ -1,10 +1,28 @@
 #!/usr/bin/env bash
-# Builds the tests with AddressSanitizer + UndefinedBehaviorSanitizer in build-asan/ and runs the
-# quick suite (ctest -LE slow). Usage: scripts/sanitize.sh [ctest args...]
+# Sanitizer runs (issue #11).
+#   scripts/sanitize.sh [ctest args...]
+#       AddressSanitizer + UndefinedBehaviorSanitizer build in build-asan/, then the quick suite
+#       (ctest -LE slow) without the tests labelled asan_skip (tests/CMakeLists.txt says which
+#       and why). CI runs this after scripts/test.sh.
+#   scripts/sanitize.sh --thread [ctest args...]
+#       ThreadSanitizer build in build-tsan/ of the tests that run objects or loops in parallel:
+#       the engine's run graph (tests/engine/run_graph_test) and the parallel-determinism tests
+#       of the optimizer and the star-shaped path.
+# Suppressions (false positives and library leaks): tests/sanitizers/*.supp.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh --no-build
+JOBS=${VOXSPHERE_JOBS:-2}
+if [ "${1:-}" = "--thread" ]; then
+  shift
+  cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+        -DVOXSPHERE_SANITIZE=thread -DVOXSPHERE_BUILD_BENCHMARKS=OFF
+  cmake --build build-tsan -j"$JOBS" --target run_graph_test optimize_test starshaped_test
+  ctest --test-dir build-tsan --output-on-failure -j"$JOBS" -LE slow \
+        -R 'RunGraphTest|results_do_not_depend_on_the_thread_count|same_seed_and_threads' "$@"
+  exit
+fi
 cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
       -DVOXSPHERE_SANITIZE=address,undefined -DVOXSPHERE_BUILD_BENCHMARKS=OFF
-cmake --build build-asan
-ctest --test-dir build-asan --output-on-failure -j2 -LE slow "$@"
+cmake --build build-asan -j"$JOBS"
+ctest --test-dir build-asan --output-on-failure -j"$JOBS" -LE 'slow|asan_skip' "$@"

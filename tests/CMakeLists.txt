@@ -19,6 +19,10 @@ if(VOXSPHERE_SANITIZE)
   set(VOXSPHERE_TEST_ENV
     "UBSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/sanitizers/ubsan.supp:print_stacktrace=1:halt_on_error=1"
     "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/sanitizers/lsan.supp")
+  if(VOXSPHERE_SANITIZE MATCHES "thread")
+    list(APPEND VOXSPHERE_TEST_ENV
+      "TSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/sanitizers/tsan.supp:halt_on_error=1")
+  endif()
 endif()
 
 # Quick tests left out of the sanitizer run in CI (scripts/sanitize.sh: ctest -LE 'slow|asan_skip')

@@ -123,3 +123,45 @@ TEST(FuzzRegressionTest, metaimage_with_a_huge_ndims_is_refused_at_once) {
             << e.what();
     }
 }
+
+// image_read_fuzz finding 4: a corrupt compressed MetaImage header makes ITK's MetaIO allocate
+// 2^63 bytes (MetaImage::M_ReadElements). A normal build gets std::bad_alloc, which reached the
+// user as "load: std::bad_alloc"; it is now an IoError naming the file. The finding's bytes (the
+// format byte removed) as hex. Under AddressSanitizer the allocation itself aborts: skipped.
+TEST(FuzzRegressionTest, metaimage_asking_for_exabytes_is_an_io_error) {
+#if defined(__SANITIZE_ADDRESS__)
+    GTEST_SKIP() << "ASan aborts on the 2^63-byte allocation inside ITK before it can throw";
+#else
+    const char* hex =
+        "4f626a65638a8a8a8a8a8a8a8a8a8a8a8a8a8a74547970656163696e67203d2031203120310a456c656d656e74547970"
+        "65203d204d45545f55434841520a024f626a65637454797065203d20496d6167650a4e44696d73203d20320a44696d53"
+        "697a65203d2036203620360a456c656d656e7457706163696e67203d2031203120310a456c656d656e7454797065203d"
+        "204d45545f5560434841520a436f6d7072657373656444617461203d205472436f6d7072657373656444617461203d20"
+        "547275650a436f6d70726573736554797065203d20496d6167650a4e44696d73203d20330a4469644461746153697a65"
+        "2075650a436f6d70726573736554797065203d20496d6167650a4e44696d73203d20330a4469644461746153697a6520"
+        "3d2033330a456c656d656e74446174613d20496d6167650a4e44692e6864726d73203d20320a44696d53697a65203d20"
+        "36203620360a456c656d656e7457706163696e67203d2031203120310a456c656d656e3d2033330a456c656d656e7444"
+        "6174613d20496d6167746146696c65203d204c4f43414c0a789c636046696c65203d204c4f43414c0a789c6360201e30"
+        "32820910052121203d20496d6167650a4e44696d73203d20330a44696d53697a65283d2036203620360a456c656d656e"
+        "7453706163696e67203d2031203120310a456c656d656e7454797065203d204d45545f55434841520a456c656d656e74"
+        "4461746146696c65203d0000000000000000000000000000010101010000010101018a8a8a8a8a8a8a8a8a8a8a8a8a74"
+        "54797065203d20496d6167650a4e44696d73203d20330a7454797065203d204d45545f55434841520a436f6d70726573"
+        "73656444617461203d20547275650a436f6d70726573736554797065203d20496d6167650a4e44696d73203d20330a44"
+        "69644461746153697a65203d2033330a456c656d656e744461746146696c65203d204c4f43414c0a789c636046696c65"
+        "203d204c4f43414c0a789c6360201e303182091005212122a84a1044696d53697a65203d2036203620360a456c656d65"
+        "6e7453706163696e67203d2031203120310ab2282a4954438c5d780100456c656d656e74547970000000000000000018"
+        "940039";
+    std::string bytes;
+    for (const char* p = hex; p[0] != '\0' && p[1] != '\0'; p += 2)
+        bytes.push_back(static_cast<char>(std::stoi(std::string(p, 2), nullptr, 16)));
+    const auto dir = voxsphere::testing::scratch_dir("fuzz_regression_test");
+    const auto path = (dir / "exabytes.mha").string();
+    std::ofstream(path, std::ios::binary) << bytes;
+    try {
+        (void)io::read_label_image(path);
+        ADD_FAILURE() << "read the corrupt MetaImage";
+    } catch (const engine::IoError& e) {
+        EXPECT_NE(std::string(e.what()).find(path + ": "), std::string::npos) << e.what();
+    }
+#endif
+}
