@@ -16,13 +16,16 @@
 #include <bit>
 #include <array>
 #include <cctype>
+#include <cerrno>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <limits>
 #include <mutex>
+#include <new>
 #include <sstream>
+#include <vector>
 
 #include "engine/errors.h"
 #include "io/mgh_reader.h"
@@ -121,24 +124,33 @@ void register_itk_factories() {
     });
 }
 
-// ITK's exception text is multi-line (file, line, class); keep the first meaningful line.
+// ITK's exception text is multi-line (file, line, class; teem's NRRD errors add a chain of
+// "[nrrd] function: why" lines): one line of the first meaningful line, without the
+// "ITK ERROR: Class(0x...): " / "itk::ERROR: Class(0x...): " prefix, and, when it ends with ':',
+// the last line of the chain (the root cause).
 std::string one_line(const itk::ExceptionObject& e) {
     std::string text = e.GetDescription();
     if (text.empty()) text = e.what();
     std::istringstream in(text);
+    std::vector<std::string> lines;
     for (std::string line; std::getline(in, line);) {
         const auto b = line.find_first_not_of(" \t\r");
         if (b == std::string::npos) continue;
         const auto last = line.find_last_not_of(" \t\r");
         line = line.substr(b, last - b + 1);
-        // "ITK ERROR: NiftiImageIO(0x55d0c3a0): reason" → "reason"
-        if (line.rfind("ITK ERROR: ", 0) == 0) {
-            const auto close = line.find("): ");
-            line = close == std::string::npos ? line.substr(11) : line.substr(close + 3);
+        for (const char* prefix : {"ITK ERROR: ", "itk::ERROR: "}) {
+            if (line.rfind(prefix, 0) == 0) {
+                const auto close = line.find("): ");
+                line = close == std::string::npos ? line.substr(std::strlen(prefix))
+                                                  : line.substr(close + 3);
+            }
         }
-        return line;
+        lines.push_back(line);
     }
-    return "ITK error";
+    if (lines.empty()) return "ITK error";
+    std::string first = lines.front();
+    if (first.back() == ':' && lines.size() > 1) first += " " + lines.back();
+    return first;
 }
 
 uint64_t file_size_or_zero(const std::string& path) {
@@ -185,6 +197,14 @@ void check_nifti_header(const std::string& path, bool gz, uint64_t data_bytes) {
         }
     }
     const float vox_offset = std::bit_cast<float>(off_bits);
+    // Found by fuzz/image_read_fuzz: converting a vox_offset like 1.9e25 to an integer is
+    // undefined behaviour; no file can hold data that far (nor at a NaN or negative offset).
+    if (!(vox_offset >= 0.0f && vox_offset < 1e18f)) {
+        gzclose(f);
+        std::ostringstream m;
+        m << path << ": invalid NIfTI vox_offset " << vox_offset;
+        throw engine::IoError(m.str());
+    }
     const uint64_t expected =
         std::max<uint64_t>(352, static_cast<uint64_t>(std::max(0.0f, vox_offset))) + data_bytes;
     if (!gz) {
@@ -269,6 +289,60 @@ void check_metaimage_complete(const std::string& path, uint64_t data_bytes) {
     if (available < need) {
         throw engine::IoError(path + ": truncated MetaImage data (" + std::to_string(available) +
                               " of " + std::to_string(need) + " bytes)");
+    }
+}
+
+// Found by fuzz/image_read_fuzz: ITK's MetaIO reads NDims values for every per-axis field, so
+// `NDims = 8888888888888888888888888888` keeps it parsing forever. Checked before ITK sees
+// the header: NDims must be a small positive integer.
+void check_metaimage_header(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    std::string line;
+    for (int lines = 0; lines < 200 && std::getline(in, line); ++lines) {
+        const auto eq = line.find('=');
+        if (eq == std::string::npos) continue;
+        std::string key = line.substr(0, eq);
+        key.erase(key.find_last_not_of(" \t\r") + 1);
+        key.erase(0, key.find_first_not_of(" \t"));
+        if (key == "ElementDataFile") return;
+        if (key != "NDims") continue;
+        const std::string value = line.substr(eq + 1);
+        char* end = nullptr;
+        errno = 0;
+        const long long n = std::strtoll(value.c_str(), &end, 10);
+        if (errno != 0 || end == value.c_str() || n < 1 || n > 16) {
+            throw engine::IoError(path + ": invalid MetaImage NDims '" +
+                                  value.substr(0, std::min<size_t>(value.size(), 40)) +
+                                  "' (expected 1 to 16)");
+        }
+    }
+}
+
+// NRRD with raw data in the same file (no "data file:" line): the data after the header's
+// blank line must hold every voxel; teem reports a short read only as a chain of messages.
+void check_nrrd_complete(const std::string& path, uint64_t data_bytes) {
+    std::ifstream in(path, std::ios::binary);
+    std::string line;
+    std::string encoding;
+    while (std::getline(in, line)) {
+        if (!line.empty() && line.back() == '\r') line.pop_back();
+        if (line.empty()) break;  // end of the header
+        const auto colon = line.find(':');
+        if (colon == std::string::npos) continue;
+        std::string key = lower(line.substr(0, colon));
+        std::string value = line.substr(colon + 1);
+        const auto b = value.find_first_not_of(" \t");
+        value = b == std::string::npos ? std::string() : lower(value.substr(b));
+        if (key == "data file" || key == "datafile") return;  // detached: left to ITK
+        if (key == "encoding") encoding = value;
+    }
+    if (!in || encoding != "raw") return;  // header problems and compressed data: ITK
+    const uint64_t start = static_cast<uint64_t>(in.tellg());
+    const uint64_t size = file_size_or_zero(path);
+    const uint64_t available = size - std::min(size, start);
+    if (available < data_bytes) {
+        throw engine::IoError(path + ": truncated NRRD data (" + std::to_string(available) +
+                              " of " + std::to_string(data_bytes) + " bytes)");
     }
 }
 
@@ -412,6 +486,7 @@ void read_and_convert(itk::ImageIOBase& io, int64_t buffer_voxels, const engine:
 
 engine::LabelImage read_with_itk(const std::string& path, const std::string& ext,
                                  const ReadOptions& options) {
+    if (ext == ".mha" || ext == ".mhd") check_metaimage_header(path);
     register_itk_factories();
     itk::ImageIOBase::Pointer io =
         itk::ImageIOFactory::CreateImageIO(path.c_str(), itk::IOFileModeEnum::ReadMode);
@@ -474,6 +549,7 @@ engine::LabelImage read_with_itk(const std::string& path, const std::string& ext
     const uint64_t data_bytes = static_cast<uint64_t>(n) * io->GetComponentSize();
     if (ext == ".nii" || ext == ".nii.gz") check_nifti_header(path, ext == ".nii.gz", data_bytes);
     if (ext == ".mha" || ext == ".mhd") check_metaimage_complete(path, data_bytes);
+    if (ext == ".nrrd") check_nrrd_complete(path, data_bytes);
     using C = itk::IOComponentEnum;
     if ((ext == ".tif" || ext == ".tiff") &&
         (io->GetComponentType() == C::INT || io->GetComponentType() == C::UINT)) {
@@ -548,6 +624,23 @@ void write_as(const engine::LabelImage& image, const std::string& path, itk::Ima
     writer->Update();
 }
 
+// Any ITK exception that escapes read_with_itk's own handlers (found by fuzz/image_read_fuzz:
+// a MetaImage ElementType ITK does not know made GetComponentSize throw, which terminated the
+// process) is an IoError naming the file.
+engine::LabelImage read_with_itk_checked(const std::string& path, const std::string& ext,
+                                         const ReadOptions& options) {
+    try {
+        return read_with_itk(path, ext, options);
+    } catch (const itk::ExceptionObject& e) {
+        throw engine::IoError(path + ": " + one_line(e));
+    } catch (const std::bad_alloc&) {
+        // Found by fuzz/image_read_fuzz: a corrupt compressed MetaImage header makes ITK's MetaIO
+        // allocate 2^63 bytes; the user saw "std::bad_alloc" without the file.
+        throw engine::IoError(path + ": the header asks for more memory than there is "
+                                     "(corrupt header?)");
+    }
+}
+
 }  // namespace
 
 engine::LabelImage read_label_image(const std::string& path, const ReadOptions& options) {
@@ -570,9 +663,9 @@ engine::LabelImage read_label_image(const std::string& path, const ReadOptions& 
         if (!in.read(magic, 3) || std::string(magic, 3) != "CDF") {
             throw engine::IoError(path + ": not a MINC file (neither HDF5 nor NetCDF)");
         }
-        return read_with_itk(path, ext, options);
+        return read_with_itk_checked(path, ext, options);
     }
-    return read_with_itk(path, ext, options);
+    return read_with_itk_checked(path, ext, options);
 }
 
 void write_label_image(const engine::LabelImage& image, const std::string& path) {

@@ -13,6 +13,7 @@ PACKAGES=(
   nlohmann-json3-dev libfaiss-dev
   libopenmpi-dev openmpi-bin
   python3-numpy python3-h5py python3-matplotlib
+  clang-14 libclang-rt-14-dev
   chromium
 )
 
