@@ -191,7 +191,7 @@ int run_command(const RunRequest& request) {
     std::string store_path;
     try {
         files = expand_inputs(request.inputs);
-        store_path = io::experiment_path(request.store, request.experiment);
+        store_path = io::make_experiment_path(request.store, request.experiment);
     } catch (const std::exception& e) {
         std::fprintf(stderr, "voxsphere: %s\n", e.what());
         return kExitError;
@@ -291,7 +291,14 @@ int run_command(const RunRequest& request) {
         if (mpi.size() > 1) std::fprintf(stderr, " by %d ranks", mpi.size());
         std::fprintf(stderr, " in %.2f s -> %s\n", summary.seconds, store_path.c_str());
     }
-    if (done == 0 && failed > 0) return kExitError;
+    if (done == 0 && failed > 0) {
+        // Also under --quiet: a run that failed as a whole says so in one line.
+        if (request.quiet)
+            std::fprintf(stderr, "voxsphere: %s: every object failed (%lld); see voxsphere "
+                                 "inspect %s\n",
+                         store_path.c_str(), static_cast<long long>(failed), store_path.c_str());
+        return kExitError;
+    }
     return failed > 0 ? kExitObjectsFailed : kExitOk;
 }
 

@@ -141,6 +141,15 @@ std::string experiment_path(const std::string& path, const std::string& name) {
     return (fs::path(path + ".experiments") / (name + ".h5")).string();
 }
 
+std::string make_experiment_path(const std::string& path, const std::string& name) {
+    const std::string out = experiment_path(path, name);
+    if (name.empty()) return out;
+    std::error_code ec;
+    fs::create_directories(path + ".experiments", ec);
+    if (ec) throw engine::IoError(path + ".experiments: cannot create: " + ec.message());
+    return out;
+}
+
 std::vector<std::string> experiments(const std::string& path) {
     std::vector<std::string> names;
     std::error_code ec;
@@ -174,11 +183,6 @@ std::string config_hash(const std::string& config_toml_without_run) {
 void prepare_store(const std::string& path, const std::string& config_toml,
                    const std::string& hash, bool overwrite, bool durable) {
     std::error_code ec;
-    const fs::path parent = fs::path(path).parent_path();
-    if (!parent.empty()) {
-        fs::create_directories(parent, ec);
-        if (ec) throw engine::IoError(path + ": cannot create its folder: " + ec.message());
-    }
     if (overwrite) {
         fs::remove_all(parts_folder(path), ec);
         if (fs::exists(path, ec) && !fs::remove(path, ec))
@@ -246,11 +250,8 @@ int64_t compact_store(const std::string& path, bool durable) {
 
 StoreLock::StoreLock(const std::string& path) {
     const std::string lock = path + ".lock";
-    std::error_code ec;
-    if (const fs::path parent = fs::path(path).parent_path(); !parent.empty())
-        fs::create_directories(parent, ec);
     fd_ = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-    if (fd_ < 0) fail_io(lock + ": cannot create the store's lock file", errno);
+    if (fd_ < 0) fail_io(path + ": cannot create the store's lock file " + lock, errno);
     if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
         const int error = errno;
         ::close(fd_);

@@ -35,6 +35,10 @@ class StoreWriter;
 /// [A-Za-z0-9_.-]+ (or starts with a dot).
 [[nodiscard]] std::string experiment_path(const std::string& path, const std::string& name);
 
+/// experiment_path, creating the experiments' folder for a non-empty name (the store's own folder
+/// must exist). \throws engine::InvalidInput, engine::IoError.
+[[nodiscard]] std::string make_experiment_path(const std::string& path, const std::string& name);
+
 /// Names of the experiments kept beside the store at `path` (sorted).
 [[nodiscard]] std::vector<std::string> experiments(const std::string& path);
 
