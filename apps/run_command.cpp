@@ -31,9 +31,10 @@ public:
     /// `finished`: ids already in the store (skipped); objects are numbered in input order
     /// and rank `rank` of `ranks` takes those with number % ranks == rank.
     TaskSource(std::vector<InputFile> files, const engine::Config& config, Progress& progress,
-               const std::unordered_set<std::string>& finished, int rank, int ranks)
+               const std::unordered_set<std::string>& finished,
+               const std::unordered_set<std::string>& failed, int rank, int ranks)
         : files_(std::move(files)), config_(config), progress_(progress), finished_(finished),
-          rank_(rank), ranks_(ranks) {}
+          failed_(failed), rank_(rank), ranks_(ranks) {}
 
     std::optional<engine::ObjectTask> next() {
         while (pending_.empty()) {
@@ -51,6 +52,8 @@ public:
     }
 
     [[nodiscard]] int64_t skipped() const { return skipped_; }
+    /// Of skipped(), the failure records.
+    [[nodiscard]] int64_t skipped_failed() const { return skipped_failed_; }
 
 private:
     void add(engine::ObjectTask task) {
@@ -58,7 +61,7 @@ private:
         const int64_t number = number_++;
         if (number % ranks_ != rank_) return;  // another MPI rank's object
         if (!duplicate && finished_.count(task.id) != 0) {
-            ++skipped_;  // in the store already: a resumed run does not redo it
+            skip(task.id);  // in the store already: a resumed run does not redo it
             return;
         }
         if (duplicate && task.error.empty())
@@ -71,6 +74,11 @@ private:
         pending_.push_back(std::move(task));
     }
 
+    void skip(const std::string& id) {
+        ++skipped_;
+        if (failed_.count(id) != 0) ++skipped_failed_;
+    }
+
     void load(const InputFile& file) {
         const std::string stem = file.id.empty() ? io::file_stem(file.path) : file.id;
         current_metadata_ = file.metadata;
@@ -80,7 +88,7 @@ private:
             if (finished_.count(stem) != 0 && ids_.count(stem) == 0) {
                 ids_.insert(stem);
                 const int64_t number = number_++;
-                if (number % ranks_ == rank_) ++skipped_;
+                if (number % ranks_ == rank_) skip(stem);
                 return;
             }
         }
@@ -148,9 +156,10 @@ private:
     const engine::Config& config_;
     Progress& progress_;
     const std::unordered_set<std::string>& finished_;
+    const std::unordered_set<std::string>& failed_;
     int rank_ = 0, ranks_ = 1;
     size_t file_ = 0;
-    int64_t emitted_ = 0, number_ = 0, skipped_ = 0;
+    int64_t emitted_ = 0, number_ = 0, skipped_ = 0, skipped_failed_ = 0;
     std::deque<engine::ObjectTask> pending_;
     std::set<std::string> ids_;
     std::string current_metadata_;
@@ -206,7 +215,7 @@ int run_command(const RunRequest& request) {
     const bool durable = request.config.run.fsync;
     Progress progress(request.config.run.progress, request.quiet || mpi.rank() != 0);
     engine::RunSummary summary;
-    int64_t skipped = 0;
+    int64_t skipped = 0, skipped_failed = 0;
     std::string error;
     std::unique_ptr<io::StoreLock> lock;  // rank 0 holds it from preparing to merging
     std::unique_ptr<io::RunStore> store;
@@ -225,7 +234,7 @@ int run_command(const RunRequest& request) {
             throw engine::IoError(store_path + ": rank 0 could not prepare the store");
         store = std::make_unique<io::RunStore>(store_path, toml, hash, durable, mpi.rank() == 0);
         TaskSource source(std::move(files), request.config, progress, store->finished(),
-                          mpi.rank(), mpi.size());
+                          store->failed(), mpi.rank(), mpi.size());
         const std::string host = host_name();
         engine::RunCallbacks callbacks;
         callbacks.next = [&] { return source.next(); };
@@ -255,6 +264,7 @@ int run_command(const RunRequest& request) {
             error = e.what();
         }
         skipped = source.skipped();
+        skipped_failed = source.skipped_failed();
     } catch (const std::exception& e) {
         error = e.what();
     }
@@ -273,8 +283,11 @@ int run_command(const RunRequest& request) {
     // The last collective before rank 0 merges alone (a failed merge must not leave the other
     // ranks waiting).
     const int64_t done = mpi.sum(summary.done), failed = mpi.sum(summary.failed),
-                  skipped_all = mpi.sum(skipped);
-    if (mpi.rank() != 0) return failed > 0 ? kExitObjectsFailed : kExitOk;
+                  skipped_all = mpi.sum(skipped), skipped_failed_all = mpi.sum(skipped_failed);
+    // The exit code speaks of every object of the inputs, those a resumed run skipped included.
+    const int64_t failed_total = failed + skipped_failed_all,
+                  done_total = done + skipped_all - skipped_failed_all;
+    if (mpi.rank() != 0) return failed_total > 0 ? kExitObjectsFailed : kExitOk;
     try {
         store->finish();
     } catch (const std::exception& e) {
@@ -287,19 +300,22 @@ int run_command(const RunRequest& request) {
         std::fprintf(stderr, "voxsphere: %lld done, %lld failed", static_cast<long long>(done),
                      static_cast<long long>(failed));
         if (skipped_all > 0)
-            std::fprintf(stderr, ", %lld already in the store", static_cast<long long>(skipped_all));
+            std::fprintf(stderr, ", %lld already in the store (%lld of them failed)",
+                         static_cast<long long>(skipped_all),
+                         static_cast<long long>(skipped_failed_all));
         if (mpi.size() > 1) std::fprintf(stderr, " by %d ranks", mpi.size());
         std::fprintf(stderr, " in %.2f s -> %s\n", summary.seconds, store_path.c_str());
     }
-    if (done == 0 && failed > 0) {
+    if (done_total == 0 && failed_total > 0) {
         // Also under --quiet: a run that failed as a whole says so in one line.
         if (request.quiet)
             std::fprintf(stderr, "voxsphere: %s: every object failed (%lld); see voxsphere "
                                  "inspect %s\n",
-                         store_path.c_str(), static_cast<long long>(failed), store_path.c_str());
+                         store_path.c_str(), static_cast<long long>(failed_total),
+                         store_path.c_str());
         return kExitError;
     }
-    return failed > 0 ? kExitObjectsFailed : kExitOk;
+    return failed_total > 0 ? kExitObjectsFailed : kExitOk;
 }
 
 int compact_command(const std::string& store, bool quiet) {

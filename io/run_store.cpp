@@ -276,12 +276,16 @@ RunStore::RunStore(const std::string& path, const std::string& config_toml,
         generation_ = main.generation();
         for (const auto& row : main.index()) {
             finished_.insert(row.id);
+            if (row.status != "done") failed_.insert(row.id);
             in_work_.insert(row.id);
         }
     }
     for (const auto& part : pending_parts(path, generation_)) {
         const StoreReader store(part);
-        for (const auto& row : store.index()) finished_.insert(row.id);
+        for (const auto& row : store.index()) {
+            finished_.insert(row.id);
+            if (row.status != "done") failed_.insert(row.id);
+        }
     }
     std::error_code ec;
     fs::create_directories(parts_, ec);

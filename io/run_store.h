@@ -93,6 +93,8 @@ public:
 
     /// Ids already in the store (done or failed): a resumed run skips them.
     [[nodiscard]] const std::unordered_set<std::string>& finished() const { return finished_; }
+    /// Those of finished() that are failure records (a resumed run's exit code counts them).
+    [[nodiscard]] const std::unordered_set<std::string>& failed() const { return failed_; }
 
     /// Writes `record` as the part `sequence` (unique within the run). Durable on return.
     /// \throws engine::IoError on a write error (disk full names the store), InvalidInput for a
@@ -109,7 +111,7 @@ private:
     bool merges_ = true;
     int64_t generation_ = 0;
     int64_t committed_ = 0;
-    std::unordered_set<std::string> finished_;
+    std::unordered_set<std::string> finished_, failed_;
     std::unique_ptr<StoreWriter> work_;             ///< the working copy (merging process)
     std::unordered_set<std::string> in_work_;       ///< ids in the working copy
     std::unordered_set<std::string> own_parts_;     ///< part file names this process wrote

@@ -686,7 +686,8 @@ int32_t check_store_header(const Ctx& ctx, hid_t root) {
     if (version < kStoreFormatVersion) {
         throw engine::IoError(path + ": store format version " + std::to_string(version) +
                               " is older than this voxsphere reads (" +
-                              std::to_string(kStoreFormatVersion) + "); run again to rewrite it");
+                              std::to_string(kStoreFormatVersion) +
+                              "); run again with --overwrite to rewrite it");
     }
     return version;
 }

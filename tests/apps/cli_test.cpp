@@ -192,9 +192,9 @@ TEST(CliTest, bad_objects_become_failure_records) {
     // finished too), the store is unchanged.
     const auto again = run("run " + (dir / "broken.nii.gz").string() + " " +
                            (good / "phantoms" / "ellipsoid.nii.gz").string() + " --out " + store);
-    EXPECT_EQ(again.code, 0) << again.out;
-    EXPECT_NE(again.out.find("0 done, 0 failed, 2 already in the store"), std::string::npos)
-        << again.out;
+    EXPECT_EQ(again.code, 3) << again.out;  // the skipped failure record still counts
+    EXPECT_NE(again.out.find("0 done, 0 failed, 2 already in the store (1 of them failed)"),
+              std::string::npos) << again.out;
     const auto after = inspect(store);
     ASSERT_EQ(after.size(), 2u);
     EXPECT_EQ(after.at("ellipsoid").dump(), rows.at("ellipsoid").dump());

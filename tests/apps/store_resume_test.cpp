@@ -92,10 +92,8 @@ TEST(StoreResumeTest, killed_runs_resume_to_the_uninterrupted_store) {
         std::this_thread::sleep_for(std::chrono::duration<double>(fraction * ref_seconds));
         ::kill(child.pid, SIGKILL);
         const int code = vt::wait_child(child);
-        if (code != -SIGKILL) {  // it finished before the kill: nothing left to interrupt
-            EXPECT_TRUE(code == 0 || code == 3) << code;
-            break;
-        }
+        const bool finished = code != -SIGKILL;  // before the kill: nothing left to interrupt
+        if (finished) EXPECT_TRUE(code == 0 || code == 3) << code;
         // The store opens, every committed object is whole, no object was committed twice.
         int64_t duplicates = -1;
         std::map<std::string, engine::ObjectRecord> now;
@@ -110,11 +108,13 @@ TEST(StoreResumeTest, killed_runs_resume_to_the_uninterrupted_store) {
             }
         }
         committed_before = static_cast<int64_t>(now.size());
+        if (finished) break;
     }
     // The last run completes the store and computes only what was missing.
     const auto last = shell(joined(run_args(input, store)));
     ASSERT_EQ(last.code, ref_code) << last.out;
-    const std::string expect = ", " + std::to_string(committed_before) + " already in the store";
+    const std::string expect =
+        ", " + std::to_string(committed_before) + " already in the store (";
     if (committed_before > 0) EXPECT_NE(last.out.find(expect), std::string::npos) << last.out;
     EXPECT_FALSE(fs::exists(io::parts_folder(store)));  // merged, parts deleted
     const io::StoreReader merged(store);

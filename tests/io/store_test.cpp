@@ -524,7 +524,7 @@ TEST(StoreTest, refuses_newer_and_older_format_versions) {
     set_format_version(path, 1);
     EXPECT_EQ(io_error_of([&] { StoreReader r(path); }),
               path + ": store format version 1 is older than this voxsphere reads (" + current +
-                  "); run again to rewrite it");
+                  "); run again with --overwrite to rewrite it");
 }
 
 TEST(StoreTest, partial_index_row_is_ignored) {
