@@ -5,7 +5,6 @@
 #include <memory>
 #include <set>
 #include <unistd.h>
-#include <unordered_map>
 #include <unordered_set>
 
 #include "apps/commands.h"

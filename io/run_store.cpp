@@ -121,6 +121,70 @@ void check_hash(const std::string& path, const StoreReader& store, const std::st
                               "keep both");
 }
 
+/// A copy `tmp` of the main file `path`, opened for appending.
+std::unique_ptr<StoreWriter> open_copy(const std::string& path, const std::string& tmp) {
+    std::error_code ec;
+    fs::copy_file(path, tmp, fs::copy_options::overwrite_existing, ec);
+    if (ec) fail_io(tmp + ": copy of the main file", ec.value());
+    return std::make_unique<StoreWriter>(tmp, StoreWriter::AppendExisting{});
+}
+
+/// Appends to `writer` the objects of `parts` whose ids are not in `ids` (which gains them);
+/// every part must have the config hash `hash`. Returns how many it appended.
+int64_t append_parts(StoreWriter& writer, const std::vector<std::string>& parts,
+                     const std::string& hash, std::unordered_set<std::string>& ids) {
+    int64_t added = 0;
+    for (const auto& part : parts) {
+        const StoreReader store(part);
+        check_hash(part, store, hash);
+        for (const auto& row : store.index()) {
+            if (!ids.insert(row.id).second) continue;  // in the main file already
+            writer.append(store.read_object(row.id));
+            ++added;
+        }
+    }
+    return added;
+}
+
+/// Closes the copy `tmp` as generation `generation` and renames it over the main file `path`.
+void seal(StoreWriter& writer, const std::string& tmp, const std::string& path,
+          int64_t generation, bool durable) {
+    writer.set_generation(generation);
+    writer.close();
+    rename_durably(tmp, path, durable);
+}
+
+/// compact_store, refusing a main file whose config hash is not `*expected_hash` (if given).
+int64_t compact(const std::string& path, bool durable, const std::string* expected_hash) {
+    int64_t generation = 0;
+    std::unordered_set<std::string> ids;
+    std::string hash;
+    {
+        const StoreReader main(path);
+        if (expected_hash != nullptr) check_hash(path, main, *expected_hash);
+        generation = main.generation();
+        hash = main.config_hash();
+        for (const auto& row : main.index()) ids.insert(row.id);
+    }
+    const std::vector<std::string> parts = pending_parts(path, generation);
+    if (parts.empty()) {
+        remove_stale(path, generation);
+        return 0;
+    }
+    const std::string tmp = path + ".compact.tmp";
+    int64_t added = 0;
+    try {
+        const auto writer = open_copy(path, tmp);
+        added = append_parts(*writer, parts, hash, ids);
+        seal(*writer, tmp, path, generation + 1, durable);
+    } catch (...) {
+        remove_quietly(tmp);
+        throw;
+    }
+    remove_stale(path, generation + 1);
+    return added;
+}
+
 bool valid_name(const std::string& name) {
     if (name.empty() || name[0] == '.') return false;
     return std::all_of(name.begin(), name.end(), [](char c) {
@@ -189,10 +253,7 @@ void prepare_store(const std::string& path, const std::string& config_toml,
             throw engine::IoError(path + ": cannot replace: " + ec.message());
     }
     if (fs::exists(path, ec)) {
-        const StoreReader store(path);
-        check_hash(path, store, hash);
-        remove_stale(path, store.generation());
-        compact_store(path, durable);
+        compact(path, durable, &hash);  // also deletes left-over temporaries and old parts
         return;
     }
     // A fresh store: an empty main file, written aside and renamed into place.
@@ -207,45 +268,7 @@ void prepare_store(const std::string& path, const std::string& config_toml,
 }
 
 int64_t compact_store(const std::string& path, bool durable) {
-    int64_t generation = 0;
-    std::unordered_set<std::string> ids;
-    std::string hash;
-    {
-        const StoreReader main(path);
-        generation = main.generation();
-        hash = main.config_hash();
-        for (const auto& row : main.index()) ids.insert(row.id);
-    }
-    const std::vector<std::string> parts = pending_parts(path, generation);
-    if (parts.empty()) {
-        remove_stale(path, generation);
-        return 0;
-    }
-    const std::string tmp = path + ".compact.tmp";
-    int64_t added = 0;
-    try {
-        std::error_code ec;
-        fs::copy_file(path, tmp, fs::copy_options::overwrite_existing, ec);
-        if (ec) fail_io(tmp + ": copy of the main file", ec.value());
-        StoreWriter writer(tmp, StoreWriter::AppendExisting{});
-        for (const auto& part : parts) {
-            const StoreReader store(part);
-            check_hash(part, store, hash);
-            for (const auto& row : store.index()) {
-                if (!ids.insert(row.id).second) continue;  // already merged (cannot happen)
-                writer.append(store.read_object(row.id));
-                ++added;
-            }
-        }
-        writer.set_generation(generation + 1);
-        writer.close();
-        rename_durably(tmp, path, durable);
-    } catch (...) {
-        remove_quietly(tmp);
-        throw;
-    }
-    remove_stale(path, generation + 1);
-    return added;
+    return compact(path, durable, nullptr);
 }
 
 StoreLock::StoreLock(const std::string& path) {
@@ -297,10 +320,7 @@ RunStore::RunStore(const std::string& path, const std::string& config_toml,
 void RunStore::open_work() {
     if (work_ || !merges_) return;
     // Made on the first object: a resumed run with nothing left to do copies nothing.
-    std::error_code ec;
-    fs::copy_file(path_, work_path_, fs::copy_options::overwrite_existing, ec);
-    if (ec) fail_io(work_path_ + ": copy of the main file", ec.value());
-    work_ = std::make_unique<StoreWriter>(work_path_, StoreWriter::AppendExisting{});
+    work_ = open_copy(path_, work_path_);
 }
 
 RunStore::~RunStore() {
@@ -340,35 +360,24 @@ void RunStore::commit(const engine::ObjectRecord& record, int64_t sequence) {
     }
 }
 
-int64_t RunStore::finish() {
+void RunStore::finish() {
     if (!merges_)
         throw engine::InvalidInput(path_ + ": finish() on a process that does not merge");
     std::vector<std::string> foreign;
     for (const auto& part : pending_parts(path_, generation_))
         if (own_parts_.count(part) == 0) foreign.push_back(part);  // own: appended already
-    if (!work_ && foreign.empty()) return 0;  // nothing new: the main file stays as it is
-    int64_t before = 0;
+    if (!work_ && foreign.empty()) return;  // nothing new: the main file stays as it is
     try {
         open_work();
-        before = work_->objects();
-        for (const auto& part : foreign) {
-            const StoreReader store(part);
-            check_hash(part, store, config_hash_);
-            for (const auto& row : store.index())
-                if (in_work_.insert(row.id).second) work_->append(store.read_object(row.id));
-        }
-        work_->set_generation(generation_ + 1);
-        work_->close();
-        rename_durably(work_path_, path_, durable_);
+        (void)append_parts(*work_, foreign, config_hash_, in_work_);
+        seal(*work_, work_path_, path_, generation_ + 1, durable_);
     } catch (const engine::IoError& e) {
         std::string reason = e.what();
         if (reason.rfind(work_path_, 0) == 0) reason = path_ + reason.substr(work_path_.size());
         throw engine::IoError(reason);
     }
-    const int64_t after = work_->objects();
     work_.reset();
     remove_stale(path_, generation_ + 1);
-    return after - before;
 }
 
 }  // namespace voxsphere::io

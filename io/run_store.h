@@ -87,9 +87,9 @@ public:
 
     /// Merging process only, after every process committed its objects: appends the parts
     /// the working copy lacks, bumps the generation, renames the copy over the main file and
-    /// deletes the parts. Returns the objects the main file gained. \throws engine::IoError
-    /// (the main file and the parts stay as they were).
-    int64_t finish();
+    /// deletes the parts. \throws engine::IoError (the main file and the parts stay as they
+    /// were).
+    void finish();
 
     /// Ids already in the store (done or failed): a resumed run skips them.
     [[nodiscard]] const std::unordered_set<std::string>& finished() const { return finished_; }

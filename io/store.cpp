@@ -978,8 +978,6 @@ void StoreWriter::set_generation(int64_t generation) {
                    has_attr(s.file.get(), "generation"));
 }
 
-int64_t StoreWriter::objects() const { return static_cast<int64_t>(impl_->objects); }
-
 StoreWriter::~StoreWriter() {
     try {
         close();

@@ -102,8 +102,6 @@ public:
     void append(const engine::ObjectRecord& record);
     /// Rewrites the generation attribute. \throws engine::IoError.
     void set_generation(int64_t generation);
-    /// Objects appended so far (the index rows).
-    [[nodiscard]] int64_t objects() const;
     /// Flushes and closes (also done by the destructor, which never throws).
     void close();
 
