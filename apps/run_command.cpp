@@ -24,6 +24,17 @@ namespace voxsphere::apps {
 
 namespace {
 
+engine::ObjectTask make_task(std::shared_ptr<const engine::LabelImage> image, int64_t label,
+                             std::string id, std::string source, std::string error) {
+    engine::ObjectTask task;
+    task.image = std::move(image);
+    task.label = label;
+    task.id = std::move(id);
+    task.source = std::move(source);
+    task.error = std::move(error);
+    return task;
+}
+
 /// Produces the object tasks: one file at a time is read; a label map gives one task per label.
 class TaskSource {
 public:
@@ -97,7 +108,7 @@ private:
             ro.max_voxels = config_.input.max_voxels;
             image = std::make_shared<engine::LabelImage>(io::read_label_image(file.path, ro));
         } catch (const std::exception& e) {
-            add({nullptr, 0, stem, file.path, e.what()});
+            add(make_task(nullptr, 0, stem, file.path, e.what()));
             return;
         }
         const auto counts = stages::label_boxes(*image);
@@ -106,10 +117,10 @@ private:
         };
         if (config_.input.binary) {
             if (counts.empty()) {
-                add({nullptr, 0, stem, file.path, file.path + ": empty mask"});
+                add(make_task(nullptr, 0, stem, file.path, file.path + ": empty mask"));
                 return;
             }
-            engine::ObjectTask task{image, 0, stem, file.path, ""};
+            engine::ObjectTask task = make_task(image, 0, stem, file.path, "");
             task.box_lo = counts[0].lo;
             task.box_hi = counts[0].hi;
             for (const auto& c : counts)
@@ -134,13 +145,13 @@ private:
             for (const auto& c : counts) wanted.push_back(c.label);
         }
         if (wanted.empty()) {
-            add({nullptr, 0, stem, file.path, file.path + ": empty mask (no non-zero voxel)"});
+            add(make_task(nullptr, 0, stem, file.path, file.path + ": empty mask (no non-zero voxel)"));
             return;
         }
         for (int64_t label : wanted) {
             const auto where = std::find_if(counts.begin(), counts.end(),
                                             [&](const auto& c) { return c.label == label; });
-            engine::ObjectTask task{image, label, id_for(label, label_map), file.path, ""};
+            engine::ObjectTask task = make_task(image, label, id_for(label, label_map), file.path, "");
             if (where == counts.end()) {
                 task.error = file.path + ": label " + std::to_string(label) + ": empty mask";
             } else {

@@ -70,6 +70,9 @@ std::vector<Field> fields(Config& c) {
         {"optimize.lbfgs_rank", &c.optimize.lbfgs_rank},
         {"optimize.max_iterations", &c.optimize.max_iterations},
         {"optimize.relative_decrease", &c.optimize.relative_decrease},
+        {"optimize.decrease_window", &c.optimize.decrease_window},
+        {"optimize.converged_area_distortion", &c.optimize.converged_area_distortion},
+        {"optimize.stall_relative_decrease", &c.optimize.stall_relative_decrease},
         {"optimize.gradient_tolerance", &c.optimize.gradient_tolerance},
         {"optimize.time_budget", &c.optimize.time_budget},
         {"optimize.target_area_distortion", &c.optimize.target_area_distortion},
@@ -86,6 +89,7 @@ std::vector<Field> fields(Config& c) {
         {"sh.degree", &c.sh.degree},
         {"sh.error_degrees", &c.sh.error_degrees},
         {"sh.reconstruction_level", &c.sh.reconstruction_level},
+        {"sh.regularization", &c.sh.regularization},
         {"descriptors.enabled", &c.descriptors.enabled},
         {"descriptors.degree", &c.descriptors.degree},
         {"descriptors.kind", &c.descriptors.kind},
@@ -294,6 +298,12 @@ void validate(const Config& c) {
     if (o.max_iterations < 0) bad("optimize.max_iterations", "must be >= 0");
     if (!(o.relative_decrease >= 0.0 && o.relative_decrease < 1.0))
         bad("optimize.relative_decrease", "must be in [0, 1)");
+    if (o.decrease_window < 1 || o.decrease_window > 1000)
+        bad("optimize.decrease_window", "must be in [1, 1000]");
+    if (!(o.converged_area_distortion >= 0.0))
+        bad("optimize.converged_area_distortion", "must be >= 0");
+    if (!(o.stall_relative_decrease >= 0.0 && o.stall_relative_decrease < 1.0))
+        bad("optimize.stall_relative_decrease", "must be in [0, 1)");
     if (!(o.gradient_tolerance >= 0.0)) bad("optimize.gradient_tolerance", "must be >= 0");
     if (!(o.time_budget > 0.0)) bad("optimize.time_budget", "must be positive");
     if (!(o.target_area_distortion >= 0.0))
@@ -319,6 +329,8 @@ void validate(const Config& c) {
             bad("sh.error_degrees", "degree " + std::to_string(d) + " outside [0, sh.degree]");
     if (c.sh.reconstruction_level < 0 || c.sh.reconstruction_level > 8)
         bad("sh.reconstruction_level", "must be in [0, 8]");
+    if (!(c.sh.regularization >= 0.0 && c.sh.regularization <= 1.0))
+        bad("sh.regularization", "must be in [0, 1]");
     const auto& d = c.descriptors;
     if (d.degree < 1 || d.degree > 100) bad("descriptors.degree", "must be in [1, 100]");
     if (d.kind != "singular_values" && d.kind != "energies")

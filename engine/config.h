@@ -87,7 +87,10 @@ struct Config {
         double constraint_weight = 10.0;     ///< μ of the orientation constraint
         int32_t lbfgs_rank = 8;
         int32_t max_iterations = 1000;
-        double relative_decrease = 1e-6;     ///< stop when an iteration gains less (relative)
+        double relative_decrease = 1e-3;     ///< stop when decrease_window iterations gain less (relative)
+        int32_t decrease_window = 10;
+        double converged_area_distortion = 0.05;   ///< ... and D_A at most this (0: any)
+        double stall_relative_decrease = 1e-6;     ///< any phase: per iteration, 5 in a row
         double gradient_tolerance = 0.0;     ///< stop at this max |gradient| (0 = off)
         double time_budget = 120.0;          ///< seconds per object
         double target_area_distortion = 0.0; ///< stop once D_A ≤ this (0 = off)
@@ -112,6 +115,7 @@ struct Config {
         int32_t degree = 20;                ///< fitted degree N
         std::vector<int64_t> error_degrees{5, 10, 20};  ///< reconstruction errors reported
         int32_t reconstruction_level = 5;   ///< icosphere level of reconstruction meshes
+        double regularization = 1e-7;        ///< λ of the fit's roughness penalty (stages/sh_fit.h)
     } sh;
     /// Shape descriptors (stages/descriptors.h; thesis §2.2.3, summary §5).
     struct Descriptors {

@@ -5,6 +5,7 @@
 #include <numbers>
 
 #include <Eigen/Dense>
+#include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
 
 #include "engine/errors.h"
@@ -55,6 +56,27 @@ Mat3 from_array(const std::array<double, 9>& a) {
     for (int r = 0; r < 3; ++r)
         for (int c = 0; c < 3; ++c) m(r, c) = a[static_cast<size_t>(3 * r + c)];
     return m;
+}
+
+/// Gauss–Legendre nodes and weights on [−1, 1] (n points, exact for polynomials of degree
+/// ≤ 2n − 1) by Golub–Welsch: the nodes are the eigenvalues of the Jacobi matrix of the Legendre
+/// recurrence, the weights 2·v₀² from its normalized eigenvectors. (By hand: Eigen has no
+/// quadrature rules; the 16–31-point rules needed here cost microseconds.)
+void gauss_legendre(int32_t n, std::vector<double>& nodes, std::vector<double>& weights) {
+    Eigen::MatrixXd j = Eigen::MatrixXd::Zero(n, n);
+    for (int32_t k = 1; k < n; ++k) {
+        const double b = k / std::sqrt(4.0 * k * k - 1.0);
+        j(k, k - 1) = b;
+        j(k - 1, k) = b;
+    }
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(j);
+    nodes.resize(static_cast<size_t>(n));
+    weights.resize(static_cast<size_t>(n));
+    for (int32_t i = 0; i < n; ++i) {
+        nodes[static_cast<size_t>(i)] = eig.eigenvalues()(i);
+        const double v = eig.eigenvectors()(0, i);
+        weights[static_cast<size_t>(i)] = 2.0 * v * v;
+    }
 }
 
 }  // namespace
@@ -135,28 +157,57 @@ std::vector<double> transform_expansion(std::span<const double> coefficients,
                                         int32_t coefficient_degree,
                                         const std::array<double, 9>& object_rotation,
                                         const std::array<double, 9>& parameter_rotation,
-                                        const std::array<double, 3>& translation, double scale,
-                                        const SphereMesh& quadrature) {
+                                        const std::array<double, 3>& translation, double scale) {
     check_coefficients("transform_expansion", coefficients, coefficient_degree);
     const Mat3 r = from_array(object_rotation);
     const Mat3 q = from_array(parameter_rotation);
-    const size_t n = quadrature.vertices.size() / 3;
-    std::vector<double> rotated(3 * n);
-    for (size_t i = 0; i < n; ++i) {
-        const Eigen::Vector3d u(&quadrature.vertices[3 * i]);
-        const Eigen::Vector3d v = q * u;
-        for (int k = 0; k < 3; ++k) rotated[3 * i + static_cast<size_t>(k)] = v(k);
+    // x(Q u) has degree N again (rotations keep each degree's space), so its coefficients are the
+    // projections ∫ x(Q u) Y_a(u) dS, computed exactly by the product rule of N+1 Gauss–Legendre
+    // nodes in cos θ and 2N+1 equispaced φ: every product Y_a·Y_b of degree ≤ 2N is integrated
+    // exactly. (Before: evaluated on an icosphere of ≥ 4(N+1)² points and refitted by least
+    // squares — as exact, but ~10× the points and a (N+1)²-sized eigen-solve per object.)
+    const int32_t n = coefficient_degree;
+    std::vector<double> nodes, weights;
+    gauss_legendre(n + 1, nodes, weights);
+    const int32_t longitudes = 2 * n + 1;
+    const size_t count = nodes.size() * static_cast<size_t>(longitudes);
+    std::vector<double> points(3 * count), rotated(3 * count), w(count);
+    for (size_t i = 0; i < nodes.size(); ++i) {
+        const double z = nodes[i];
+        const double rho = std::sqrt(std::max(0.0, 1.0 - z * z));
+        for (int32_t k = 0; k < longitudes; ++k) {
+            const double phi = 2.0 * std::numbers::pi * k / longitudes;
+            const size_t p = i * static_cast<size_t>(longitudes) + static_cast<size_t>(k);
+            const Eigen::Vector3d u(rho * std::cos(phi), rho * std::sin(phi), z);
+            const Eigen::Vector3d v = q * u;
+            for (int c = 0; c < 3; ++c) {
+                points[3 * p + static_cast<size_t>(c)] = u(c);
+                rotated[3 * p + static_cast<size_t>(c)] = v(c);
+            }
+            w[p] = weights[i] * 2.0 * std::numbers::pi / longitudes;
+        }
     }
     std::vector<double> values =
         evaluate_sh_expansion(coefficients, coefficient_degree, coefficient_degree, rotated);
     const Eigen::Vector3d t(translation.data());
-    for (size_t i = 0; i < n; ++i) {
-        Eigen::Map<Eigen::Vector3d> x(&values[3 * i]);
+    for (size_t p = 0; p < count; ++p) {
+        Eigen::Map<Eigen::Vector3d> x(&values[3 * p]);
         x = r * (x - t) / scale;
     }
-    ShFitOptions o;
-    o.degree = coefficient_degree;
-    return fit_sh(quadrature.vertices, values, o).coefficients;
+    const ShBasis basis(n);
+    const auto k = static_cast<size_t>(basis.size());
+    std::vector<double> out(3 * k, 0.0), y(k);
+    for (size_t p = 0; p < count; ++p) {
+        basis.evaluate(&points[3 * p], y.data());
+        const double* x = &values[3 * p];
+        for (size_t a = 0; a < k; ++a) {
+            const double wy = w[p] * y[a];
+            out[3 * a] += wy * x[0];
+            out[3 * a + 1] += wy * x[1];
+            out[3 * a + 2] += wy * x[2];
+        }
+    }
+    return out;
 }
 
 NormalizedShape normalize_shape(std::span<const double> coefficients, int32_t coefficient_degree,
@@ -206,8 +257,7 @@ NormalizedShape normalize_shape(std::span<const double> coefficients, int32_t co
     out.rotation = to_array(r);
     out.parameter_rotation = to_array(q);
     out.coefficients = transform_expansion(coefficients, coefficient_degree, out.rotation,
-                                           out.parameter_rotation, out.translation, out.scale,
-                                           quadrature);
+                                           out.parameter_rotation, out.translation, out.scale);
     for (int k = 0; k < 3; ++k) out.coefficients[static_cast<size_t>(k)] = 0.0;  // ≈ 1e-15
     return out;
 }

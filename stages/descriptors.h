@@ -33,8 +33,8 @@ struct DescriptorOptions {
 /// Length of the descriptor vector: 3·degree (singular values) or degree (energies).
 [[nodiscard]] int32_t descriptor_dimension(const DescriptorOptions& options);
 
-/// Icosphere with at least 4·(N+1)² vertices: the points at which an expansion of degree N is
-/// evaluated and refitted (exact up to rounding: rotations keep the degree).
+/// Icosphere with at least 4·(N+1)² vertices: the mesh on which the degree-N reconstruction's
+/// area (scale `area`) and third moments (sign rule) are measured.
 [[nodiscard]] SphereMesh quadrature_sphere(int32_t coefficient_degree);
 
 /// Scale factor s of the options (1 for none) of the expansion (coefficients (N+1)²×3).
@@ -80,15 +80,14 @@ struct NormalizedShape {
                                               ScaleNormalization scale,
                                               const SphereMesh& quadrature);
 
-/// The expansion of x(Q u) − t for a rotation Q (row-major) of parameter space: evaluated at
-/// the quadrature points and refitted (exact up to rounding, rotations keep the degree),
-/// then x ← R (x − t)/scale. \throws engine::InvalidInput if the quadrature has fewer than
-/// (N+1)² points.
+/// The expansion of x(Q u) − t for a rotation Q (row-major) of parameter space, then
+/// x ← R (x − t)/scale: exact up to rounding (a rotation keeps the degree; the coefficients are
+/// projections by an exact Gauss–Legendre × equispaced product rule of (N+1)(2N+1) points).
 [[nodiscard]] std::vector<double> transform_expansion(std::span<const double> coefficients,
                                                       int32_t coefficient_degree,
                                                       const std::array<double, 9>& object_rotation,
                                                       const std::array<double, 9>& parameter_rotation,
                                                       const std::array<double, 3>& translation,
-                                                      double scale, const SphereMesh& quadrature);
+                                                      double scale);
 
 }  // namespace voxsphere::stages

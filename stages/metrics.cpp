@@ -265,6 +265,16 @@ engine::ReconstructionError reconstruction_error(
     std::span<const double> vertices, std::span<const int32_t> triangles,
     std::span<const double> sphere, std::span<const double> coefficients,
     int32_t coefficient_degree, int32_t degree, double voxel_size, double voxel_volume) {
+    const int32_t degrees[] = {degree};
+    return reconstruction_errors(vertices, triangles, sphere, coefficients, coefficient_degree,
+                                 degrees, voxel_size, voxel_volume)[0];
+}
+
+std::vector<engine::ReconstructionError> reconstruction_errors(
+    std::span<const double> vertices, std::span<const int32_t> triangles,
+    std::span<const double> sphere, std::span<const double> coefficients,
+    int32_t coefficient_degree, std::span<const int32_t> degrees, double voxel_size,
+    double voxel_volume) {
     check_mesh("reconstruction_error", vertices, triangles);
     if (sphere.size() != vertices.size()) {
         throw engine::InvalidInput("reconstruction_error: sphere map has " +
@@ -275,34 +285,38 @@ engine::ReconstructionError reconstruction_error(
         throw engine::InvalidInput("reconstruction_error: voxel size " +
                                    std::to_string(voxel_size) + " is not positive");
     }
-    const std::vector<double> rec =
-        evaluate_sh_expansion(coefficients, coefficient_degree, degree, sphere);
+    const std::vector<std::vector<double>> recs =
+        evaluate_sh_truncations(coefficients, coefficient_degree, degrees, sphere);
     const size_t nv = vertices.size() / 3;
-    engine::ReconstructionError e;
-    e.degree = degree;
-    auto dist = [&](size_t i) {
-        return norm(sub(at(std::span<const double>(rec), static_cast<int64_t>(i)),
-                        at(vertices, static_cast<int64_t>(i))));
-    };
-    if (nv > 0) {
-        const double sq = deterministic_sum(nv, [&](size_t i) {
-            const double d = dist(i);
-            return d * d;
-        });
-        e.rms = std::sqrt(sq / static_cast<double>(nv));
-        e.max = tbb::parallel_reduce(
-            tbb::blocked_range<size_t>(0, nv, kGrain), 0.0,
-            [&](const tbb::blocked_range<size_t>& r, double acc) {
-                for (size_t i = r.begin(); i != r.end(); ++i) acc = std::max(acc, dist(i));
-                return acc;
-            },
-            [](double a, double b) { return std::max(a, b); });
-        e.rms_voxels = e.rms / voxel_size;
-        e.max_voxels = e.max / voxel_size;
+    std::vector<engine::ReconstructionError> out(degrees.size());
+    for (size_t k = 0; k < degrees.size(); ++k) {
+        const std::vector<double>& rec = recs[k];
+        engine::ReconstructionError& e = out[k];
+        e.degree = degrees[k];
+        auto dist = [&](size_t i) {
+            return norm(sub(at(std::span<const double>(rec), static_cast<int64_t>(i)),
+                            at(vertices, static_cast<int64_t>(i))));
+        };
+        if (nv > 0) {
+            const double sq = deterministic_sum(nv, [&](size_t i) {
+                const double d = dist(i);
+                return d * d;
+            });
+            e.rms = std::sqrt(sq / static_cast<double>(nv));
+            e.max = tbb::parallel_reduce(
+                tbb::blocked_range<size_t>(0, nv, kGrain), 0.0,
+                [&](const tbb::blocked_range<size_t>& r, double acc) {
+                    for (size_t i = r.begin(); i != r.end(); ++i) acc = std::max(acc, dist(i));
+                    return acc;
+                },
+                [](double a, double b) { return std::max(a, b); });
+            e.rms_voxels = e.rms / voxel_size;
+            e.max_voxels = e.max / voxel_size;
+        }
+        e.volume = mesh_volume(rec, triangles);
+        e.volume_rel_error = (e.volume - voxel_volume) / voxel_volume;
     }
-    e.volume = mesh_volume(rec, triangles);
-    e.volume_rel_error = (e.volume - voxel_volume) / voxel_volume;
-    return e;
+    return out;
 }
 
 }  // namespace voxsphere::stages

@@ -38,4 +38,11 @@ namespace voxsphere::stages {
     std::span<const double> sphere, std::span<const double> coefficients,
     int32_t coefficient_degree, int32_t degree, double voxel_size, double voxel_volume);
 
+/// reconstruction_error at each of `degrees` (same results), the basis evaluated once per point.
+[[nodiscard]] std::vector<engine::ReconstructionError> reconstruction_errors(
+    std::span<const double> vertices, std::span<const int32_t> triangles,
+    std::span<const double> sphere, std::span<const double> coefficients,
+    int32_t coefficient_degree, std::span<const int32_t> degrees, double voxel_size,
+    double voxel_volume);
+
 }  // namespace voxsphere::stages

@@ -558,7 +558,15 @@ double max_abs(std::span<const double> v) {
 /// condition number with the vertex count that makes plain L-BFGS need O(V) iterations).
 class LaplacianPreconditioner {
 public:
-    LaplacianPreconditioner(std::span<const int32_t> triangles, int32_t vertices) : n_(vertices) {
+    LaplacianPreconditioner(std::span<const int32_t> triangles, int32_t vertices)
+        : n_(vertices), eps_(4.0 * std::numbers::pi / vertices) {
+        // Each edge of the closed oriented surface once: as the directed edge with i < j.
+        edges_.reserve(triangles.size());
+        for (size_t f = 0; f < triangles.size() / 3; ++f)
+            for (size_t k = 0; k < 3; ++k) {
+                const int32_t i = triangles[3 * f + k], j = triangles[3 * f + (k + 1) % 3];
+                if (i < j) edges_.insert(edges_.end(), {i, j});
+            }
         std::vector<Eigen::Triplet<double>> t;
         t.reserve(triangles.size() * 2 + static_cast<size_t>(vertices));
         for (size_t f = 0; f < triangles.size() / 3; ++f)
@@ -570,11 +578,10 @@ public:
                 t.emplace_back(i, i, 0.5);
                 t.emplace_back(j, j, 0.5);
             }
-        const double eps = 4.0 * std::numbers::pi / vertices;
-        for (int32_t i = 0; i < vertices; ++i) t.emplace_back(i, i, eps);
-        m_.resize(vertices, vertices);
-        m_.setFromTriplets(t.begin(), t.end());
-        ldlt_.compute(m_);
+        for (int32_t i = 0; i < vertices; ++i) t.emplace_back(i, i, eps_);
+        Eigen::SparseMatrix<double> m(vertices, vertices);  // only the factor is kept
+        m.setFromTriplets(t.begin(), t.end());
+        ldlt_.compute(m);
         if (ldlt_.info() != Eigen::Success)
             throw engine::NumericalError("optimize: preconditioner factorization failed");
     }
@@ -584,17 +591,23 @@ public:
         rhs_ = x;
         x = ldlt_.solve(rhs_);
     }
-    /// sᵀ M s.
-    double energy(std::span<const double> v) {
-        Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>> x(v.data(), n_,
-                                                                                     3);
-        rhs_ = x;
-        return (rhs_.transpose() * (m_ * rhs_)).trace();
+    /// sᵀ M s = Σ_edges ‖s_i − s_j‖² + ε‖s‖² (s is #V×3).
+    [[nodiscard]] double quadratic_form(std::span<const double> s) const {
+        double sum = 0.0;
+        for (size_t e = 0; e < edges_.size(); e += 2) {
+            const double* a = &s[3 * static_cast<size_t>(edges_[e])];
+            const double* b = &s[3 * static_cast<size_t>(edges_[e + 1])];
+            for (int k = 0; k < 3; ++k) sum += (a[k] - b[k]) * (a[k] - b[k]);
+        }
+        double norm2 = 0.0;
+        for (const double v : s) norm2 += v * v;
+        return sum + eps_ * norm2;
     }
 
 private:
     int32_t n_;
-    Eigen::SparseMatrix<double> m_;
+    double eps_;                  ///< ε of M = L + εI
+    std::vector<int32_t> edges_;  ///< #E×2
     Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt_;
     Eigen::Matrix<double, Eigen::Dynamic, 3> rhs_;  // column-major: contiguous columns
 };
@@ -621,6 +634,8 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
     const auto m = static_cast<size_t>(std::max(1, o.lbfgs_rank));
     std::vector<std::vector<double>> s_hist(m, std::vector<double>(n)), y_hist(m, std::vector<double>(n));
     std::vector<double> rho(m), alpha(m);
+    std::vector<double> hy(pre != nullptr ? n : 0);  // M⁻¹y of the newest pair
+    double gamma = 1.0;
     size_t stored = 0, head = 0;  // ring buffer
     std::vector<double> g(n), d(n), trial, g_trial(n);
     PhaseResult r;
@@ -631,6 +646,9 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
     constexpr double kArmijo = 1e-4;
     constexpr int kPatience = 5;
     int small_steps = 0;
+    // f after each of the last `window` iterations (ring), for the windowed decrease test.
+    const auto window = static_cast<size_t>(std::max(1, o.decrease_window));
+    std::vector<double> recent(window + 1, f);
     for (;;) {
         if (r.iterations >= limits.max_iterations) return r.message = "maximum iterations", r;
         if (std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() >=
@@ -648,18 +666,9 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
             alpha[i] = rho[i] * pdot(s_hist[i], d);
             paxpy(-alpha[i], y_hist[i], d);
         }
-        if (pre != nullptr) {
-            pre->solve(d);
-            if (stored > 0) {
-                const size_t last = (head + m - 1) % m;
-                const double gamma = pre->energy(s_hist[last]) * rho[last];
-                for (double& v : d) v *= gamma;
-            }
-        } else if (stored > 0) {
-            const size_t last = (head + m - 1) % m;
-            const double gamma = 1.0 / (rho[last] * pdot(y_hist[last], y_hist[last]));
+        if (pre != nullptr) pre->solve(d);
+        if (stored > 0)
             for (double& v : d) v *= gamma;
-        }
         for (size_t j = stored; j-- > 0;) {
             const size_t i = (head + m - 1 - j) % m;
             const double beta = rho[i] * pdot(y_hist[i], d);
@@ -737,6 +746,22 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
         const double sy = pdot(s, y);
         if (sy > 1e-12 * std::sqrt(pdot(s, s) * pdot(y, y))) {
             rho[head] = 1.0 / sy;
+            // H0 = γ·M⁻¹ of the newest pair. Preconditioned: γ = √(sᵀMs / yᵀM⁻¹y), the geometric
+            // mean of the two Barzilai–Borwein ratios sᵀMs/sᵀy and sᵀy/yᵀM⁻¹y (measured, README
+            // "The optimizer": the first alone overshot 3–10× on most flip-free iterations of
+            // easy shapes, so 45 % of the evaluations were rejected trials; the second alone
+            // (Nocedal & Wright's (7.20) in M's metric) stalled on clustered maps; the mean keeps
+            // the long steps and needs 30 % fewer evaluations, for one more solve per iteration).
+            // Plain: γ = sᵀy / yᵀy, (7.20).
+            if (pre != nullptr) {
+                std::copy(y.begin(), y.end(), hy.begin());
+                pre->solve(hy);
+                const double yhy = pdot(y, hy), sms = pre->quadratic_form(s);
+                if (yhy > 0.0 && sms > 0.0) gamma = std::sqrt(sms / yhy);
+            } else {
+                const double yy = pdot(y, y);
+                if (yy > 0.0) gamma = sy / yy;
+            }
             head = (head + 1) % m;
             stored = std::min(stored + 1, m);
         }
@@ -745,10 +770,26 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
         g.swap(g_trial);
         f = f_trial;
         if (limits.untangle && flips == 0) return r.message = "untangled: no flipped triangle", r;
-        // A step cut short by a nearly flipping triangle can gain little once; stop only when
-        // the decrease stays below the tolerance for several iterations in a row.
-        small_steps = decrease < o.relative_decrease * std::abs(f + decrease) ? small_steps + 1 : 0;
+        // Stall (any phase): 5 iterations in a row each gained less than stall_relative_decrease
+        // (a step cut short by a nearly flipping triangle can gain little once).
+        small_steps =
+            decrease < o.stall_relative_decrease * std::abs(f + decrease) ? small_steps + 1 : 0;
         if (small_steps >= kPatience) return r.message = "relative decrease below tolerance", r;
+        if (!limits.untangle) {
+            // Converged (flip-free phase): the last `window` iterations together gained less than
+            // relative_decrease and D_A is within converged_area_distortion. The per-iteration
+            // stall tolerance kept easy objects iterating long after D_A, D_L and the fit had
+            // stopped changing; the D_A condition keeps a clustered map, whose steps stay short
+            // for a while before its clusters open, from stopping on that plateau (README,
+            // "Stopping rule").
+            const auto k = static_cast<size_t>(r.iterations);
+            recent[k % (window + 1)] = f;
+            if (k >= window &&
+                recent[(k - window) % (window + 1)] - f < o.relative_decrease * std::abs(f) &&
+                (o.converged_area_distortion <= 0.0 ||
+                 space.energy().area_distortion(space.positions(p)) <= o.converged_area_distortion))
+                return r.message = "converged: relative decrease below tolerance", r;
+        }
     }
 }
 

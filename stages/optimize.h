@@ -62,7 +62,13 @@ struct OptimizeOptions {
     double barrier_weight = 0.01;     ///< β (0 = no barrier)
     int32_t lbfgs_rank = 8;         ///< L-BFGS memory (pairs)
     int32_t max_iterations = 3000;  ///< over both phases
-    double relative_decrease = 1e-9;  ///< stop when (f_old − f_new) < this · f_old, 5 times running
+    /// Flip-free phase: stop when the last `decrease_window` iterations together lowered the
+    /// objective by less than relative_decrease · f and D_A ≤ converged_area_distortion (0: any).
+    double relative_decrease = 1e-9;
+    int32_t decrease_window = 10;
+    double converged_area_distortion = 0.0;
+    /// Any phase: stop when an iteration lowers it by less than this · f, 5 times running.
+    double stall_relative_decrease = 1e-9;
     double gradient_tolerance = 0.0;  ///< stop when max |projected gradient| ≤ this (0 = off)
     double time_budget = 120.0;       ///< seconds over both phases
     double target_area_distortion = 0.0;  ///< stop once D_A ≤ this (0 = off; checked every 10 it.)

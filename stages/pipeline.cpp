@@ -69,6 +69,9 @@ OptimizeOptions optimize_options(const engine::Config::Optimize& c) {
     o.lbfgs_rank = c.lbfgs_rank;
     o.max_iterations = c.max_iterations;
     o.relative_decrease = c.relative_decrease;
+    o.decrease_window = c.decrease_window;
+    o.converged_area_distortion = c.converged_area_distortion;
+    o.stall_relative_decrease = c.stall_relative_decrease;
     o.gradient_tolerance = c.gradient_tolerance;
     o.time_budget = c.time_budget;
     o.target_area_distortion = c.target_area_distortion;
@@ -512,6 +515,7 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
             1;
         ShFitOptions o;
         o.degree = std::max(0, std::min(config.sh.degree, max_degree));
+        o.regularization = config.sh.regularization;
         auto fit = starshaped ? fit_starshaped(record, config, o)
                               : fit_sh(record.sphere, surface.vertices, o);
         record.sh_degree = fit.degree;
@@ -521,18 +525,19 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
         const auto& sp = image.frame.spacing;
         const double voxel_size = std::cbrt(sp[0] * sp[1] * sp[2]);
         const SphereMesh mesh = icosphere(config.sh.reconstruction_level);
-        for (int64_t d : config.sh.error_degrees) {
-            if (d > record.sh_degree) continue;  // the object was fitted at a lower degree
-            auto e = reconstruction_error(surface.vertices, surface.triangles, record.sphere,
-                                          record.coefficients, record.sh_degree,
-                                          static_cast<int32_t>(d), voxel_size,
-                                          record.extract.voxel_volume);
-            const Reconstruction r = reconstruct(record.coefficients, record.sh_degree, mesh,
-                                                 {static_cast<int32_t>(d)});
-            e.mesh_volume = r.volume;
-            e.mesh_area = r.area;
+        std::vector<int32_t> degrees;
+        for (int64_t d : config.sh.error_degrees)  // an object fitted at a lower degree skips some
+            if (d <= record.sh_degree) degrees.push_back(static_cast<int32_t>(d));
+        auto errors = reconstruction_errors(surface.vertices, surface.triangles, record.sphere,
+                                            record.coefficients, record.sh_degree, degrees,
+                                            voxel_size, record.extract.voxel_volume);
+        const auto meshes = reconstruct_degrees(record.coefficients, record.sh_degree, mesh, degrees);
+        for (size_t k = 0; k < degrees.size(); ++k) {
+            auto& e = errors[k];
+            e.mesh_volume = meshes[k].volume;
+            e.mesh_area = meshes[k].area;
             e.mesh_volume_rel_error =
-                (r.volume - record.extract.voxel_volume) / record.extract.voxel_volume;
+                (meshes[k].volume - record.extract.voxel_volume) / record.extract.voxel_volume;
             record.reconstruction.push_back(e);
         }
     });

@@ -90,15 +90,27 @@ double mesh_area(std::span<const double> vertices, std::span<const int32_t> tria
 
 Reconstruction reconstruct(std::span<const double> coefficients, int32_t coefficient_degree,
                            const SphereMesh& sphere, const ReconstructOptions& options) {
-    Reconstruction r;
-    r.degree = options.degree;
-    // evaluate_sh_expansion checks the degree range and the coefficient count.
-    r.vertices =
-        evaluate_sh_expansion(coefficients, coefficient_degree, options.degree, sphere.vertices);
-    r.triangles = sphere.triangles;
-    r.volume = mesh_volume(r.vertices, r.triangles);
-    r.area = mesh_area(r.vertices, r.triangles);
-    return r;
+    const int32_t degrees[] = {options.degree};
+    return std::move(reconstruct_degrees(coefficients, coefficient_degree, sphere, degrees)[0]);
+}
+
+std::vector<Reconstruction> reconstruct_degrees(std::span<const double> coefficients,
+                                                int32_t coefficient_degree,
+                                                const SphereMesh& sphere,
+                                                std::span<const int32_t> degrees) {
+    // evaluate_sh_truncations checks the degree range and the coefficient count.
+    auto points =
+        evaluate_sh_truncations(coefficients, coefficient_degree, degrees, sphere.vertices);
+    std::vector<Reconstruction> out(degrees.size());
+    for (size_t i = 0; i < degrees.size(); ++i) {
+        Reconstruction& r = out[i];
+        r.degree = degrees[i];
+        r.vertices = std::move(points[i]);
+        r.triangles = sphere.triangles;
+        r.volume = mesh_volume(r.vertices, r.triangles);
+        r.area = mesh_area(r.vertices, r.triangles);
+    }
+    return out;
 }
 
 }  // namespace voxsphere::stages

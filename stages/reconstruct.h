@@ -42,4 +42,10 @@ struct Reconstruction {
                                          int32_t coefficient_degree, const SphereMesh& sphere,
                                          const ReconstructOptions& options);
 
+/// reconstruct() at each of `degrees` (same results), the basis evaluated once per vertex.
+[[nodiscard]] std::vector<Reconstruction> reconstruct_degrees(std::span<const double> coefficients,
+                                                              int32_t coefficient_degree,
+                                                              const SphereMesh& sphere,
+                                                              std::span<const int32_t> degrees);
+
 }  // namespace voxsphere::stages

@@ -39,41 +39,39 @@ constexpr size_t kMaxTsqrTasks = 8;
 /// Above this condition of W the normal equations lose too many digits (κ(WᵀW) = κ(W)² ≳ 1e12).
 constexpr double kNormalEquationsMaxCondition = 1e6;
 
-/// Basis of point p (row p of the #P×3 array) into out[sh_count(degree)].
-void basis_at(int32_t degree, std::span<const double> points, Index p, double* out) {
-    evaluate_sh(degree, points.data() + 3 * p, out);
-}
 
 /// Fill rows [begin, end) of the design matrix and the values into W (rows × k) and X (rows × 3).
-void fill_block(int32_t degree, std::span<const double> points, std::span<const double> values,
-                Index begin, Index end, RowMatrix& w, RowMatrix& x) {
+void fill_block(const ShBasis& basis, std::span<const double> points,
+                std::span<const double> values, Index begin, Index end, RowMatrix& w,
+                RowMatrix& x) {
     const Index rows = end - begin;
-    w.resize(rows, sh_count(degree));
+    w.resize(rows, basis.size());
     x.resize(rows, 3);
     for (Index r = 0; r < rows; ++r) {
-        basis_at(degree, points, begin + r, w.row(r).data());
+        basis.evaluate(points.data() + 3 * (begin + r), w.row(r).data());
         for (Index c = 0; c < 3; ++c) x(r, c) = values[static_cast<size_t>(3 * (begin + r) + c)];
     }
 }
 
 /// Normal equations WᵀW (lower triangle) and WᵀX, summed block by block.
 struct NormalEquationsBody {
-    int32_t degree;
+    const ShBasis* basis;
     std::span<const double> points;
     std::span<const double> values;
     Index point_count;
     MatrixXd gram;  ///< k×k, lower triangle valid; empty until the first block
     MatrixXd rhs;   ///< k×3
 
-    NormalEquationsBody(int32_t d, std::span<const double> p, std::span<const double> v, Index n)
-        : degree(d), points(p), values(v), point_count(n) {}
+    NormalEquationsBody(const ShBasis& b, std::span<const double> p, std::span<const double> v,
+                        Index n)
+        : basis(&b), points(p), values(v), point_count(n) {}
     NormalEquationsBody(NormalEquationsBody& other, tbb::split)
-        : degree(other.degree), points(other.points), values(other.values),
+        : basis(other.basis), points(other.points), values(other.values),
           point_count(other.point_count) {}
 
     void ensure() {
         if (gram.size() == 0) {
-            const Index k = sh_count(degree);
+            const Index k = basis->size();
             gram = MatrixXd::Zero(k, k);
             rhs = MatrixXd::Zero(k, 3);
         }
@@ -86,7 +84,7 @@ struct NormalEquationsBody {
         for (size_t b = blocks.begin(); b != blocks.end(); ++b) {
             const Index begin = static_cast<Index>(b) * kBlockRows;
             const Index end = std::min(point_count, begin + kBlockRows);
-            fill_block(degree, points, values, begin, end, w, x);
+            fill_block(*basis, points, values, begin, end, w, x);
             gram.selfadjointView<Eigen::Lower>().rankUpdate(w.transpose());
             rhs.noalias() += w.transpose() * x;
         }
@@ -103,7 +101,7 @@ struct NormalEquationsBody {
 /// R factor of the QR decomposition of the augmented matrix [W X] ((k+3)×(k+3), upper
 /// triangular), by blocked Householder QR of [R; next block] (TSQR): memory of one block.
 struct TsqrBody {
-    int32_t degree;
+    const ShBasis* basis;
     std::span<const double> points;
     std::span<const double> values;
     Index point_count;
@@ -111,13 +109,13 @@ struct TsqrBody {
     /// below it the rows to absorb. Empty until the body gets work.
     MatrixXd stack;
 
-    TsqrBody(int32_t d, std::span<const double> p, std::span<const double> v, Index n)
-        : degree(d), points(p), values(v), point_count(n) {}
+    TsqrBody(const ShBasis& b, std::span<const double> p, std::span<const double> v, Index n)
+        : basis(&b), points(p), values(v), point_count(n) {}
     TsqrBody(TsqrBody& other, tbb::split)
-        : degree(other.degree), points(other.points), values(other.values),
+        : basis(other.basis), points(other.points), values(other.values),
           point_count(other.point_count) {}
 
-    [[nodiscard]] Index width() const { return sh_count(degree) + 3; }
+    [[nodiscard]] Index width() const { return basis->size() + 3; }
 
     void ensure() {
         if (stack.size() == 0) {
@@ -145,7 +143,7 @@ struct TsqrBody {
             const Index end = std::min(point_count, begin + kTsqrBlockRows);
             // Straight into the stack below R (no separate block of W to keep).
             for (Index p = begin; p < end; ++p) {
-                basis_at(degree, points, p, row.data());
+                basis->evaluate(points.data() + 3 * p, row.data());
                 const Index r = n + p - begin;
                 for (Index c = 0; c < k; ++c) stack(r, c) = row[static_cast<size_t>(c)];
                 for (Index c = 0; c < 3; ++c) {
@@ -182,12 +180,27 @@ struct Solution {
 
 /// Normal equations WᵀW c = WᵀX by Cholesky; κ(W) = √(λmax/λmin) of WᵀW. Declines (empty
 /// coefficients) above `max_condition` or when the factorization fails.
+/// P·λ/(4π)·(l(l+1))² for each basis function: the penalty's diagonal in the P-scaled normal
+/// equations (all zero for λ = 0).
+Eigen::VectorXd penalty_diagonal(int32_t degree, Index points, double lambda) {
+    Eigen::VectorXd d(sh_count(degree));
+    const double scale = static_cast<double>(points) * lambda / (4.0 * std::numbers::pi);
+    for (int32_t l = 0; l <= degree; ++l) {
+        const double w = static_cast<double>(l) * (l + 1);
+        for (int32_t m = -l; m <= l; ++m) d(sh_index(l, m)) = scale * w * w;
+    }
+    return d;
+}
+
 Solution solve_normal_equations(int32_t degree, std::span<const double> points,
-                                std::span<const double> values, double max_condition) {
+                                std::span<const double> values, double lambda,
+                                double max_condition) {
     const Index n = static_cast<Index>(points.size() / 3);
     const Index k = sh_count(degree);
-    NormalEquationsBody body(degree, points, values, n);
+    const ShBasis basis(degree);
+    NormalEquationsBody body(basis, points, values, n);
     tbb::parallel_deterministic_reduce(block_range(n, kBlockRows, kMaxTasks), body);
+    if (lambda > 0.0) body.gram.diagonal() += penalty_diagonal(degree, n, lambda);
     // Both the eigenvalue solver and LLT<·, Lower> read only the lower triangle.
     const MatrixXd& gram = body.gram;
     const Eigen::SelfAdjointEigenSolver<MatrixXd> eig(gram, Eigen::EigenvaluesOnly);
@@ -209,11 +222,20 @@ Solution solve_normal_equations(int32_t degree, std::span<const double> points,
 /// solution from the SVD of R when R is numerically singular (coefficients stay finite).
 /// κ(W) = σmax/σmin of R, accurate to 1e16 (the eigenvalues of WᵀW only to ~1e8).
 Solution solve_tsqr(int32_t degree, std::span<const double> points,
-                    std::span<const double> values) {
+                    std::span<const double> values, double lambda) {
     const Index n = static_cast<Index>(points.size() / 3);
     const Index k = sh_count(degree);
-    TsqrBody body(degree, points, values, n);
+    const ShBasis basis(degree);
+    TsqrBody body(basis, points, values, n);
     tbb::parallel_deterministic_reduce(block_range(n, kTsqrBlockRows, kMaxTsqrTasks), body);
+    if (lambda > 0.0) {
+        // The penalty as k more rows [√d_a·e_a | 0] of the augmented matrix.
+        const Eigen::VectorXd d = penalty_diagonal(degree, n, lambda);
+        const Index w = body.width();
+        body.stack.middleRows(w, k).setZero();
+        for (Index a = 0; a < k; ++a) body.stack(w + a, a) = std::sqrt(d(a));
+        body.absorb(k);
+    }
     const MatrixXd raug = body.r();
     body.stack.resize(0, 0);
     const MatrixXd r = raug.topLeftCorner(k, k);
@@ -235,11 +257,38 @@ Solution solve_tsqr(int32_t degree, std::span<const double> points,
 
 }  // namespace
 
-void evaluate_sh(int32_t degree, const double* u, double* out) {
-    // Fully normalized Legendre functions P̄_lm = √((2l+1)(l−m)!/(l+m)!) P_l^m (∫₋₁¹ P̄² = 2),
-    // so that N_lm P_l^m = P̄_lm/√(4π). The recurrences are the normalized forms of (2.5)–(2.7);
-    // they involve no factorials and stay in range far beyond degree 60 (sin^m θ only underflows
-    // to 0 near the poles, where the true value is below 1e-300 anyway).
+void evaluate_sh(int32_t degree, const double* u, double* out) { ShBasis(degree).evaluate(u, out); }
+
+// Fully normalized Legendre functions P̄_lm = √((2l+1)(l−m)!/(l+m)!) P_l^m (∫₋₁¹ P̄² = 2), so that
+// N_lm P_l^m = P̄_lm/√(4π). The recurrences are the normalized forms of (2.5)–(2.7); they involve
+// no factorials and stay in range far beyond degree 60 (sin^m θ only underflows to 0 near the
+// poles, where the true value is below 1e-300 anyway).
+ShBasis::ShBasis(int32_t degree) : degree_(degree) {
+    if (degree < 0)
+        throw engine::InvalidInput("ShBasis: degree " + std::to_string(degree) + " is negative");
+    const auto k = static_cast<size_t>(sh_count(degree));
+    a_.assign(k, 0.0);
+    b_.assign(k, 0.0);
+    diag_.assign(static_cast<size_t>(degree) + 1, 0.0);
+    first_.assign(static_cast<size_t>(degree) + 1, 0.0);
+    for (int32_t m = 0; m <= degree; ++m) {
+        const double dm = m;
+        if (m > 0) diag_[static_cast<size_t>(m)] = std::sqrt((2.0 * dm + 1.0) / (2.0 * dm));
+        first_[static_cast<size_t>(m)] = std::sqrt(2.0 * m + 3.0);
+        const double m2 = static_cast<double>(m) * m;
+        for (int32_t l = m + 2; l <= degree; ++l) {
+            const double dl = l;
+            const double l2 = dl * dl;
+            const auto i = static_cast<size_t>(sh_index(l, m));
+            a_[i] = std::sqrt((4.0 * l2 - 1.0) / (l2 - m2));
+            b_[i] = std::sqrt(((dl - 1.0) * (dl - 1.0) - m2) * (2.0 * dl + 1.0) /
+                              ((2.0 * dl - 3.0) * (l2 - m2)));
+        }
+    }
+}
+
+void ShBasis::evaluate(const double* u, double* out) const {
+    const int32_t degree = degree_;
     const double norm = std::sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
     const double inv = norm > 0.0 ? 1.0 / norm : 0.0;
     const double x = u[0] * inv;
@@ -258,8 +307,7 @@ void evaluate_sh(int32_t degree, const double* u, double* out) {
     double sm = 0.0;   // sin(mφ)
     for (int32_t m = 0; m <= degree; ++m) {
         if (m > 0) {
-            const double dm = m;
-            pmm *= std::sqrt((2.0 * dm + 1.0) / (2.0 * dm)) * st;
+            pmm *= diag_[static_cast<size_t>(m)] * st;
             // Angle addition: cos((m)φ), sin((m)φ) from m−1 (no drift to speak of at m ≤ 100s).
             const double c_next = cm * cp - sm * sp;
             const double s_next = sm * cp + cm * sp;
@@ -280,17 +328,11 @@ void evaluate_sh(int32_t degree, const double* u, double* out) {
         store(m, pmm);
         if (m == degree) break;
         double p_prev = pmm;                                          // P̄_{l−2,m}
-        double p_curr = std::sqrt(2.0 * m + 3.0) * ct * pmm;          // P̄_{m+1,m}
+        double p_curr = first_[static_cast<size_t>(m)] * ct * pmm;    // P̄_{m+1,m}
         store(m + 1, p_curr);
-        const double m2 = static_cast<double>(m) * m;
         for (int32_t l = m + 2; l <= degree; ++l) {
-            const double dl = l;
-            const double l2 = dl * dl;
-            const double a = std::sqrt((4.0 * l2 - 1.0) / (l2 - m2));
-            const double b =
-                std::sqrt(((dl - 1.0) * (dl - 1.0) - m2) * (2.0 * dl + 1.0) /
-                          ((2.0 * dl - 3.0) * (l2 - m2)));
-            const double p_next = a * ct * p_curr - b * p_prev;
+            const auto i = static_cast<size_t>(sh_index(l, m));
+            const double p_next = a_[i] * ct * p_curr - b_[i] * p_prev;
             p_prev = p_curr;
             p_curr = p_next;
             store(l, p_curr);
@@ -326,9 +368,13 @@ ShFitResult fit_sh(std::span<const double> points, std::span<const double> value
     // passes hold one block of rows per running task plus k×k partial sums (no #P×k matrix);
     // parallel_deterministic_reduce splits the range the same way on every run, so the sums
     // (and the result) are reproducible.
+    const double lambda = options.regularization;
+    if (!(lambda >= 0.0) || !std::isfinite(lambda))
+        throw engine::InvalidInput("fit_sh: regularization " + std::to_string(lambda) +
+                                   " is not a finite number >= 0");
     Solution solution =
-        solve_normal_equations(degree, points, values, kNormalEquationsMaxCondition);
-    if (solution.coefficients.size() == 0) solution = solve_tsqr(degree, points, values);
+        solve_normal_equations(degree, points, values, lambda, kNormalEquationsMaxCondition);
+    if (solution.coefficients.size() == 0) solution = solve_tsqr(degree, points, values, lambda);
 
     ShFitResult result;
     result.degree = degree;
@@ -361,39 +407,62 @@ ShFitResult fit_sh(std::span<const double> points, std::span<const double> value
 std::vector<double> evaluate_sh_expansion(std::span<const double> coefficients,
                                           int32_t coefficient_degree, int32_t degree,
                                           std::span<const double> points) {
+    const int32_t degrees[] = {degree};
+    return std::move(evaluate_sh_truncations(coefficients, coefficient_degree, degrees, points)[0]);
+}
+
+std::vector<std::vector<double>> evaluate_sh_truncations(std::span<const double> coefficients,
+                                                         int32_t coefficient_degree,
+                                                         std::span<const int32_t> degrees,
+                                                         std::span<const double> points) {
     if (coefficient_degree < 0 ||
         coefficients.size() != static_cast<size_t>(sh_count(coefficient_degree)) * 3) {
         throw engine::InvalidInput("evaluate_sh_expansion: " + std::to_string(coefficients.size()) +
                                    " coefficients do not form (L+1)²×3 for L = " +
                                    std::to_string(coefficient_degree));
     }
-    if (degree < 0 || degree > coefficient_degree) {
-        throw engine::InvalidInput("evaluate_sh_expansion: degree " + std::to_string(degree) +
-                                   " is outside [0, " + std::to_string(coefficient_degree) + "]");
+    int32_t top = 0;
+    for (const int32_t degree : degrees) {
+        if (degree < 0 || degree > coefficient_degree) {
+            throw engine::InvalidInput("evaluate_sh_expansion: degree " + std::to_string(degree) +
+                                       " is outside [0, " + std::to_string(coefficient_degree) +
+                                       "]");
+        }
+        top = std::max(top, degree);
     }
     if (points.size() % 3 != 0) {
         throw engine::InvalidInput("evaluate_sh_expansion: points (" +
                                    std::to_string(points.size()) + " values) are not #P×3");
     }
     const size_t n = points.size() / 3;
-    const size_t k = static_cast<size_t>(sh_count(degree));
-    std::vector<double> out(3 * n);
+    // The requested degrees in increasing order: one running sum, read off at each (l+1)².
+    std::vector<size_t> order(degrees.size());
+    for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+    std::sort(order.begin(), order.end(),
+              [&](size_t a, size_t b) { return degrees[a] < degrees[b]; });
+    std::vector<std::vector<double>> out(degrees.size(), std::vector<double>(3 * n));
+    const ShBasis sh(top);
     tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 1024),
                       [&](const tbb::blocked_range<size_t>& range) {
-                          std::vector<double> basis(k);
+                          std::vector<double> basis(static_cast<size_t>(sh.size()));
                           for (size_t i = range.begin(); i != range.end(); ++i) {
-                              evaluate_sh(degree, points.data() + 3 * i, basis.data());
+                              sh.evaluate(points.data() + 3 * i, basis.data());
                               double sx = 0.0;
                               double sy = 0.0;
                               double sz = 0.0;
-                              for (size_t j = 0; j < k; ++j) {
-                                  sx += basis[j] * coefficients[3 * j];
-                                  sy += basis[j] * coefficients[3 * j + 1];
-                                  sz += basis[j] * coefficients[3 * j + 2];
+                              size_t j = 0;
+                              for (const size_t o : order) {
+                                  const auto k = static_cast<size_t>(sh_count(degrees[o]));
+                                  for (; j < k; ++j) {
+                                      sx += basis[j] * coefficients[3 * j];
+                                      sy += basis[j] * coefficients[3 * j + 1];
+                                      sz += basis[j] * coefficients[3 * j + 2];
+                                  }
+                                  double* x = &out[o][3 * i];
+                                  x[0] = sx;
+                                  x[1] = sy;
+                                  x[2] = sz;
                               }
-                              out[3 * i] = sx;
-                              out[3 * i + 1] = sy;
-                              out[3 * i + 2] = sz;
                           }
                       });
     return out;

@@ -18,8 +18,33 @@ namespace voxsphere::stages {
 /// No Condon–Shortley phase.
 void evaluate_sh(int32_t degree, const double* u, double* out);
 
+/// The same basis with the recurrence factors of all (l, m) ≤ L computed once: evaluating it
+/// at a point then costs no square root or division per function (evaluate_sh recomputes
+/// them, two square roots per function — the largest part of every fit and reconstruction).
+/// Results are bit-identical to evaluate_sh (same expressions, same rounding).
+class ShBasis {
+public:
+    explicit ShBasis(int32_t degree);
+    [[nodiscard]] int32_t degree() const { return degree_; }
+    [[nodiscard]] int32_t size() const { return sh_count(degree_); }
+    /// out[sh_count(degree)] at the unit vector u (normalized here, as evaluate_sh does).
+    void evaluate(const double* u, double* out) const;
+
+private:
+    int32_t degree_;
+    std::vector<double> a_, b_;    ///< P̄_lm = a·cosθ·P̄_{l−1,m} − b·P̄_{l−2,m}, at sh_index(l, m)
+    std::vector<double> diag_;     ///< P̄_mm = diag_[m]·sinθ·P̄_{m−1,m−1}
+    std::vector<double> first_;    ///< P̄_{m+1,m} = first_[m]·cosθ·P̄_mm
+};
+
 struct ShFitOptions {
     int32_t degree = 20;
+    /// λ ≥ 0 of the roughness penalty: the fit minimizes
+    ///   (1/P) Σ_p ‖x̂(u_p) − x_p‖² + λ·(1/4π) ∫ ‖Δx̂‖² dS,   ∫ ‖Δx̂‖² = Σ_lm (l(l+1))² ‖c_lm‖²
+    /// (Tikhonov with the biharmonic energy of the expansion; λ is dimensionless). 0: plain least
+    /// squares. A small λ leaves well-sampled fits unchanged and damps the oscillations of a
+    /// degree-N fit where the map leaves parts of the sphere without samples (README, "The fit").
+    double regularization = 0.0;
 };
 
 struct ShFitResult {
@@ -40,5 +65,13 @@ struct ShFitResult {
                                                         int32_t coefficient_degree,
                                                         int32_t degree,
                                                         std::span<const double> points);
+
+/// The expansion truncated at each of `degrees` (each in [0, coefficient_degree]) at the points,
+/// one #P×3 array per degree in the order given: the basis is evaluated once per point, at the
+/// largest degree (P̄_lm does not depend on the degree it is evaluated to, so each array is
+/// bit-identical to evaluate_sh_expansion at its degree).
+[[nodiscard]] std::vector<std::vector<double>> evaluate_sh_truncations(
+    std::span<const double> coefficients, int32_t coefficient_degree,
+    std::span<const int32_t> degrees, std::span<const double> points);
 
 }  // namespace voxsphere::stages

@@ -59,10 +59,13 @@ const engine::ObjectRecord& phantom_record(const std::string& id) {
     return it->second;
 }
 
+/// The fit of the pipeline (its default regularization: the penalty is rotation invariant, so
+/// the refit of a rotated map is the rotated fit), or plain least squares with lambda = 0.
 std::vector<double> refit(const std::vector<double>& sphere, const std::vector<double>& vertices,
-                          int32_t degree) {
+                          int32_t degree, double lambda = engine::Config{}.sh.regularization) {
     stages::ShFitOptions o;
     o.degree = degree;
+    o.regularization = lambda;
     return stages::fit_sh(sphere, vertices, o).coefficients;
 }
 
@@ -224,4 +227,32 @@ TEST(DescriptorsTest, pipeline_fills_the_record) {
     stages::DescriptorOptions o;
     const auto d = stages::invariant_descriptors(r.coefficients, r.sh_degree, o);
     for (size_t i = 0; i < d.size(); ++i) EXPECT_EQ(r.descriptors[i], static_cast<float>(d[i]));
+}
+
+TEST(DescriptorsTest, parameter_rotation_by_exact_quadrature_equals_refit) {
+    // transform_expansion projects x(Q u) with a Gauss–Legendre × equispaced rule; the same
+    // coefficients come from evaluating x(Q u) on a dense icosphere and refitting by least
+    // squares (both exact for a degree-N function, up to rounding).
+    std::mt19937_64 rng(5);
+    const auto& r = phantom_record("bent_bar");
+    const int32_t n = r.sh_degree;
+    const std::array<double, 9> identity{1, 0, 0, 0, 1, 0, 0, 0, 1};
+    const std::array<double, 3> zero{0, 0, 0};
+    const auto same = stages::transform_expansion(r.coefficients, n, identity, identity, zero, 1.0);
+    EXPECT_LT(relative_difference(r.coefficients, same), 1e-13);
+    const Eigen::Matrix3d q = random_rotation(rng);
+    std::array<double, 9> qa{}, qt{};
+    for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) {
+            qa[static_cast<size_t>(3 * i + j)] = q(i, j);
+            qt[static_cast<size_t>(3 * j + i)] = q(i, j);
+        }
+    const auto rotated = stages::transform_expansion(r.coefficients, n, identity, qa, zero, 1.0);
+    EXPECT_GT(relative_difference(r.coefficients, rotated), 1e-3);
+    const stages::SphereMesh dense = stages::icosphere(5);
+    const auto values = stages::evaluate_sh_expansion(r.coefficients, n, n, rotate_rows(q, dense.vertices));
+    EXPECT_LT(relative_difference(refit(dense.vertices, values, n, 0.0), rotated), 1e-10);
+    // Q then Qᵀ gives the expansion back.
+    const auto back = stages::transform_expansion(rotated, n, identity, qt, zero, 1.0);
+    EXPECT_LT(relative_difference(r.coefficients, back), 1e-12);
 }

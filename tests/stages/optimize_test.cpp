@@ -278,10 +278,10 @@ TEST(OptimizeTest, stopping_rules) {
     EXPECT_NE(rep.termination.find("target area distortion"), std::string::npos);
     EXPECT_LE(rep.after.area_distortion, 0.2);
     o.target_area_distortion = 0.0;
-    o.relative_decrease = 1e-3;
+    o.relative_decrease = 1e-2;  // over decrease_window = 10 iterations
     map = f.map;
     rep = stages::optimize_map(f.mesh.vertices, f.mesh.triangles, map, o);
-    EXPECT_NE(rep.termination.find("relative decrease"), std::string::npos);
+    EXPECT_NE(rep.termination.find("relative decrease"), std::string::npos) << rep.termination;
     EXPECT_LT(rep.iterations, 5000);
 }
 

@@ -273,6 +273,99 @@ TEST(ShFitTest, ill_conditioned_fit_is_accurate) {
     EXPECT_LT(fit.residual_rms, 1e-10);
 }
 
+/// Reference for the penalized fit: the stacked least-squares problem [W; √D] c = [X; 0] with
+/// D = P·λ/(4π)·(l(l+1))², solved densely by Householder QR (independent of fit_sh's paths).
+std::vector<double> penalized_reference(const std::vector<double>& points,
+                                        const std::vector<double>& values, int32_t degree,
+                                        double lambda) {
+    const auto n = static_cast<Eigen::Index>(points.size() / 3);
+    const Eigen::Index k = sh_count(degree);
+    Eigen::MatrixXd a = Eigen::MatrixXd::Zero(n + k, k), b = Eigen::MatrixXd::Zero(n + k, 3);
+    std::vector<double> y(static_cast<size_t>(k));
+    for (Eigen::Index p = 0; p < n; ++p) {
+        evaluate_sh(degree, &points[static_cast<size_t>(3 * p)], y.data());
+        for (Eigen::Index j = 0; j < k; ++j) a(p, j) = y[static_cast<size_t>(j)];
+        for (int c = 0; c < 3; ++c) b(p, c) = values[static_cast<size_t>(3 * p + c)];
+    }
+    for (int32_t l = 0; l <= degree; ++l)
+        for (int32_t m = -l; m <= l; ++m)
+            a(n + sh_index(l, m), sh_index(l, m)) =
+                std::sqrt(static_cast<double>(n) * lambda / (4.0 * kPi)) * l * (l + 1.0);
+    const Eigen::MatrixXd c = a.householderQr().solve(b);
+    std::vector<double> out(static_cast<size_t>(3 * k));
+    for (Eigen::Index j = 0; j < k; ++j)
+        for (int d = 0; d < 3; ++d) out[static_cast<size_t>(3 * j + d)] = c(j, d);
+    return out;
+}
+
+double max_difference(const std::vector<double>& a, const std::vector<double>& b) {
+    double err = 0.0, scale = 0.0;
+    for (size_t i = 0; i < a.size(); ++i) {
+        err = std::max(err, std::abs(a[i] - b[i]));
+        scale = std::max(scale, std::abs(b[i]));
+    }
+    return err / scale;
+}
+
+TEST(ShFitTest, regularized_fit_solves_the_penalized_problem) {
+    // Normal-equation path (well spread points) and TSQR path (a cap: κ > 1e6 even with the
+    // tiny penalty) against the dense reference.
+    constexpr int32_t L = 10;
+    const auto coef = random_coefficients(L, 21);
+    for (const auto& [points, lambda] :
+         {std::pair{random_sphere_points(3000, 23), 1e-4}, std::pair{cap_points(3000, 0.2, 29), 1e-14}}) {
+        const auto values = evaluate_sh_expansion(coef, L, L, points);
+        const ShFitResult fit = fit_sh(points, values, {.degree = L, .regularization = lambda});
+        const auto ref = penalized_reference(points, values, L, lambda);
+        if (lambda < 1e-12) EXPECT_GT(fit.condition_estimate, 1e6);  // the TSQR path
+        EXPECT_LT(max_difference(fit.coefficients, ref), 1e-8) << "lambda " << lambda;
+        // The penalty is not vacuous: it moves the solution off the exact coefficients.
+        EXPECT_GT(max_difference(fit.coefficients, coef), 1e-12) << "lambda " << lambda;
+    }
+    EXPECT_THROW((void)fit_sh(random_sphere_points(300, 1), random_sphere_points(300, 2),
+                              {.degree = 3, .regularization = -1.0}),
+                 engine::InvalidInput);
+}
+
+TEST(ShFitTest, regularization_damps_the_fit_where_the_sphere_has_no_samples) {
+    // A smooth shape (degree 2) sampled with noise on the cap z ≥ −0.3 only, fitted at degree 20:
+    // the plain fit oscillates in the empty part of the sphere, the penalized one (the default
+    // λ = 1e-7) stays near the shape there; at the samples both fit as well as the noise allows.
+    constexpr int32_t L = 20;
+    std::vector<double> smooth(static_cast<size_t>(sh_count(2)) * 3, 0.0);
+    smooth[3 * sh_index(1, 1)] = 10.0;
+    smooth[3 * sh_index(1, -1) + 1] = 6.0;
+    smooth[3 * sh_index(1, 0) + 2] = 4.0;
+    smooth[3 * sh_index(2, 1)] = 1.0;
+    const auto points = cap_points(4000, -0.3, 31);
+    auto values = evaluate_sh_expansion(smooth, 2, 2, points);
+    std::mt19937_64 rng(37);
+    std::normal_distribution<double> noise(0.0, 0.05);
+    for (double& v : values) v += noise(rng);
+    const auto probe = cap_points(2000, -1.0, 41);
+    std::vector<double> empty;  // probe points in the empty region z < −0.5
+    for (size_t i = 0; i < probe.size(); i += 3)
+        if (probe[i + 2] < -0.5) empty.insert(empty.end(), {probe[i], probe[i + 1], probe[i + 2]});
+    const auto truth = evaluate_sh_expansion(smooth, 2, 2, empty);
+    auto rms_error = [&](double lambda, double& residual) {
+        const ShFitResult fit = fit_sh(points, values, {.degree = L, .regularization = lambda});
+        residual = fit.residual_rms;
+        const auto got = evaluate_sh_expansion(fit.coefficients, L, L, empty);
+        double sq = 0.0;
+        for (size_t i = 0; i < got.size(); ++i) sq += (got[i] - truth[i]) * (got[i] - truth[i]);
+        return std::sqrt(sq / static_cast<double>(got.size() / 3));
+    };
+    double r0 = 0.0, r1 = 0.0;
+    const double plain = rms_error(0.0, r0), damped = rms_error(1e-7, r1);
+    RecordProperty("plain_rms_in_empty_region", std::to_string(plain));
+    RecordProperty("damped_rms_in_empty_region", std::to_string(damped));
+    EXPECT_GT(plain, 10.0 * damped) << plain << " vs " << damped;
+    EXPECT_LT(damped, 1.0);  // the shape is ~10 across
+    const double noise_rms = 0.05 * std::sqrt(3.0);
+    EXPECT_LT(r0, noise_rms);
+    EXPECT_LT(r1, 1.05 * noise_rms);
+}
+
 TEST(ShFitTest, truncated_expansion_equals_first_rows) {
     constexpr int32_t L = 12;
     constexpr int32_t low = 5;
