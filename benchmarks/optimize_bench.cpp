@@ -38,6 +38,7 @@ engine::ObjectRecord harmonic_case(bool sphere, int64_t vertices) {
     engine::Config config;
     config.optimize.enabled = false;
     config.sh.degree = 0;
+    config.descriptors.enabled = false;  // needs degree 1
     config.sh.error_degrees = {};
     const double rb = sphere ? 1.0 : 0.8, rc = sphere ? 1.0 : 0.6;
     double a = 20.0;

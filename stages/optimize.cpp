@@ -634,7 +634,6 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
     const auto m = static_cast<size_t>(std::max(1, o.lbfgs_rank));
     std::vector<std::vector<double>> s_hist(m, std::vector<double>(n)), y_hist(m, std::vector<double>(n));
     std::vector<double> rho(m), alpha(m);
-    std::vector<double> hy(pre != nullptr ? n : 0);  // M⁻¹y of the newest pair
     double gamma = 1.0;
     size_t stored = 0, head = 0;  // ring buffer
     std::vector<double> g(n), d(n), trial, g_trial(n);
@@ -746,18 +745,15 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
         const double sy = pdot(s, y);
         if (sy > 1e-12 * std::sqrt(pdot(s, s) * pdot(y, y))) {
             rho[head] = 1.0 / sy;
-            // H0 = γ·M⁻¹ of the newest pair. Preconditioned: γ = √(sᵀMs / yᵀM⁻¹y), the geometric
-            // mean of the two Barzilai–Borwein ratios sᵀMs/sᵀy and sᵀy/yᵀM⁻¹y (measured, README
-            // "The optimizer": the first alone overshot 3–10× on most flip-free iterations of
-            // easy shapes, so 45 % of the evaluations were rejected trials; the second alone
-            // (Nocedal & Wright's (7.20) in M's metric) stalled on clustered maps; the mean keeps
-            // the long steps and needs 30 % fewer evaluations, for one more solve per iteration).
-            // Plain: γ = sᵀy / yᵀy, (7.20).
+            // H0 = γ·M⁻¹ of the newest pair. Preconditioned: γ = sᵀMs / sᵀy (Barzilai–Borwein's
+            // long step in M's metric). Measured in session 6 (README "The optimizer"): it overshoots
+            // 3–10× on many flip-free iterations of easy shapes (1.8 evaluations per iteration);
+            // sᵀy/yᵀM⁻¹y stalled on clustered maps and the geometric mean of the two took 590
+            // iterations instead of 50 on the 101k-vertex ellipsoid benchmark, so this one stays.
+            // Plain: γ = sᵀy / yᵀy, Nocedal & Wright's (7.20).
             if (pre != nullptr) {
-                std::copy(y.begin(), y.end(), hy.begin());
-                pre->solve(hy);
-                const double yhy = pdot(y, hy), sms = pre->quadratic_form(s);
-                if (yhy > 0.0 && sms > 0.0) gamma = std::sqrt(sms / yhy);
+                const double sms = pre->quadratic_form(s);
+                if (sms > 0.0) gamma = sms / sy;
             } else {
                 const double yy = pdot(y, y);
                 if (yy > 0.0) gamma = sy / yy;
