@@ -568,16 +568,14 @@ public:
                 if (i < j) edges_.insert(edges_.end(), {i, j});
             }
         std::vector<Eigen::Triplet<double>> t;
-        t.reserve(triangles.size() * 2 + static_cast<size_t>(vertices));
-        for (size_t f = 0; f < triangles.size() / 3; ++f)
-            for (size_t k = 0; k < 3; ++k) {
-                const int32_t i = triangles[3 * f + k], j = triangles[3 * f + (k + 1) % 3];
-                // each edge is seen from its two triangles: weight ½ per side
-                t.emplace_back(i, j, -0.5);
-                t.emplace_back(j, i, -0.5);
-                t.emplace_back(i, i, 0.5);
-                t.emplace_back(j, j, 0.5);
-            }
+        t.reserve(edges_.size() * 2 + static_cast<size_t>(vertices));
+        for (size_t e = 0; e < edges_.size(); e += 2) {
+            const int32_t i = edges_[e], j = edges_[e + 1];
+            t.emplace_back(i, j, -1.0);
+            t.emplace_back(j, i, -1.0);
+            t.emplace_back(i, i, 1.0);
+            t.emplace_back(j, j, 1.0);
+        }
         for (int32_t i = 0; i < vertices; ++i) t.emplace_back(i, i, eps_);
         Eigen::SparseMatrix<double> m(vertices, vertices);  // only the factor is kept
         m.setFromTriplets(t.begin(), t.end());

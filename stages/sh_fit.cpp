@@ -39,7 +39,6 @@ constexpr size_t kMaxTsqrTasks = 8;
 /// Above this condition of W the normal equations lose too many digits (κ(WᵀW) = κ(W)² ≳ 1e12).
 constexpr double kNormalEquationsMaxCondition = 1e6;
 
-
 /// Fill rows [begin, end) of the design matrix and the values into W (rows × k) and X (rows × 3).
 void fill_block(const ShBasis& basis, std::span<const double> points,
                 std::span<const double> values, Index begin, Index end, RowMatrix& w,
@@ -435,6 +434,7 @@ std::vector<std::vector<double>> evaluate_sh_truncations(std::span<const double>
                                    std::to_string(points.size()) + " values) are not #P×3");
     }
     const size_t n = points.size() / 3;
+    if (degrees.empty()) return {};  // no basis to evaluate
     // The requested degrees in increasing order: one running sum, read off at each (l+1)².
     std::vector<size_t> order(degrees.size());
     for (size_t i = 0; i < order.size(); ++i) order[i] = i;
