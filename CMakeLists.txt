@@ -6,6 +6,25 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
+# ccache (Debian package `ccache`, scripts/setup.sh) as the compiler launcher when it is present and
+# works, so repeated CI builds (build/, build-asan/, build-tsan/) on one machine rebuild fast.
+# A missing or broken ccache just builds without it; -DVOXSPHERE_CCACHE=OFF turns it off.
+option(VOXSPHERE_CCACHE "Use ccache as the compiler launcher when it is found and works" ON)
+if(VOXSPHERE_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  find_program(VOXSPHERE_CCACHE_PROGRAM ccache)
+  if(VOXSPHERE_CCACHE_PROGRAM)
+    execute_process(COMMAND ${VOXSPHERE_CCACHE_PROGRAM} --version RESULT_VARIABLE _ccache_rc
+      OUTPUT_QUIET ERROR_QUIET)
+    if(_ccache_rc EQUAL 0)
+      set(CMAKE_C_COMPILER_LAUNCHER ${VOXSPHERE_CCACHE_PROGRAM})
+      set(CMAKE_CXX_COMPILER_LAUNCHER ${VOXSPHERE_CCACHE_PROGRAM})
+      message(STATUS "ccache: ${VOXSPHERE_CCACHE_PROGRAM}")
+    else()
+      message(STATUS "ccache: ${VOXSPHERE_CCACHE_PROGRAM} does not run, building without it")
+    endif()
+  endif()
+endif()
+
 option(VOXSPHERE_WERROR "Treat warnings as errors" OFF)
 set(VOXSPHERE_SANITIZE "" CACHE STRING "Sanitizer: address|undefined|thread or empty")
 option(VOXSPHERE_BUILD_TESTS "Build the tests" ON)

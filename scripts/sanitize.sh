@@ -9,20 +9,35 @@
 #       the engine's run graph (tests/engine/run_graph_test) and the parallel-determinism tests
 #       of the optimizer and the star-shaped path.
 # Suppressions (false positives and library leaks): tests/sanitizers/*.supp.
+# ctest passes the same options to each test (ENVIRONMENT, tests/CMakeLists.txt); they are also
+# exported here so that a test run by hand from this shell, and every process a test starts (the
+# voxsphere executable of the CLI tests), gets them.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh --no-build
 JOBS=${VOXSPHERE_JOBS:-2}
+SUPP=$PWD/tests/sanitizers
+export UBSAN_OPTIONS="suppressions=$SUPP/ubsan.supp:print_stacktrace=1:halt_on_error=1"
+export LSAN_OPTIONS="suppressions=$SUPP/lsan.supp"
+export TSAN_OPTIONS="suppressions=$SUPP/tsan.supp:halt_on_error=1"
 if [ "${1:-}" = "--thread" ]; then
   shift
   cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
         -DVOXSPHERE_SANITIZE=thread -DVOXSPHERE_BUILD_BENCHMARKS=OFF
+  start=$SECONDS
   cmake --build build-tsan -j"$JOBS" --target run_graph_test optimize_test starshaped_test
+  echo "sanitize: TSan build $((SECONDS - start)) s"
+  start=$SECONDS
   ctest --test-dir build-tsan --output-on-failure -j"$JOBS" -LE slow \
         -R 'RunGraphTest|results_do_not_depend_on_the_thread_count|same_seed_and_threads' "$@"
+  echo "sanitize: TSan tests $((SECONDS - start)) s"
   exit
 fi
 cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
       -DVOXSPHERE_SANITIZE=address,undefined -DVOXSPHERE_BUILD_BENCHMARKS=OFF
+start=$SECONDS
 cmake --build build-asan -j"$JOBS"
+echo "sanitize: ASan+UBSan build $((SECONDS - start)) s"
+start=$SECONDS
 ctest --test-dir build-asan --output-on-failure -j"$JOBS" -LE 'slow|asan_skip' "$@"
+echo "sanitize: ASan+UBSan quick suite $((SECONDS - start)) s"

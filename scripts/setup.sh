@@ -5,7 +5,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 PACKAGES=(
-  cmake ninja-build g++ pkg-config
+  cmake ninja-build g++ pkg-config ccache
   libtbb-dev libeigen3-dev libsuitesparse-dev libhdf5-dev hdf5-tools
   libcli11-dev libgtest-dev libgmock-dev libbenchmark-dev
   libinsighttoolkit5-dev libtiff-dev
