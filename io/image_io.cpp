@@ -5,6 +5,7 @@
 #include <itkImageIOBase.h>
 #include <itkImageIOFactory.h>
 #include <itkMINCImageIOFactory.h>
+#include <itkMetaImageIO.h>
 #include <itkMetaImageIOFactory.h>
 #include <itkNiftiImageIOFactory.h>
 #include <itkNrrdImageIOFactory.h>
@@ -246,6 +247,62 @@ void check_nifti_header(const std::string& path, bool gz, uint64_t data_bytes) {
     gzclose(f);
 }
 
+// Found by fuzz/image_read_fuzz: a NIfTI sform offset of -1.7e38 (sform_code 1) kept ITK's
+// NIfTI reader in vnl_svd (netlib ssvdc) for minutes while it derived the image's direction.
+// Checked before ITK reads the header: the geometry nifti1_io uses (pixdim of the three
+// axes; quatern_b..qoffset_z when qform_code > 0; srow_x..z when sform_code > 0) must be finite
+// and within 1e9 (mm) in magnitude. The byte order is chosen as nifti1_io chooses it: by
+// dim[0], which is 1 to 7 in the file's order. Other headers are left to ITK.
+void check_nifti_geometry(const std::string& path) {
+    gzFile f = gzopen(path.c_str(), "rb");
+    if (f == nullptr) throw engine::IoError(path + ": cannot open");
+    std::array<unsigned char, 348> h{};
+    const int got = gzread(f, h.data(), static_cast<unsigned>(h.size()));
+    gzclose(f);
+    if (got != static_cast<int>(h.size())) return;  // check_nifti_header / ITK say why
+    uint16_t dim0 = 0;
+    std::memcpy(&dim0, h.data() + 40, 2);
+    bool swapped = false;
+    if (dim0 < 1 || dim0 > 7) {
+        swapped = true;
+        dim0 = __builtin_bswap16(dim0);
+        if (dim0 < 1 || dim0 > 7) return;
+    }
+    auto i16 = [&](size_t at) {
+        uint16_t v = 0;
+        std::memcpy(&v, h.data() + at, 2);
+        return static_cast<int16_t>(swapped ? __builtin_bswap16(v) : v);
+    };
+    auto f32 = [&](size_t at) {
+        uint32_t v = 0;
+        std::memcpy(&v, h.data() + at, 4);
+        return std::bit_cast<float>(swapped ? __builtin_bswap32(v) : v);
+    };
+    auto check = [&](size_t first, size_t count, const char* field) {
+        for (size_t k = 0; k < count; ++k) {
+            const float v = f32(first + 4 * k);
+            if (!std::isfinite(v) || std::fabs(v) > 1e9f) {
+                std::ostringstream m;
+                m << path << ": invalid NIfTI " << field << " value " << v << " (item " << k
+                  << "; must be finite and at most 1e9 in magnitude)";
+                throw engine::IoError(m.str());
+            }
+        }
+    };
+    for (size_t k = 0; k < 3; ++k) {  // the message of check_nifti_header for a bad spacing
+        const float pixdim = f32(80 + 4 * k);
+        if (!std::isfinite(pixdim)) {
+            std::ostringstream m;
+            m << path << ": invalid voxel spacing " << pixdim << " along axis " << k
+              << " (NIfTI pixdim; must be finite and positive)";
+            throw engine::InvalidInput(m.str());
+        }
+    }
+    check(80, 3, "pixdim");
+    if (i16(252) > 0) check(256, 6, "quatern/qoffset");
+    if (i16(254) > 0) check(280, 12, "srow");
+}
+
 // MetaImage: the header names the data (LOCAL = after the header) and, when compressed, its
 // compressed size.
 void check_metaimage_complete(const std::string& path, uint64_t data_bytes) {
@@ -292,28 +349,139 @@ void check_metaimage_complete(const std::string& path, uint64_t data_bytes) {
     }
 }
 
+// MetaIO (ITK 5.2) keeps the header's CompressedDataSize in a protected member without an
+// accessor; a pointer to member formed in a derived class reads it from any MetaObject.
+struct MetaObjectFields : MetaObject {
+    static std::streamoff compressed_data_size(const MetaObject& m) {
+        return m.*(&MetaObjectFields::m_CompressedDataSize);
+    }
+};
+
+// Found by fuzz/image_read_fuzz: before ITK reads a MetaImage's elements, the sizes MetaIO will
+// use, taken from MetaIO's own parse of the header (so no second parser can disagree with it):
+// - the element count × channels × element size must be the image we sized (input.max_voxels),
+//   else MetaIO would write past our buffer;
+// - the data file (ElementDataFile, resolved as MetaIO does: the header's folder + name, then
+//   name.gz and name.Z, which MetaIO reads as compressed) must be a regular file. An empty
+//   ElementDataFile named the header's folder: ext4 reports a folder's size as 2^63 - 1, which
+//   MetaIO took as the compressed size and allocated;
+// - compressed data: MetaIO allocates CompressedDataSize bytes (or the data file's size when it
+//   is 0), so it must be within the data file;
+// - data in several files is refused: MetaIO reads a LIST's file names with s[s.length() - 1]
+//   (an empty line read far out of bounds: SEGV, found by the fuzzer), passes a pattern's
+//   name to printf-like formatting, and allocates per file when compressed.
+void check_metaimage_data(itk::ImageIOBase& io, const std::string& path, uint64_t data_bytes,
+                          const ReadOptions& options) {
+    auto* mio = dynamic_cast<itk::MetaImageIO*>(&io);
+    if (mio == nullptr) return;
+    const MetaImage& m = *mio->GetMetaImagePointer();
+    int element_size = 0;
+    MET_SizeOfType(m.ElementType(), &element_size);
+    // MetaImage::Quantity() is only set once MetaIO reads the elements: the product of DimSize.
+    int64_t quantity = m.NDims() > 0 ? 1 : 0;
+    for (int k = 0; k < m.NDims(); ++k) {
+        const int64_t d = m.DimSize(k);
+        if (d < 0 || (d > 0 && quantity > std::numeric_limits<int64_t>::max() / d)) {
+            quantity = -1;
+            break;
+        }
+        quantity *= d;
+    }
+    const int channels = m.ElementNumberOfChannels();
+    if (quantity < 0 || (options.max_voxels > 0 && quantity > options.max_voxels) ||
+        channels != 1 || element_size <= 0 ||
+        static_cast<uint64_t>(quantity) * static_cast<uint64_t>(element_size) != data_bytes) {
+        throw engine::IoError(path + ": inconsistent MetaImage header (" + std::to_string(quantity) +
+                              " elements of " + std::to_string(element_size) + " bytes, " +
+                              std::to_string(channels) + " channels, for an image of " +
+                              std::to_string(data_bytes) + " bytes)");
+    }
+    const std::string name = m.ElementDataFileName();  // as MetaIO uses it (up to a NUL)
+    bool compressed = m.CompressedData();
+    std::string data_file;
+    if (name == "LOCAL" || name == "Local" || name == "local") {
+        data_file = path;
+    } else if (name.rfind("LIST", 0) == 0 || name.find('%') != std::string::npos) {
+        throw engine::IoError(path + ": MetaImage data in several files (ElementDataFile '" +
+                              name.substr(0, std::min<size_t>(name.size(), 80)) +
+                              "': a slice list or a file-name pattern) is not supported");
+    } else {
+        const auto slash = path.rfind('/');
+        const std::string base = !name.empty() && name[0] == '/' ? name
+                                 : slash == std::string::npos   ? name
+                                                                : path.substr(0, slash + 1) + name;
+        std::error_code ec;
+        for (const char* suffix : {"", ".gz", ".Z"}) {
+            const std::string candidate = base + suffix;
+            if (!std::filesystem::exists(candidate, ec)) continue;
+            if (!std::filesystem::is_regular_file(candidate, ec)) {
+                throw engine::IoError(path + ": MetaImage data file '" + candidate +
+                                      "' is not a regular file (ElementDataFile '" +
+                                      name.substr(0, std::min<size_t>(name.size(), 80)) + "')");
+            }
+            data_file = candidate;
+            if (suffix[0] != '\0') compressed = true;
+            break;
+        }
+        if (data_file.empty()) {
+            throw engine::IoError(path + ": MetaImage data file '" + base + "' not found");
+        }
+    }
+    if (!compressed || !m.BinaryData()) return;
+    const std::streamoff claimed = MetaObjectFields::compressed_data_size(m);
+    const uint64_t size = file_size_or_zero(data_file);
+    if (claimed < 0 || static_cast<uint64_t>(claimed) > size) {
+        throw engine::IoError(path + ": truncated MetaImage data (CompressedDataSize " +
+                              std::to_string(claimed) + ", the data file holds " +
+                              std::to_string(size) + " bytes)");
+    }
+}
+
 // Found by fuzz/image_read_fuzz: ITK's MetaIO reads NDims values for every per-axis field, so
 // `NDims = 8888888888888888888888888888` keeps it parsing forever. Checked before ITK sees
 // the header: NDims must be a small positive integer.
 void check_metaimage_header(const std::string& path) {
     std::ifstream in(path, std::ios::binary);
-    std::string line;
-    for (int lines = 0; lines < 200 && std::getline(in, line); ++lines) {
-        const auto eq = line.find('=');
-        if (eq == std::string::npos) continue;
-        std::string key = line.substr(0, eq);
-        key.erase(key.find_last_not_of(" \t\r") + 1);
-        key.erase(0, key.find_first_not_of(" \t"));
-        if (key == "ElementDataFile") return;
-        if (key != "NDims") continue;
-        const std::string value = line.substr(eq + 1);
-        char* end = nullptr;
-        errno = 0;
-        const long long n = std::strtoll(value.c_str(), &end, 10);
-        if (errno != 0 || end == value.c_str() || n < 1 || n > 16) {
-            throw engine::IoError(path + ": invalid MetaImage NDims '" +
-                                  value.substr(0, std::min<size_t>(value.size(), 40)) +
-                                  "' (expected 1 to 16)");
+    std::string chunk;
+    size_t number = 0;
+    while (std::getline(in, chunk)) {
+        std::istringstream parts(chunk);  // MetaIO ends a line at '\r' too
+        for (std::string line; std::getline(parts, line, '\r');) {
+            ++number;
+            // The field name as MetaIO compares it: up to '=' (or ':'), up to a NUL (found by
+            // the fuzzer: "NDims\0= 55000000000006" is NDims to MetaIO), without blanks.
+            auto name_of = [&](size_t sep) {
+                std::string k = line.substr(0, sep);
+                k = k.substr(0, k.find('\0'));
+                k.erase(k.find_last_not_of(" \t") + 1);
+                k.erase(0, std::min(k.size(), k.find_first_not_of(" \t")));
+                return k;
+            };
+            const auto eq = line.find('=');
+            const auto sep = line.find_first_of("=:");
+            std::string key = name_of(eq);
+            if (key != "NDims" && name_of(sep) == "NDims") key = "NDims";
+            // Found by fuzz/image_read_fuzz: MetaIO copies a field's name and string values
+            // (ObjectType, Comment, Name, ...) into 255-byte arrays with strcpy, so a longer
+            // header line overflowed them (a 300-character field name: abort in __strcpy_chk).
+            // ElementDataFile (a path, kept in a std::string) may be longer.
+            const size_t limit = key == "ElementDataFile" ? 4000 : 254;
+            if (line.size() > limit) {
+                throw engine::IoError(path + ": MetaImage header line " + std::to_string(number) +
+                                      " has " + std::to_string(line.size()) +
+                                      " characters (at most " + std::to_string(limit) + ")");
+            }
+            if (key == "ElementDataFile") return;
+            if (key != "NDims" || sep == std::string::npos) continue;
+            const std::string value = line.substr((eq != std::string::npos ? eq : sep) + 1);
+            // MetaIO reads the number as a double (so "1e9" is 10^9) and converts it to int.
+            char* end = nullptr;
+            const double n = std::strtod(value.c_str(), &end);
+            if (end == value.c_str() || !(n >= 1.0 && n < 17.0)) {
+                throw engine::IoError(path + ": invalid MetaImage NDims '" +
+                                      value.substr(0, std::min<size_t>(value.size(), 40)) +
+                                      "' (expected 1 to 16)");
+            }
         }
     }
 }
@@ -487,6 +655,7 @@ void read_and_convert(itk::ImageIOBase& io, int64_t buffer_voxels, const engine:
 engine::LabelImage read_with_itk(const std::string& path, const std::string& ext,
                                  const ReadOptions& options) {
     if (ext == ".mha" || ext == ".mhd") check_metaimage_header(path);
+    if (ext == ".nii" || ext == ".nii.gz") check_nifti_geometry(path);
     register_itk_factories();
     itk::ImageIOBase::Pointer io =
         itk::ImageIOFactory::CreateImageIO(path.c_str(), itk::IOFileModeEnum::ReadMode);
@@ -548,7 +717,10 @@ engine::LabelImage read_with_itk(const std::string& path, const std::string& ext
     const int64_t n = fr.voxel_count();
     const uint64_t data_bytes = static_cast<uint64_t>(n) * io->GetComponentSize();
     if (ext == ".nii" || ext == ".nii.gz") check_nifti_header(path, ext == ".nii.gz", data_bytes);
-    if (ext == ".mha" || ext == ".mhd") check_metaimage_complete(path, data_bytes);
+    if (ext == ".mha" || ext == ".mhd") {
+        check_metaimage_data(*io, path, data_bytes, options);
+        check_metaimage_complete(path, data_bytes);
+    }
     if (ext == ".nrrd") check_nrrd_complete(path, data_bytes);
     using C = itk::IOComponentEnum;
     if ((ext == ".tif" || ext == ".tiff") &&

@@ -6,11 +6,15 @@
 
 #include <unistd.h>
 
+#include <chrono>
 #include <cstring>
 #include <exception>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
+#include <limits>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "engine/errors.h"
@@ -124,14 +128,13 @@ TEST(FuzzRegressionTest, metaimage_with_a_huge_ndims_is_refused_at_once) {
     }
 }
 
-// image_read_fuzz finding 4: a corrupt compressed MetaImage header makes ITK's MetaIO allocate
-// 2^63 bytes (MetaImage::M_ReadElements). A normal build gets std::bad_alloc, which reached the
-// user as "load: std::bad_alloc"; it is now an IoError naming the file. The finding's bytes (the
-// format byte removed) as hex. Under AddressSanitizer the allocation itself aborts: skipped.
+// image_read_fuzz finding 4: a corrupt compressed MetaImage header made ITK's MetaIO allocate
+// 2^63 bytes (MetaImage::M_ReadElements): its ElementDataFile is empty, so MetaIO opened the
+// header's folder as the data file, and ext4 reports a folder's size as 2^63 - 1, which MetaIO
+// took as the compressed size. A normal build got std::bad_alloc, ASan aborted. The data file
+// is now checked (a regular file) before ITK reads. The finding's bytes (the format byte
+// removed) as hex.
 TEST(FuzzRegressionTest, metaimage_asking_for_exabytes_is_an_io_error) {
-#if defined(__SANITIZE_ADDRESS__)
-    GTEST_SKIP() << "ASan aborts on the 2^63-byte allocation inside ITK before it can throw";
-#else
     const char* hex =
         "4f626a65638a8a8a8a8a8a8a8a8a8a8a8a8a8a74547970656163696e67203d2031203120310a456c656d656e74547970"
         "65203d204d45545f55434841520a024f626a65637454797065203d20496d6167650a4e44696d73203d20320a44696d53"
@@ -161,7 +164,179 @@ TEST(FuzzRegressionTest, metaimage_asking_for_exabytes_is_an_io_error) {
         (void)io::read_label_image(path);
         ADD_FAILURE() << "read the corrupt MetaImage";
     } catch (const engine::IoError& e) {
-        EXPECT_NE(std::string(e.what()).find(path + ": "), std::string::npos) << e.what();
+        EXPECT_NE(std::string(e.what()).find(path + ": MetaImage data file '"), std::string::npos)
+            << e.what();
+        EXPECT_NE(std::string(e.what()).find("is not a regular file"), std::string::npos)
+            << e.what();
     }
-#endif
+}
+
+namespace {
+
+// A compressed MetaImage as write_label_image writes it (CompressedData = True,
+// CompressedDataSize = N, ElementDataFile = LOCAL) with `field = value` of its header replaced.
+std::string edited_mha(const std::string& name, const std::string& field, const std::string& value) {
+    const auto dir = voxsphere::testing::scratch_dir("fuzz_regression_test");
+    const auto path = (dir / (name + ".mha")).string();
+    engine::LabelImage image;
+    image.frame.size = {6, 5, 4};
+    image.labels.assign(120, 0);
+    for (size_t i = 0; i < image.labels.size(); i += 3) image.labels[i] = 1 + static_cast<int32_t>(i % 5);
+    io::write_label_image(image, path);
+    std::string bytes;
+    {
+        std::ifstream in(path, std::ios::binary);
+        bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    }
+    const auto at = bytes.find("\n" + field + " = ");
+    if (at == std::string::npos) {
+        ADD_FAILURE() << "write_label_image wrote no " << field << " line";
+        return path;
+    }
+    const auto start = at + 1 + field.size() + 3;
+    bytes.replace(start, bytes.find('\n', start) - start, value);
+    std::ofstream(path, std::ios::binary | std::ios::trunc) << bytes;
+    return path;
+}
+
+std::string io_error_of(const std::string& path) {
+    try {
+        (void)io::read_label_image(path);
+    } catch (const engine::IoError& e) {
+        return e.what();
+    }
+    return "(read without an error)";
+}
+
+}  // namespace
+
+// The checks of the MetaImage data before ITK reads it (io/image_io.cpp, check_metaimage_data),
+// on generated files: the header's sizes come from MetaIO's own parse of it.
+TEST(FuzzRegressionTest, metaimage_data_is_checked_before_itk_reads_it) {
+    {  // the file as written reads back (the edits below are the only faults)
+        const auto path = edited_mha("unchanged", "ElementDataFile", "LOCAL");
+        const auto image = io::read_label_image(path);
+        EXPECT_EQ(image.labels.size(), 120u);
+        EXPECT_EQ(image.labels[3], 4);
+    }
+    // The data file is the header's folder: an empty name, ".", or the folder by name.
+    for (const std::string name : {"", ".", "./"}) {
+        SCOPED_TRACE("ElementDataFile '" + name + "'");
+        const auto path = edited_mha("folder_data", "ElementDataFile", name);
+        const auto e = io_error_of(path);
+        EXPECT_NE(e.find(path + ": MetaImage data file '"), std::string::npos) << e;
+        EXPECT_NE(e.find("is not a regular file"), std::string::npos) << e;
+    }
+    {
+        const auto path = edited_mha("missing_data", "ElementDataFile", "nothing_here.zraw");
+        const auto e = io_error_of(path);
+        EXPECT_NE(e.find("nothing_here.zraw' not found"), std::string::npos) << e;
+    }
+    // CompressedDataSize beyond the file (MetaIO allocates that many bytes) or negative.
+    for (const std::string size : {"1000000000000", "4611686018427387904", "-5", "100000"}) {
+        SCOPED_TRACE("CompressedDataSize " + size);
+        const auto path = edited_mha("compressed_size", "CompressedDataSize", size);
+        const auto e = io_error_of(path);
+        EXPECT_NE(e.find(path + ": truncated MetaImage data"), std::string::npos) << e;
+    }
+    // Data in several files (a slice list, a file-name pattern): refused. image_read_fuzz
+    // finding 7: an uncompressed LIST followed by empty lines made MetaIO index a string at
+    // length() - 1 = npos (SEGV in MetaImage::ReadStream).
+    for (const std::string name : {"LIST", "LIST 2D\n\n\n", "slice_%03d.raw 1 4 1", "%s%s%n"}) {
+        SCOPED_TRACE("ElementDataFile '" + name + "'");
+        const auto path = edited_mha("several_files", "ElementDataFile", name);
+        const auto e = io_error_of(path);
+        EXPECT_NE(e.find(path + ": MetaImage data in several files"), std::string::npos) << e;
+    }
+    {
+        const auto dir = voxsphere::testing::scratch_dir("fuzz_regression_test");
+        const auto path = (dir / "raw_list.mha").string();
+        std::ofstream(path, std::ios::binary)
+            << "NDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\nElementDataFile = LIST\n\n\n";
+        const auto e = io_error_of(path);
+        EXPECT_NE(e.find(path + ": MetaImage data in several files"), std::string::npos) << e;
+    }
+}
+
+// image_read_fuzz finding 5 (timeout): a NIfTI header with sform_code 1 and an sform offset of
+// -1.7e38 kept ITK's NIfTI reader in vnl_svd for minutes (> 100 s). The header's geometry is
+// now checked before ITK reads it. Generated: a NIfTI written by write_label_image, patched.
+TEST(FuzzRegressionTest, nifti_with_an_absurd_sform_is_refused_before_itk) {
+    const auto dir = voxsphere::testing::scratch_dir("fuzz_regression_test");
+    engine::LabelImage image;
+    image.frame.size = {6, 6, 6};
+    image.labels.assign(216, 1);
+    const auto write_patched = [&](const std::string& name, size_t at, float value) {
+        const auto path = (dir / (name + ".nii")).string();
+        io::write_label_image(image, path);
+        std::string b;
+        {
+            std::ifstream in(path, std::ios::binary);
+            b.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+        }
+        const int16_t sform_code = 1;
+        std::memcpy(b.data() + 254, &sform_code, 2);
+        std::memcpy(b.data() + at, &value, 4);
+        std::ofstream(path, std::ios::binary | std::ios::trunc) << b;
+        return path;
+    };
+    {  // the patch alone (sform_code 1, a sane offset) reads
+        const auto path = write_patched("sane_sform", 280 + 28, 12.5f);
+        EXPECT_EQ(io::read_label_image(path).labels.size(), 216u);
+    }
+    for (const float bad : {-1.7014118e38f, std::numeric_limits<float>::infinity(),
+                            std::numeric_limits<float>::quiet_NaN(), 2e9f}) {
+        SCOPED_TRACE(bad);
+        const auto path = write_patched("absurd_sform", 280 + 28, bad);
+        const auto t0 = std::chrono::steady_clock::now();
+        const auto e = io_error_of(path);
+        EXPECT_NE(e.find(path + ": invalid NIfTI srow value"), std::string::npos) << e;
+        EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 5.0);
+    }
+}
+
+// image_read_fuzz finding 6: a MetaImage header line of 300 characters (a field name ITK's MetaIO
+// does not know) overflowed MetaIO's 255-byte field name (strcpy: abort in __strcpy_chk); string
+// values (Comment, ObjectType, ...) go into such arrays too. Lines are now limited to 254
+// characters before ITK reads the header. Generated.
+TEST(FuzzRegressionTest, metaimage_header_lines_longer_than_metaio_arrays_are_refused) {
+    const auto dir = voxsphere::testing::scratch_dir("fuzz_regression_test");
+    const std::string tail =
+        "NDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n" +
+        std::string(8, '\1');
+    const std::vector<std::pair<std::string, std::string>> headers = {
+        {"long_name", "ObjectType0" + std::string(300, '\xe6') + "\n"},
+        {"long_comment", "Comment = " + std::string(290, 'c') + "\n"},
+        {"long_name_cr", "ObjectType = Image\r" + std::string(260, 'k') + " = 1\n"},
+    };
+    for (const auto& [name, head] : headers) {
+        SCOPED_TRACE(name);
+        const auto path = (dir / (name + ".mha")).string();
+        std::ofstream(path, std::ios::binary) << head << tail;
+        const auto e = io_error_of(path);
+        EXPECT_NE(e.find(path + ": MetaImage header line "), std::string::npos) << e;
+        EXPECT_NE(e.find("characters (at most 254)"), std::string::npos) << e;
+    }
+    // A comment of 254 characters is read.
+    const auto path = (dir / "comment_254.mha").string();
+    std::ofstream(path, std::ios::binary) << "Comment = " << std::string(244, 'c') << "\n" << tail;
+    EXPECT_EQ(io::read_label_image(path).labels.size(), 8u);
+}
+
+// image_read_fuzz finding 8 (timeout): "NDims\0=55000000000006" is NDims to MetaIO, which
+// compares field names as C strings; MetaIO also reads the number as a double ("1e9"). Generated.
+TEST(FuzzRegressionTest, metaimage_ndims_is_read_as_metaio_reads_it) {
+    const auto dir = voxsphere::testing::scratch_dir("fuzz_regression_test");
+    for (const std::string ndims : {std::string("NDims\0=55000000000006", 22), std::string("NDims = 1e9"),
+                                    std::string("NDims: 88888888"), std::string(" NDims\t= 17")}) {
+        SCOPED_TRACE(ndims);
+        const auto path = (dir / "ndims_variant.mha").string();
+        std::ofstream(path, std::ios::binary | std::ios::trunc)
+            << ndims << "\nDimSize = 6 6 6\nElementSpacing = 1 1 1\nElementType = MET_UCHAR\n"
+            << "ElementDataFile = LOCAL\n" << std::string(216, '\1');
+        const auto t0 = std::chrono::steady_clock::now();
+        const auto e = io_error_of(path);
+        EXPECT_NE(e.find(path + ": invalid MetaImage NDims"), std::string::npos) << e;
+        EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 5.0);
+    }
 }
