@@ -51,6 +51,11 @@ endif()
 if(VOXSPHERE_SANITIZE)
   target_compile_options(voxsphere_warnings INTERFACE -fsanitize=${VOXSPHERE_SANITIZE} -fno-omit-frame-pointer)
   target_link_options(voxsphere_warnings INTERFACE -fsanitize=${VOXSPHERE_SANITIZE})
+  # The runtimes' default options (suppressions in tests/sanitizers/), linked into each
+  # executable: voxsphere here, the tests in tests/CMakeLists.txt.
+  add_library(voxsphere_sanitizer_options OBJECT ${CMAKE_SOURCE_DIR}/tests/sanitizers/default_options.cpp)
+  target_compile_definitions(voxsphere_sanitizer_options PRIVATE
+    VOXSPHERE_SANITIZER_DIR="${CMAKE_SOURCE_DIR}/tests/sanitizers")
 endif()
 if(VOXSPHERE_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
@@ -101,6 +106,9 @@ target_compile_definitions(voxsphere_io PRIVATE ${HDF5_C_DEFINITIONS})
 file(GLOB VOXSPHERE_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/apps/*.cpp)
 add_executable(voxsphere ${VOXSPHERE_APP_SOURCES})
 target_link_libraries(voxsphere PRIVATE voxsphere_io voxsphere_stages CLI11::CLI11)
+if(VOXSPHERE_SANITIZE)
+  target_sources(voxsphere PRIVATE $<TARGET_OBJECTS:voxsphere_sanitizer_options>)
+endif()
 # MPI scale-out (apps/mpi.cpp; OpenMPI from Debian). Without it `run` is one process.
 option(VOXSPHERE_MPI "Build voxsphere run with MPI (mpirun -n K voxsphere run ...)" ON)
 if(VOXSPHERE_MPI)

@@ -9,17 +9,13 @@
 #       the engine's run graph (tests/engine/run_graph_test) and the parallel-determinism tests
 #       of the optimizer and the star-shaped path.
 # Suppressions (false positives and library leaks): tests/sanitizers/*.supp.
-# ctest passes the same options to each test (ENVIRONMENT, tests/CMakeLists.txt); they are also
-# exported here so that a test run by hand from this shell, and every process a test starts (the
-# voxsphere executable of the CLI tests), gets them.
+# The runtimes' options (these suppressions, halt on a UBSan report) are compiled into each
+# executable (tests/sanitizers/default_options.cpp), so they hold for a test run by hand and for
+# the voxsphere process a CLI test starts; *SAN_OPTIONS in the environment override them.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh --no-build
 JOBS=${VOXSPHERE_JOBS:-2}
-SUPP=$PWD/tests/sanitizers
-export UBSAN_OPTIONS="suppressions=$SUPP/ubsan.supp:print_stacktrace=1:halt_on_error=1"
-export LSAN_OPTIONS="suppressions=$SUPP/lsan.supp"
-export TSAN_OPTIONS="suppressions=$SUPP/tsan.supp:halt_on_error=1"
 if [ "${1:-}" = "--thread" ]; then
   shift
   cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \

@@ -12,18 +12,9 @@ target_compile_definitions(voxsphere_test_helpers INTERFACE
 # "slow"; `ctest -LE slow` is the quick suite. Slow tests get an hour of timeout (the shared-data
 # run with auto's hierarchy fallbacks is near the former 30 min).
 file(GLOB_RECURSE VOXSPHERE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
-# Under sanitizers: suppressions for false positives and leaks inside TBB, ITK's NRRD library and
-# HDF5 (tests/sanitizers/*.supp say which and why).
-set(VOXSPHERE_TEST_ENV "")
-if(VOXSPHERE_SANITIZE)
-  set(VOXSPHERE_TEST_ENV
-    "UBSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/sanitizers/ubsan.supp:print_stacktrace=1:halt_on_error=1"
-    "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/sanitizers/lsan.supp")
-  if(VOXSPHERE_SANITIZE MATCHES "thread")
-    list(APPEND VOXSPHERE_TEST_ENV
-      "TSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/sanitizers/tsan.supp:halt_on_error=1")
-  endif()
-endif()
+# Under sanitizers each test links tests/sanitizers/default_options.cpp: the runtimes' options
+# with the suppressions for false positives and leaks inside TBB, ITK's NRRD and MetaIO libraries
+# and HDF5 (tests/sanitizers/*.supp say which and why), also for the processes a test starts.
 
 # Quick tests left out of the sanitizer run in CI (scripts/sanitize.sh: ctest -LE 'slow|asan_skip')
 # because they take minutes under ASan; each is named with its reason in the README (issue #11).
@@ -34,18 +25,18 @@ foreach(src ${VOXSPHERE_TEST_SOURCES})
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE voxsphere_io voxsphere_stages voxsphere_test_helpers
     GTest::gtest GTest::gtest_main)
+  if(VOXSPHERE_SANITIZE)
+    target_sources(${name} PRIVATE $<TARGET_OBJECTS:voxsphere_sanitizer_options>)
+  endif()
   if(name STREQUAL "cli_test" OR name STREQUAL "bad_input_test" OR
      name MATCHES "^(report_|store_resume|scale_)")
     add_dependencies(${name} voxsphere)  # runs the executable
   endif()
   if(name MATCHES "_slow_")
-    gtest_discover_tests(${name} PROPERTIES LABELS slow TIMEOUT 3600
-      ENVIRONMENT "${VOXSPHERE_TEST_ENV}" DISCOVERY_TIMEOUT 60)
+    gtest_discover_tests(${name} PROPERTIES LABELS slow TIMEOUT 3600 DISCOVERY_TIMEOUT 60)
   elseif(name IN_LIST VOXSPHERE_ASAN_SKIP)
-    gtest_discover_tests(${name} PROPERTIES LABELS asan_skip TIMEOUT 600
-      ENVIRONMENT "${VOXSPHERE_TEST_ENV}" DISCOVERY_TIMEOUT 60)
+    gtest_discover_tests(${name} PROPERTIES LABELS asan_skip TIMEOUT 600 DISCOVERY_TIMEOUT 60)
   else()
-    gtest_discover_tests(${name} PROPERTIES TIMEOUT 600 ENVIRONMENT "${VOXSPHERE_TEST_ENV}"
-      DISCOVERY_TIMEOUT 60)
+    gtest_discover_tests(${name} PROPERTIES TIMEOUT 600 DISCOVERY_TIMEOUT 60)
   endif()
 endforeach()
