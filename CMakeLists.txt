@@ -53,6 +53,14 @@ if(VOXSPHERE_SANITIZE)
   target_link_options(voxsphere_warnings INTERFACE -fsanitize=${VOXSPHERE_SANITIZE})
   # The runtimes' default options (suppressions in tests/sanitizers/), linked into each
   # executable: voxsphere here, the tests in tests/CMakeLists.txt.
+  # oneTBB's flow graph header casts a destroyed task to its derived type before deallocating it
+  # (tests/sanitizers/ubsan.supp); the suppression did not hold for every run (a report from a
+  # worker thread came through now and then), so the one file that instantiates the flow graph is
+  # compiled without the vptr check.
+  if(VOXSPHERE_SANITIZE MATCHES "undefined")
+    set_source_files_properties(${CMAKE_SOURCE_DIR}/engine/run_graph.cpp PROPERTIES
+      COMPILE_OPTIONS -fno-sanitize=vptr)
+  endif()
   add_library(voxsphere_sanitizer_options OBJECT ${CMAKE_SOURCE_DIR}/tests/sanitizers/default_options.cpp)
   target_compile_definitions(voxsphere_sanitizer_options PRIVATE
     VOXSPHERE_SANITIZER_DIR="${CMAKE_SOURCE_DIR}/tests/sanitizers")

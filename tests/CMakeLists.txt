@@ -18,7 +18,14 @@ file(GLOB_RECURSE VOXSPHERE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURC
 
 # Quick tests left out of the sanitizer run in CI (scripts/sanitize.sh: ctest -LE 'slow|asan_skip')
 # because they take minutes under ASan; each is named with its reason in the README (issue #11).
-set(VOXSPHERE_ASAN_SKIP "")
+#   cli_test: the whole pipeline through the executable on every phantom (~100 s per test under
+#     ASan); the same stages run in process in pipeline_test, the CLI's error paths in
+#     bad_input_test, both kept.
+#   descriptors_test: rotation-invariance checks by quadrature (42 s in the normal build); the
+#     descriptor code runs in pipeline_test and search_test.
+#   store_resume_test: kills and resumes runs on timers and starts mpirun (OpenMPI's own
+#     allocations are reported as leaks); the store code runs in store_test and bad_input_test.
+set(VOXSPHERE_ASAN_SKIP cli_test descriptors_test store_resume_test)
 
 foreach(src ${VOXSPHERE_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)

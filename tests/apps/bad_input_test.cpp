@@ -439,7 +439,13 @@ TEST(BadInputTest, label_map_with_a_thousand_labels) {
     EXPECT_GT(done, 0);
     // 4.6–5.5 s alone on this 2-core machine; the bound only catches a hang or a quadratic
     // blow-up, with room for a loaded machine (26 s measured beside another engineer's tests).
-    EXPECT_LT(seconds, 90.0);
+    // Under AddressSanitizer the run is ~10x slower (192 s on the loaded machine): bound x10.
+#if defined(__SANITIZE_ADDRESS__)
+    constexpr double kBound = 900.0;
+#else
+    constexpr double kBound = 90.0;
+#endif
+    EXPECT_LT(seconds, kBound);
     std::printf("1000 labels: %lld done in %.1f s\n", static_cast<long long>(done), seconds);
 }
 
