@@ -83,7 +83,11 @@ endif()
 file(GLOB VOXSPHERE_ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/engine/*.cpp)
 add_library(voxsphere_engine STATIC ${VOXSPHERE_ENGINE_SOURCES})
 target_include_directories(voxsphere_engine PUBLIC ${CMAKE_SOURCE_DIR})
-target_compile_definitions(voxsphere_engine PUBLIC VOXSPHERE_VERSION="${VOXSPHERE_VERSION_STRING}")
+# The version (with the git hash, new at each commit) is defined only for the files that use it
+# (tests/CMakeLists.txt: store_test), not for every file: a define on every command line would make
+# every commit miss ccache's cache.
+set_source_files_properties(${CMAKE_SOURCE_DIR}/apps/main.cpp ${CMAKE_SOURCE_DIR}/io/store.cpp
+  PROPERTIES COMPILE_DEFINITIONS VOXSPHERE_VERSION="${VOXSPHERE_VERSION_STRING}")
 target_link_libraries(voxsphere_engine PUBLIC voxsphere_warnings TBB::tbb tomlplusplus::tomlplusplus)
 
 # --- stages: numerical kernels (Eigen, TBB, engine types only) --------------------------------

@@ -11,6 +11,8 @@ target_compile_definitions(voxsphere_test_helpers INTERFACE
 # Tests whose file name contains "_slow_" (or that set the label themselves) get the label
 # "slow"; `ctest -LE slow` is the quick suite. Slow tests get an hour of timeout (the shared-data
 # run with auto's hierarchy fallbacks is near the former 30 min).
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/io/store_test.cpp
+  PROPERTIES COMPILE_DEFINITIONS VOXSPHERE_VERSION="${VOXSPHERE_VERSION_STRING}")
 file(GLOB_RECURSE VOXSPHERE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 # Under sanitizers each test links tests/sanitizers/default_options.cpp: the runtimes' options
 # with the suppressions for false positives and leaks inside TBB, ITK's NRRD and MetaIO libraries
