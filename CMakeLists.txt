@@ -6,6 +6,30 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
+# ccache (Debian package `ccache`, scripts/setup.sh) as the compiler launcher when it is present and
+# works, so repeated CI builds (build/, build-asan/, build-tsan/) on one machine rebuild fast.
+# A missing or broken ccache just builds without it; -DVOXSPHERE_CCACHE=OFF turns it off.
+option(VOXSPHERE_CCACHE "Use ccache as the compiler launcher when it is found and works" ON)
+if(VOXSPHERE_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  find_program(VOXSPHERE_CCACHE_PROGRAM ccache)
+  if(VOXSPHERE_CCACHE_PROGRAM)
+    execute_process(COMMAND ${VOXSPHERE_CCACHE_PROGRAM} --version RESULT_VARIABLE _ccache_rc
+      OUTPUT_QUIET ERROR_QUIET)
+    if(_ccache_rc EQUAL 0)
+      # Paths under the source folder hashed relative to it (and the build folder's path left out
+      # of the hash of -g builds), so a fresh clone elsewhere — CI's — hits the cache of an
+      # earlier one. The cost: debug info of a hit names the first clone's build folder.
+      set(_ccache_launcher ${CMAKE_COMMAND} -E env CCACHE_BASEDIR=${CMAKE_SOURCE_DIR}
+          CCACHE_NOHASHDIR=true ${VOXSPHERE_CCACHE_PROGRAM})
+      set(CMAKE_C_COMPILER_LAUNCHER ${_ccache_launcher})
+      set(CMAKE_CXX_COMPILER_LAUNCHER ${_ccache_launcher})
+      message(STATUS "ccache: ${VOXSPHERE_CCACHE_PROGRAM}")
+    else()
+      message(STATUS "ccache: ${VOXSPHERE_CCACHE_PROGRAM} does not run, building without it")
+    endif()
+  endif()
+endif()
+
 option(VOXSPHERE_WERROR "Treat warnings as errors" OFF)
 set(VOXSPHERE_SANITIZE "" CACHE STRING "Sanitizer: address|undefined|thread or empty")
 option(VOXSPHERE_BUILD_TESTS "Build the tests" ON)
@@ -32,6 +56,19 @@ endif()
 if(VOXSPHERE_SANITIZE)
   target_compile_options(voxsphere_warnings INTERFACE -fsanitize=${VOXSPHERE_SANITIZE} -fno-omit-frame-pointer)
   target_link_options(voxsphere_warnings INTERFACE -fsanitize=${VOXSPHERE_SANITIZE})
+  # The runtimes' default options (suppressions in tests/sanitizers/), linked into each
+  # executable: voxsphere here, the tests in tests/CMakeLists.txt.
+  # oneTBB's flow graph header casts a destroyed task to its derived type before deallocating it
+  # (tests/sanitizers/ubsan.supp); the suppression did not hold for every run (a report from a
+  # worker thread came through now and then), so the one file that instantiates the flow graph is
+  # compiled without the vptr check.
+  if(VOXSPHERE_SANITIZE MATCHES "undefined")
+    set_source_files_properties(${CMAKE_SOURCE_DIR}/engine/run_graph.cpp PROPERTIES
+      COMPILE_OPTIONS -fno-sanitize=vptr)
+  endif()
+  add_library(voxsphere_sanitizer_options OBJECT ${CMAKE_SOURCE_DIR}/tests/sanitizers/default_options.cpp)
+  target_compile_definitions(voxsphere_sanitizer_options PRIVATE
+    VOXSPHERE_SANITIZER_DIR="${CMAKE_SOURCE_DIR}/tests/sanitizers")
 endif()
 if(VOXSPHERE_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
@@ -51,7 +88,11 @@ endif()
 file(GLOB VOXSPHERE_ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/engine/*.cpp)
 add_library(voxsphere_engine STATIC ${VOXSPHERE_ENGINE_SOURCES})
 target_include_directories(voxsphere_engine PUBLIC ${CMAKE_SOURCE_DIR})
-target_compile_definitions(voxsphere_engine PUBLIC VOXSPHERE_VERSION="${VOXSPHERE_VERSION_STRING}")
+# The version (with the git hash, new at each commit) is defined only for the files that use it
+# (tests/CMakeLists.txt: store_test), not for every file: a define on every command line would make
+# every commit miss ccache's cache.
+set_source_files_properties(${CMAKE_SOURCE_DIR}/apps/main.cpp ${CMAKE_SOURCE_DIR}/io/store.cpp
+  PROPERTIES COMPILE_DEFINITIONS VOXSPHERE_VERSION="${VOXSPHERE_VERSION_STRING}")
 target_link_libraries(voxsphere_engine PUBLIC voxsphere_warnings TBB::tbb tomlplusplus::tomlplusplus)
 
 # --- stages: numerical kernels (Eigen, TBB, engine types only) --------------------------------
@@ -82,6 +123,9 @@ target_compile_definitions(voxsphere_io PRIVATE ${HDF5_C_DEFINITIONS})
 file(GLOB VOXSPHERE_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/apps/*.cpp)
 add_executable(voxsphere ${VOXSPHERE_APP_SOURCES})
 target_link_libraries(voxsphere PRIVATE voxsphere_io voxsphere_stages CLI11::CLI11)
+if(VOXSPHERE_SANITIZE)
+  target_sources(voxsphere PRIVATE $<TARGET_OBJECTS:voxsphere_sanitizer_options>)
+endif()
 # MPI scale-out (apps/mpi.cpp; OpenMPI from Debian). Without it `run` is one process.
 option(VOXSPHERE_MPI "Build voxsphere run with MPI (mpirun -n K voxsphere run ...)" ON)
 if(VOXSPHERE_MPI)

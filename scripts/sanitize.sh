@@ -9,6 +9,9 @@
 #       the engine's run graph (tests/engine/run_graph_test) and the parallel-determinism tests
 #       of the optimizer and the star-shaped path.
 # Suppressions (false positives and library leaks): tests/sanitizers/*.supp.
+# The runtimes' options (these suppressions, halt on a UBSan report) are compiled into each
+# executable (tests/sanitizers/default_options.cpp), so they hold for a test run by hand and for
+# the voxsphere process a CLI test starts; *SAN_OPTIONS in the environment override them.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh --no-build
@@ -17,12 +20,20 @@ if [ "${1:-}" = "--thread" ]; then
   shift
   cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
         -DVOXSPHERE_SANITIZE=thread -DVOXSPHERE_BUILD_BENCHMARKS=OFF
+  start=$SECONDS
   cmake --build build-tsan -j"$JOBS" --target run_graph_test optimize_test starshaped_test
+  echo "sanitize: TSan build $((SECONDS - start)) s"
+  start=$SECONDS
   ctest --test-dir build-tsan --output-on-failure -j"$JOBS" -LE slow \
         -R 'RunGraphTest|results_do_not_depend_on_the_thread_count|same_seed_and_threads' "$@"
+  echo "sanitize: TSan tests $((SECONDS - start)) s"
   exit
 fi
 cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
       -DVOXSPHERE_SANITIZE=address,undefined -DVOXSPHERE_BUILD_BENCHMARKS=OFF
+start=$SECONDS
 cmake --build build-asan -j"$JOBS"
+echo "sanitize: ASan+UBSan build $((SECONDS - start)) s"
+start=$SECONDS
 ctest --test-dir build-asan --output-on-failure -j"$JOBS" -LE 'slow|asan_skip' "$@"
+echo "sanitize: ASan+UBSan quick suite $((SECONDS - start)) s"
