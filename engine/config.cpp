@@ -41,10 +41,14 @@ std::vector<Field> fields(Config& c) {
         {"clusters.min_size", &c.clusters.min_size},
         {"clusters.max_rounds", &c.clusters.max_rounds},
         {"clusters.fair_share", &c.clusters.fair_share},
+        {"clusters.min_gain", &c.clusters.min_gain},
+        {"clusters.patience", &c.clusters.patience},
         {"convex.min_depth", &c.convex.min_depth},
         {"convex.lateral_weight", &c.convex.lateral_weight},
         {"convex.tipward_weight", &c.convex.tipward_weight},
         {"convex.symmetry", &c.convex.symmetry},
+        {"convex.min_decades", &c.convex.min_decades},
+        {"convex.backoff_rounds", &c.convex.backoff_rounds},
         {"hierarchy.clusters", &c.hierarchy.clusters},
         {"hierarchy.base_vertices", &c.hierarchy.base_vertices},
         {"hierarchy.level_fraction", &c.hierarchy.level_fraction},
@@ -270,11 +274,15 @@ void validate(const Config& c) {
     if (cl.min_size < 1) bad("clusters.min_size", "must be >= 1");
     if (cl.max_rounds < 0) bad("clusters.max_rounds", "must be >= 0");
     if (!(cl.fair_share > 0.0)) bad("clusters.fair_share", "must be positive");
+    if (!(cl.min_gain >= 1.0)) bad("clusters.min_gain", "must be >= 1");
+    if (cl.patience < 1) bad("clusters.patience", "must be >= 1");
     if (c.convex.min_depth < 1) bad("convex.min_depth", "must be >= 1");
     if (!(c.convex.lateral_weight > 0.0 && c.convex.lateral_weight <= 1.0))
         bad("convex.lateral_weight", "must be in (0, 1]");
     if (!(c.convex.tipward_weight > 0.0 && c.convex.tipward_weight <= 1.0))
         bad("convex.tipward_weight", "must be in (0, 1]");
+    if (!(c.convex.min_decades >= 0.0)) bad("convex.min_decades", "must be >= 0");
+    if (c.convex.backoff_rounds < 0) bad("convex.backoff_rounds", "must be >= 0");
     if (c.param.graph != "triangles" && c.param.graph != "quads")
         bad("param.graph", "must be triangles or quads");
     if (c.param.solver != "auto" && c.param.solver != "cholesky" && c.param.solver != "cholmod" &&

@@ -41,8 +41,10 @@ struct Config {
     struct Clusters {
         double probability = 0.01;  ///< cluster edges: shorter than a uniform map has with this p
         int32_t min_size = 4;       ///< smaller groups are not clusters
-        int32_t max_rounds = 20;    ///< detect → resolve rounds
+        int32_t max_rounds = 100;   ///< detect → resolve rounds
         double fair_share = 1.0;    ///< a cluster's image is at most this × its uniform share
+        double min_gain = 1.1;      ///< rounds stop once `patience` rounds in a row raised the
+        int32_t patience = 3;       ///< best min area ratio by less than this factor
     } clusters;
     /// Convex-combination weights in pre-detected cluster regions (stages/convex.h; Paper III).
     struct Convex {
@@ -50,6 +52,8 @@ struct Config {
         double lateral_weight = 0.3;   ///< η: weight of a same-ring neighbour inside a region
         double tipward_weight = 0.3;   ///< β: weight of a neighbour nearer the region's tip
         bool symmetry = true;          ///< the rotational-symmetry search (Fig. 3.6)
+        double min_decades = 1.0;      ///< branches predicted to shrink less (decades) are no regions
+        int32_t backoff_rounds = 0;    ///< softening rounds of regions on flips (0: off)
     } convex;
     /// Coarse-to-fine hierarchy of Paper IV (stages/hierarchy.h; thesis §3.4).
     struct HierarchyCfg {

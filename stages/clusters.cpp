@@ -1,6 +1,7 @@
 #include "stages/clusters.h"
 
 #include <algorithm>
+#include <limits>
 #include <cmath>
 #include <numbers>
 #include <numeric>
@@ -158,8 +159,47 @@ engine::ClusterReport resolve_clusters(const engine::Adjacency& graph,
     report.area_ratio_min_before = before.area_ratio_min;
     report.area_ratio_max_before = before.area_ratio_max;
 
+    // Per-triangle area ratios r_t = (E_t/4π)/(A_t/A): the global minimum is what a transform
+    // must raise (issue #4 measures it), so clusters are taken in order of their smallest r_t.
+    const size_t nf = triangles.size() / 3;
+    std::vector<double> surface_share(nf, 0.0);
+    {
+        double total = 0.0;
+        for (size_t t = 0; t < nf; ++t) {
+            const double* a = &vertices[3 * static_cast<size_t>(triangles[3 * t])];
+            const double* b = &vertices[3 * static_cast<size_t>(triangles[3 * t + 1])];
+            const double* d = &vertices[3 * static_cast<size_t>(triangles[3 * t + 2])];
+            const double e1[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
+            const double e2[3] = {d[0] - a[0], d[1] - a[1], d[2] - a[2]};
+            surface_share[t] = 0.5 * std::sqrt(std::pow(e1[1] * e2[2] - e1[2] * e2[1], 2) +
+                                               std::pow(e1[2] * e2[0] - e1[0] * e2[2], 2) +
+                                               std::pow(e1[0] * e2[1] - e1[1] * e2[0], 2));
+            total += surface_share[t];
+        }
+        for (double& x : surface_share) x /= total;
+    }
+    auto ratios = [&](std::span<const double> map) {
+        auto r = spherical_areas(map, triangles);
+        for (size_t t = 0; t < nf; ++t)
+            r[t] = surface_share[t] > 0.0
+                       ? std::max(r[t], 1e-300) / (4.0 * std::numbers::pi * surface_share[t])
+                       : std::numeric_limits<double>::infinity();
+        return r;
+    };
+    auto min_of = [](const std::vector<double>& r) {
+        return r.empty() ? 1.0 : *std::min_element(r.begin(), r.end());
+    };
+
     int64_t flips = before.flips;
-    std::vector<double> trial;
+    std::vector<double> trial, best;
+    std::vector<double> ratio = ratios(sphere);
+    double current_min = min_of(ratio);
+    // The map of the best global min ratio seen after a round (a round may lower it when one
+    // cluster's transform shrinks another's and that one's is then rejected).
+    std::vector<double> kept = sphere;
+    double kept_min = current_min;
+    int64_t kept_flips = flips;
+    int32_t stalled = 0;
     for (int32_t round = 0; round < options.max_rounds; ++round) {
         const Clusters c =
             detect_clusters(graph, sphere, report.cluster_edge_length, options.min_size);
@@ -170,63 +210,118 @@ engine::ClusterReport resolve_clusters(const engine::Adjacency& graph,
         report.clusters_after = static_cast<int32_t>(c.sizes.size());
         if (c.sizes.empty()) break;
         ++report.rounds;
-        // Members per cluster, then one transform per cluster from the current map.
+        // Members per cluster and each cluster's smallest ratio (triangles with a corner in it).
         std::vector<std::vector<int32_t>> members(c.sizes.size());
         for (int32_t v = 0; v < n; ++v)
             if (c.label[v] >= 0) members[c.label[v]].push_back(v);
+        std::vector<double> cluster_min(c.sizes.size(), std::numeric_limits<double>::infinity());
+        std::vector<std::vector<int64_t>> touching(c.sizes.size());  // triangles with a corner in k
+        for (size_t t = 0; t < nf; ++t)
+            for (int k = 0; k < 3; ++k) {
+                const int32_t l = c.label[static_cast<size_t>(triangles[3 * t + k])];
+                if (l < 0) continue;
+                if (touching[l].empty() || touching[l].back() != static_cast<int64_t>(t))
+                    touching[l].push_back(static_cast<int64_t>(t));
+                cluster_min[l] = std::min(cluster_min[l], ratio[t]);
+            }
+        std::vector<int32_t> order(c.sizes.size());
+        std::iota(order.begin(), order.end(), 0);
+        std::stable_sort(order.begin(), order.end(),
+                         [&](int32_t a, int32_t b) { return cluster_min[a] < cluster_min[b]; });
         int32_t accepted = 0;
-        for (size_t k = 0; k < members.size(); ++k) {
-            Geometry g{};
-            double sum[3] = {0, 0, 0};
-            for (const int32_t v : members[k])
-                for (int d = 0; d < 3; ++d) sum[d] += sphere[3 * v + d];
-            const double len = std::sqrt(sum[0] * sum[0] + sum[1] * sum[1] + sum[2] * sum[2]);
-            if (!(len > 0.0)) continue;
-            for (int d = 0; d < 3; ++d) g.centre[d] = sum[d] / len;
-            g.radius = 0.0;
+        for (const int32_t k : order) {
             double log_sum = 0.0;
             int64_t edges = 0;
-            for (const int32_t v : members[k]) {
-                g.radius = std::max(g.radius, angle(g.centre, &sphere[3 * v]));
+            for (const int32_t v : members[k])
                 for (const int32_t u : graph.of(v)) {
-                    if (u < v || c.label[u] != static_cast<int32_t>(k)) continue;
+                    if (u < v || c.label[u] != k) continue;
                     const double l = angle(&sphere[3 * v], &sphere[3 * u]);
                     if (l < report.cluster_edge_length && l > 0.0) {
                         log_sum += std::log(l);
                         ++edges;
                     }
                 }
-            }
             if (edges == 0) continue;
+            // v along the cluster's mean direction (the thesis). The centroid of the cluster's
+            // smallest triangle (an exponential cluster's densest point) was tried as a second
+            // candidate: the same min ratios on the 37 clustered objects of ../shared/data.
+            double dir[3] = {0, 0, 0};
+            for (const int32_t v : members[k])
+                for (int d = 0; d < 3; ++d) dir[d] += sphere[3 * v + d];
+            // A transform must raise the cluster's own smallest ratio (it shrinks the far side
+            // of the sphere by up to 4×, which may hold another cluster's: that one comes next).
+            auto own_min = [&](std::span<const double> map) {
+                double m = std::numeric_limits<double>::infinity();
+                for (const int64_t t : touching[k]) {
+                    const auto i = static_cast<size_t>(t);
+                    const double e = spherical_triangle_area(
+                        &map[3 * static_cast<size_t>(triangles[3 * i])],
+                        &map[3 * static_cast<size_t>(triangles[3 * i + 1])],
+                        &map[3 * static_cast<size_t>(triangles[3 * i + 2])]);
+                    m = std::min(m, surface_share[i] > 0.0
+                                        ? std::max(e, 1e-300) /
+                                              (4.0 * std::numbers::pi * surface_share[i])
+                                        : std::numeric_limits<double>::infinity());
+                }
+                return m;
+            };
+            const double len = std::sqrt(dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]);
+            if (!(len > 0.0)) continue;
+            Geometry g{};
+            for (int d = 0; d < 3; ++d) g.centre[d] = dir[d] / len;
+            g.radius = 0.0;
+            for (const int32_t v : members[k])
+                g.radius = std::max(g.radius, angle(g.centre, &sphere[3 * v]));
             g.edge = std::exp(log_sum / static_cast<double>(edges));
             // Just inside the kernel of the map's polyhedron along c: no triangle flips.
             const double limit = max_shift(sphere, triangles, g.centre);
-            double a = std::min(shift(g, report.uniform_edge_length, c.sizes[k], n,
-                                      options.fair_share),
-                                1.0 - 1.1 * (1.0 - limit));
-            // Rounding guard: a retry magnifies 10× less (1 − a grows tenfold).
+            double a = std::min(
+                shift(g, report.uniform_edge_length, c.sizes[k], n, options.fair_share),
+                1.0 - 1.1 * (1.0 - limit));
+            // Rejected (flips, or the cluster's smallest ratio does not rise): a smaller |v|
+            // (1 − a tenfold).
+            bool found = false;
+            int64_t found_flips = flips;
             for (int attempt = 0; attempt < 6 && a > 0.0;
                  ++attempt, a = std::max(0.0, 1.0 - 10.0 * (1.0 - a))) {
                 trial = sphere;
                 const double v[3] = {a * g.centre[0], a * g.centre[1], a * g.centre[2]};
                 transform_sphere(trial, v);
                 const int64_t f = count_flips(trial, triangles);
-                if (f <= flips) {
-                    sphere.swap(trial);
-                    flips = f;
-                    ++report.transforms;
-                    ++accepted;
+                if (f <= flips && own_min(trial) > cluster_min[k]) {
+                    best.swap(trial);
+                    found_flips = f;
+                    found = true;
                     break;
                 }
                 ++report.rejected;
             }
+            if (!found) continue;
+            sphere.swap(best);
+            flips = found_flips;
+            ratio = ratios(sphere);
+            current_min = min_of(ratio);
+            ++report.transforms;
+            ++accepted;
+        }
+        const double previous_best = kept_min;
+        if (current_min > kept_min) {
+            kept = sphere;
+            kept_min = current_min;
+            kept_flips = flips;
         }
         if (accepted == 0) break;
-        if (round + 1 == options.max_rounds)
+        // Stopping rule: `patience` rounds in a row that raised the best global min ratio by
+        // less than min_gain (a round may lower it: one cluster's T_v shrinks the far side).
+        stalled = kept_min >= options.min_gain * previous_best ? 0 : stalled + 1;
+        if (stalled >= options.patience || round + 1 == options.max_rounds) {
             report.clusters_after = static_cast<int32_t>(
                 detect_clusters(graph, sphere, report.cluster_edge_length, options.min_size)
                     .sizes.size());
+            break;
+        }
     }
+    if (current_min < kept_min && kept_flips <= flips) sphere.swap(kept);
     const auto after = compute_map_metrics(vertices, triangles, sphere);
     report.flips_after = after.flips;
     report.area_ratio_min_after = after.area_ratio_min;

@@ -1,10 +1,13 @@
 #include "stages/convex.h"
 
 #include <algorithm>
+#include <cmath>
+#include <numbers>
 #include <string>
 
 #include "engine/errors.h"
 #include "engine/graph_util.h"
+#include "stages/metrics.h"
 
 namespace voxsphere::stages {
 namespace {
@@ -95,6 +98,51 @@ ConvexWeights convex_weights(const engine::Adjacency& graph, int32_t north, int3
         branches[b] = std::move(queue);
         result.branches.push_back(static_cast<int32_t>(branches[b].size()));
     }
+    // The cheap test (ours; the thesis is silent): a harmonic function on a tube whose distance
+    // rings hold m vertices loses its variation across the tube like exp(−2π/m) per ring (the
+    // lowest Fourier mode around a cylinder of circumference m), so the image of a dead end
+    // shrinks by exp(−D), D = Σ 2π/m_k along its layer components from the root to a tip (the
+    // largest over its forks). A short wide bump (bent_bar's bend) has a small D and is no
+    // cluster: its branch is dropped before any weight changes.
+    std::vector<int32_t> comp_size(static_cast<size_t>(ncomp), 0);
+    for (int32_t v = 0; v < n; ++v) ++comp_size[comp[v]];
+    std::vector<double> comp_decay(static_cast<size_t>(ncomp), -1.0);
+    std::vector<int32_t> by_layer;
+    std::vector<std::vector<int32_t>> kept;
+    for (size_t b = 0; b < branches.size(); ++b) {
+        by_layer = branches[b];
+        std::stable_sort(by_layer.begin(), by_layer.end(),
+                         [&](int32_t x, int32_t y) { return dist[x] < dist[y]; });
+        double decay = 0.0;
+        for (const int32_t v : by_layer) {
+            const int32_t c = comp[v];
+            if (comp_decay[c] < 0.0) {
+                double below = 0.0;  // the root component: nothing below inside the branch
+                for (const int32_t u : graph.of(v))
+                    if (dist[u] == dist[v] - 1 && member[u] == static_cast<int32_t>(b))
+                        below = std::max(below, comp_decay[comp[u]]);
+                comp_decay[c] = below + 2.0 * std::numbers::pi / comp_size[c];
+            } else {
+                for (const int32_t u : graph.of(v))
+                    if (dist[u] == dist[v] - 1 && member[u] == static_cast<int32_t>(b))
+                        comp_decay[c] = std::max(comp_decay[c], comp_decay[comp[u]] +
+                                                                    2.0 * std::numbers::pi /
+                                                                        comp_size[c]);
+            }
+            decay = std::max(decay, comp_decay[c]);
+        }
+        const double decades = decay / std::numbers::ln10;
+        result.branch_decades.push_back(decades);
+        if (decades < options.min_decades) {
+            for (const int32_t v : branches[b]) member[v] = -2;  // dropped
+            continue;
+        }
+        for (const int32_t v : branches[b]) member[v] = static_cast<int32_t>(kept.size());
+        kept.push_back(std::move(branches[b]));
+    }
+    branches = std::move(kept);
+    for (int32_t& m : member)
+        if (m == -2) m = -1;
 
     // Symmetry search and weights per region, by rings of distance from the branch's tip.
     result.branch = member;
@@ -155,6 +203,73 @@ ConvexWeights convex_weights(const engine::Adjacency& graph, int32_t north, int3
         }
     }
     return result;
+}
+
+std::vector<int32_t> regions_on_flips(const ConvexWeights& weights,
+                                      std::span<const int32_t> triangles,
+                                      std::span<const double> sphere) {
+    std::vector<uint8_t> hit(weights.sizes.size(), 0);
+    for (size_t t = 0; t + 2 < triangles.size(); t += 3) {
+        const double* a = &sphere[3 * static_cast<size_t>(triangles[t])];
+        const double* b = &sphere[3 * static_cast<size_t>(triangles[t + 1])];
+        const double* c = &sphere[3 * static_cast<size_t>(triangles[t + 2])];
+        const double det = a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) +
+                           a[2] * (b[0] * c[1] - b[1] * c[0]);
+        if (det > 0.0) continue;
+        for (int k = 0; k < 3; ++k) {
+            const int32_t r = weights.region[static_cast<size_t>(triangles[t + k])];
+            if (r >= 0) hit[static_cast<size_t>(r)] = 1;
+        }
+    }
+    std::vector<int32_t> out;
+    for (size_t r = 0; r < hit.size(); ++r)
+        if (hit[r]) out.push_back(static_cast<int32_t>(r));
+    return out;
+}
+
+std::vector<int32_t> regions_below(const ConvexWeights& weights, std::span<const double> vertices,
+                                   std::span<const int32_t> triangles,
+                                   std::span<const double> sphere, double ratio) {
+    const size_t nf = triangles.size() / 3;
+    std::vector<double> area(nf, 0.0);
+    double total = 0.0;
+    for (size_t t = 0; t < nf; ++t) {
+        const double* a = &vertices[3 * static_cast<size_t>(triangles[3 * t])];
+        const double* b = &vertices[3 * static_cast<size_t>(triangles[3 * t + 1])];
+        const double* c = &vertices[3 * static_cast<size_t>(triangles[3 * t + 2])];
+        const double e[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
+        const double f[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+        area[t] = 0.5 * std::hypot(e[1] * f[2] - e[2] * f[1], e[2] * f[0] - e[0] * f[2],
+                                   e[0] * f[1] - e[1] * f[0]);
+        total += area[t];
+    }
+    const auto spherical = spherical_areas(sphere, triangles);
+    std::vector<uint8_t> hit(weights.sizes.size(), 0);
+    for (size_t t = 0; t < nf; ++t) {
+        if (!(area[t] > 0.0)) continue;
+        const double r = (spherical[t] / (4.0 * std::numbers::pi)) / (area[t] / total);
+        if (!(r < ratio)) continue;
+        for (int k = 0; k < 3; ++k) {
+            const int32_t g = weights.region[static_cast<size_t>(triangles[3 * t + k])];
+            if (g >= 0) hit[static_cast<size_t>(g)] = 1;
+        }
+    }
+    std::vector<int32_t> out;
+    for (size_t g = 0; g < hit.size(); ++g)
+        if (hit[g]) out.push_back(static_cast<int32_t>(g));
+    return out;
+}
+
+void soften_region(const engine::Adjacency& graph, ConvexWeights& weights, int32_t region,
+                   double t) {
+    if (!(t >= 0.0 && t <= 1.0))
+        throw engine::InvalidInput("soften_region: t must be in [0, 1]");
+    const int32_t n = graph.vertex_count();
+    for (int32_t v = 0; v < n; ++v) {
+        if (weights.region[v] != region) continue;
+        for (int32_t k = graph.offsets[v]; k < graph.offsets[v + 1]; ++k)
+            weights.weights[k] = 1.0 + t * (weights.weights[k] - 1.0);
+    }
 }
 
 }  // namespace voxsphere::stages

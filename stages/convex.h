@@ -1,6 +1,10 @@
 #pragma once
 /// Paper III (thesis §3.3): cluster regions pre-detected on the surface graph, and
-/// convex-combination weights there that keep the initial map from collapsing them.
+/// convex-combination weights there that keep the initial map from collapsing them. Ours where
+/// the thesis is silent: a cheap test that keeps dead ends which a harmonic map does not shrink
+/// out of the regions (ConvexOptions::min_decades), and helpers with which the pipeline softens
+/// the weights of regions that leave flips or a smaller min area ratio than the harmonic map
+/// (regions_on_flips, regions_below, soften_region; config convex.backoff_rounds).
 #include <cstdint>
 #include <span>
 #include <vector>
@@ -22,6 +26,10 @@ struct ConvexOptions {
     /// The local search for rotational symmetry (Fig. 3.6) that extends each region along its
     /// axis; off: the pre-detected branches alone.
     bool symmetry = true;
+    /// The cheap cluster test: a branch is a region only if its predicted length shrink
+    /// exp(−Σ 2π/m_k) (m_k: vertices of its distance-layer components, convex.cpp) is at least
+    /// this many decades; 0 keeps every branch (Paper IV's pre-detection).
+    double min_decades = 0.0;
 };
 
 /// Regions and weights. `weights` is aligned with graph.neighbors (w_vu at the entry of u in
@@ -33,7 +41,28 @@ struct ConvexWeights {
     std::vector<int32_t> sizes;
     std::vector<int32_t> branches;
     std::vector<int32_t> branch;  ///< #V: the pre-detected branch of each vertex (−1 outside)
+    /// Per pre-detected branch (aligned with `branches`): its predicted shrink in decades;
+    /// branches below ConvexOptions::min_decades are not regions (and not in `branch`).
+    std::vector<double> branch_decades;
 };
+
+/// The regions (ConvexWeights::region) with a corner of a flipped triangle of `sphere`
+/// (#V×3; det ≤ 0 as in count_flips), ascending.
+[[nodiscard]] std::vector<int32_t> regions_on_flips(const ConvexWeights& weights,
+                                                    std::span<const int32_t> triangles,
+                                                    std::span<const double> sphere);
+
+/// The regions with a corner of a triangle whose area ratio r_t = (E_t/4π)/(A_t/A) on `sphere`
+/// is below `ratio` (`vertices`: the surface, #V×3), ascending.
+[[nodiscard]] std::vector<int32_t> regions_below(const ConvexWeights& weights,
+                                                 std::span<const double> vertices,
+                                                 std::span<const int32_t> triangles,
+                                                 std::span<const double> sphere, double ratio);
+
+/// Weights of `region` moved towards uniform: w ← 1 + t·(w − 1) for t in [0, 1] (t = 0: the
+/// region is harmonic again). Rows stay convex combinations (positive weights).
+void soften_region(const engine::Adjacency& graph, ConvexWeights& weights, int32_t region,
+                   double t);
 
 /// Pre-detection (thesis §3.3): graph distance to the south pole; the connected components of
 /// each distance layer; a component whose layers upward never reach the north pole is a dead

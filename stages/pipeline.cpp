@@ -197,6 +197,7 @@ ConvexOptions convex_options(const engine::Config& config, bool symmetry) {
     o.lateral_weight = config.convex.lateral_weight;
     o.tipward_weight = config.convex.tipward_weight;
     o.symmetry = symmetry;
+    o.min_decades = config.convex.min_decades;
     return o;
 }
 
@@ -218,6 +219,8 @@ void resolve_record_clusters(const engine::Adjacency& graph, const engine::Confi
         o.min_size = config.clusters.min_size;
         o.max_rounds = config.clusters.max_rounds;
         o.fair_share = config.clusters.fair_share;
+        o.min_gain = config.clusters.min_gain;
+        o.patience = config.clusters.patience;
         // The triangles' edge graph: the harmonic systems' graph unless param.graph=quads.
         engine::Adjacency triangle_graph;
         if (config.param.graph != "triangles")
@@ -273,14 +276,61 @@ void initial_map(const engine::Adjacency& graph, const engine::Config& config,
         record.longitude_report = lon.report;
         require_converged(lon.report, "longitude");
         record.sphere = spherical_to_cartesian(record.theta, record.phi);
-        if (record.method == "convex") {
+    });
+    if (record.method == "convex") {
+        timed(record, "clusters", [&] {
+            // Regions whose weights made a map with more flips than the harmonic one, or a
+            // smaller min area ratio (weights on a dead end that is no cluster), are softened
+            // towards uniform: the change halves per round, the last round makes them harmonic.
+            const auto original = convex.weights;
+            std::vector<double> strength(convex.sizes.size(), 1.0);
+            const auto& c = record.clusters;
+            auto score = [&](std::span<const double> map) {
+                const auto m = compute_map_metrics(surface.vertices, surface.triangles, map);
+                return std::pair<int64_t, double>{m.flips, m.area_ratio_min};
+            };
+            auto [flips, ratio] = score(record.sphere);
+            for (int32_t round = 0; round < config.convex.backoff_rounds &&
+                                    (flips > c.flips_before || ratio < c.area_ratio_min_before);
+                 ++round) {
+                const auto hit =
+                    flips > c.flips_before
+                        ? regions_on_flips(convex, surface.triangles, record.sphere)
+                        : regions_below(convex, surface.vertices, surface.triangles,
+                                        record.sphere, c.area_ratio_min_before);
+                if (hit.empty()) break;  // outside every region
+                for (const int32_t r : hit)
+                    strength[r] = round + 1 == config.convex.backoff_rounds ? 0.0
+                                                                            : 0.5 * strength[r];
+                auto trial = convex;
+                trial.weights = original;
+                for (size_t r = 0; r < strength.size(); ++r)
+                    soften_region(graph, trial, static_cast<int32_t>(r), strength[r]);
+                auto lat = solve_latitude(graph, record.north, record.south, solve, trial.weights);
+                require_converged(lat.report, "latitude");
+                auto lon = solve_longitude(graph, lat.theta, record.north, record.south, solve,
+                                           trial.weights);
+                require_converged(lon.report, "longitude");
+                auto sphere = spherical_to_cartesian(lat.theta, lon.phi);
+                const auto [f, r] = score(sphere);
+                ++record.clusters.rounds;  // softening rounds (Paper II: detect rounds)
+                if (f > flips || (f == flips && !(r > ratio))) continue;  // soften further
+                flips = f;
+                ratio = r;
+                convex = std::move(trial);
+                record.theta = std::move(lat.theta);
+                record.phi = std::move(lon.phi);
+                record.latitude_report = lat.report;
+                record.longitude_report = lon.report;
+                record.sphere = std::move(sphere);
+            }
             // The figures of the map the weights gave (the harmonic map is not computed).
             const auto m = compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
             record.clusters.flips_after = m.flips;
             record.clusters.area_ratio_min_after = m.area_ratio_min;
             record.clusters.area_ratio_max_after = m.area_ratio_max;
-        }
-    });
+        });
+    }
     if (record.method == "cluster_resolve") resolve_record_clusters(graph, config, record);
 }
 

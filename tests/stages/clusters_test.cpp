@@ -149,7 +149,9 @@ TEST(ClustersTest, protrusions_clusters_are_found_and_transformed_within_the_emb
     ASSERT_EQ(c.sizes.size(), 2u);
     EXPECT_EQ(c.sizes[0], 281);
     EXPECT_GT(c.transforms, 0);
-    EXPECT_EQ(c.rejected, 0);  // a is chosen inside the polyhedron: no trial flips
+    // a is chosen inside the polyhedron; trials are rejected only when the second candidate
+    // direction (the smallest triangle's) does not beat the first (the cluster's mean).
+    EXPECT_LE(c.rejected, 6 * 2 * c.transforms);
     EXPECT_EQ(c.flips_after, 0);
     EXPECT_EQ(r.metrics.flips, 0);
     EXPECT_NEAR(r.metrics.spherical_area_sum, 4 * M_PI, 1e-9);

@@ -146,3 +146,74 @@ TEST(ConvexTest, protrusion_regions_are_found_and_their_cluster_is_reduced) {
     EXPECT_EQ(o.metrics.flips, 0);
     EXPECT_LE(o.metrics.area_distortion, 0.1) << o.optimize.termination;
 }
+
+TEST(ConvexTest, cheap_test_drops_dead_ends_that_do_not_shrink) {
+    // bent_bar's bend is a dead end of ~130 vertices whose harmonic image is no cluster (min
+    // ratio 0.065): its predicted shrink exp(−Σ 2π/m_k) is under one decade (measured 0.76)
+    // while each protrusion's is ~6 decades (their harmonic min ratio is 5.6e-15).
+    engine::Config config;
+    config.convex.min_decades = 0.0;
+    for (const char* id : {"bent_bar", "protrusions"}) {
+        SCOPED_TRACE(id);
+        engine::ObjectRecord r;
+        config.param.method = "harmonic";
+        config.optimize.enabled = false;
+        config.sh.degree = 1;
+        config.sh.error_degrees = {1};
+        stages::run_pipeline(engine::demo_phantom(id).image, 0, config, r);
+        ASSERT_TRUE(r.failed_stage.empty()) << r.reason;
+        const auto g = engine::adjacency_from_triangles(r.surface.triangles,
+                                                        r.surface.vertex_count());
+        stages::ConvexOptions all;
+        all.min_decades = 0.0;
+        const auto w = stages::convex_weights(g, r.north, r.south, all);
+        ASSERT_FALSE(w.branches.empty());
+        ASSERT_EQ(w.branch_decades.size(), w.branches.size());
+        stages::ConvexOptions cheap;
+        cheap.min_decades = 1.0;
+        const auto k = stages::convex_weights(g, r.north, r.south, cheap);
+        ASSERT_EQ(k.branch_decades, w.branch_decades);
+        const bool bent = std::string(id) == "bent_bar";
+        for (const double d : w.branch_decades) {
+            if (bent) EXPECT_LT(d, 1.0);
+            else EXPECT_GT(d, 3.0);
+        }
+        EXPECT_EQ(k.sizes.size(), bent ? 0u : w.sizes.size());
+        if (bent) {
+            for (const double x : k.weights) EXPECT_EQ(x, 1.0);
+            for (const int32_t b : k.branch) EXPECT_EQ(b, -1);
+        }
+    }
+}
+
+TEST(ConvexTest, softening_a_region_moves_its_weights_to_uniform) {
+    const auto r = voxsphere::testing::map_record("protrusions", "harmonic", false);
+    const auto g = engine::adjacency_from_triangles(r.surface.triangles, r.surface.vertex_count());
+    const auto w0 = stages::convex_weights(g, r.north, r.south);
+    ASSERT_EQ(w0.sizes.size(), 2u);
+    auto w = w0;
+    stages::soften_region(g, w, 0, 0.5);
+    for (size_t k = 0; k < w.weights.size(); ++k) {
+        const auto v = static_cast<size_t>(
+            std::upper_bound(g.offsets.begin(), g.offsets.end(), static_cast<int32_t>(k)) -
+            g.offsets.begin() - 1);
+        const double expect = w0.region[v] == 0 ? 1.0 + 0.5 * (w0.weights[k] - 1.0) : w0.weights[k];
+        EXPECT_DOUBLE_EQ(w.weights[k], expect) << k;
+        EXPECT_GT(w.weights[k], 0.0);
+    }
+    stages::soften_region(g, w, 0, 0.0);
+    stages::soften_region(g, w, 1, 0.0);
+    for (const double x : w.weights) EXPECT_DOUBLE_EQ(x, 1.0);
+    EXPECT_THROW(stages::soften_region(g, w, 0, 1.5), engine::InvalidInput);
+    // No flips on the harmonic map: no region is on one; a flipped triangle in region 1 is.
+    EXPECT_TRUE(stages::regions_on_flips(w0, r.surface.triangles, r.sphere).empty());
+    auto sphere = r.sphere;
+    for (size_t t = 0; t < r.surface.triangles.size(); t += 3) {
+        const int32_t a = r.surface.triangles[t];
+        if (w0.region[a] != 1) continue;
+        for (int d = 0; d < 3; ++d) sphere[3 * a + d] = -sphere[3 * a + d];  // antipode
+        break;
+    }
+    EXPECT_EQ(stages::regions_on_flips(w0, r.surface.triangles, sphere),
+              std::vector<int32_t>{1});
+}
