@@ -7,12 +7,14 @@
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <exception>
 #include <map>
 #include <string>
 #include <vector>
 
 #include "engine/config.h"
 #include "io/image_io.h"
+#include "stages/metrics.h"
 #include "stages/pipeline.h"
 #include "tests/helpers.h"
 
@@ -74,7 +76,12 @@ engine::ObjectRecord map_of(const engine::LabelImage& image, int64_t label,
     config.sh.error_degrees = {1};
     config.descriptors.enabled = false;
     engine::ObjectRecord r;
-    stages::run_pipeline(image, label, config, r);
+    try {
+        stages::run_pipeline(image, label, config, r);
+    } catch (const std::exception& e) {  // a map with flips fails the metrics stage
+        r.reason = e.what();
+        if (r.failed_stage.empty()) r.failed_stage = "?";
+    }
     return r;
 }
 
@@ -98,10 +105,15 @@ TEST(ClustersSharedDataSlowTest, paper_ii_or_iii_resolve_the_clustered_real_obje
         const auto& image = images.at(path);
         const auto h = map_of(image, o.label, "harmonic", false);
         // The selection: a harmonic map with min ratio < 1e-6 (flipped or not).
-        const double r0 = h.clusters.ran ? h.clusters.area_ratio_min_before
-                                         : h.metrics.area_ratio_min;
+        ASSERT_EQ(h.sphere.size(), h.surface.vertices.size()) << name << ": " << h.reason;
+        const auto hm =
+            stages::compute_map_metrics(h.surface.vertices, h.surface.triangles, h.sphere);
+        const double r0 = hm.area_ratio_min;
         EXPECT_LT(r0, 1e-6) << name;
-        std::string line = name + ": harmonic " + std::to_string(r0);
+        char head[96];
+        std::snprintf(head, sizeof head, ": harmonic %.2e (%lld flips)", r0,
+                      static_cast<long long>(hm.flips));
+        std::string line = name + head;
         bool ok = false;
         for (const char* method : {"cluster_resolve", "convex"}) {
             const auto m = map_of(image, o.label, method, false);

@@ -149,13 +149,14 @@ TEST(ClustersTest, protrusions_clusters_are_found_and_transformed_within_the_emb
     ASSERT_EQ(c.sizes.size(), 2u);
     EXPECT_EQ(c.sizes[0], 281);
     EXPECT_GT(c.transforms, 0);
-    // a is chosen inside the polyhedron; trials are rejected only when the second candidate
-    // direction (the smallest triangle's) does not beat the first (the cluster's mean).
-    EXPECT_LE(c.rejected, 6 * 2 * c.transforms);
+    EXPECT_EQ(c.rejected, 0);  // a is chosen inside the polyhedron: no trial flips
+    // The stopping rule ended the rounds (measured 4 of max_rounds 100: the first gains 9.1×,
+    // the re-detected clusters of 261 and 237 vertices after it gain nothing on the global min).
+    EXPECT_LT(c.rounds, engine::Config{}.clusters.max_rounds);
     EXPECT_EQ(c.flips_after, 0);
     EXPECT_EQ(r.metrics.flips, 0);
     EXPECT_NEAR(r.metrics.spherical_area_sum, 4 * M_PI, 1e-9);
     EXPECT_NEAR(c.area_ratio_min_before, h.metrics.area_ratio_min, 1e-12);
-    EXPECT_GE(c.area_ratio_min_after, 5.0 * c.area_ratio_min_before)  // measured 9.7×
+    EXPECT_GE(c.area_ratio_min_after, 5.0 * c.area_ratio_min_before)  // measured 9.1×
         << c.area_ratio_min_before << " -> " << c.area_ratio_min_after;
 }

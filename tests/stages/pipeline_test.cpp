@@ -19,8 +19,9 @@ TEST(PipelineTest, phantoms_have_complete_records) {
         engine::ObjectRecord r;
         stages::run_pipeline(phantom.image, 0, config, r);
         EXPECT_TRUE(r.failed_stage.empty());
-        // param.method=auto: Paper III weights where dead-end branches are pre-detected.
-        const bool branches = phantom.id == "bent_bar" || phantom.id == "protrusions";
+        // param.method=auto: Paper III weights where dead-end branches are pre-detected
+        // (bent_bar's bend is one, but fails the cheap test convex.min_decades: harmonic).
+        const bool branches = phantom.id == "protrusions";
         EXPECT_EQ(r.method, branches ? "convex" : "harmonic") << r.method_reason;
         EXPECT_FALSE(r.method_reason.empty());
         const auto nv = static_cast<size_t>(r.surface.vertex_count());
