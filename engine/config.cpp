@@ -68,6 +68,7 @@ std::vector<Field> fields(Config& c) {
         {"optimize.flip_margin", &c.optimize.flip_margin},
         {"optimize.constraint_weight", &c.optimize.constraint_weight},
         {"optimize.lbfgs_rank", &c.optimize.lbfgs_rank},
+        {"optimize.restart_step_ratio", &c.optimize.restart_step_ratio},
         {"optimize.max_iterations", &c.optimize.max_iterations},
         {"optimize.relative_decrease", &c.optimize.relative_decrease},
         {"optimize.decrease_window", &c.optimize.decrease_window},
@@ -295,6 +296,8 @@ void validate(const Config& c) {
     if (!(o.flip_margin > 0.0 && o.flip_margin < 1.0)) bad("optimize.flip_margin", "must be in (0, 1)");
     if (!(o.constraint_weight > 0.0)) bad("optimize.constraint_weight", "must be positive");
     if (o.lbfgs_rank < 1 || o.lbfgs_rank > 100) bad("optimize.lbfgs_rank", "must be in [1, 100]");
+    if (!(o.restart_step_ratio >= 0.0 && o.restart_step_ratio < 1.0))
+        bad("optimize.restart_step_ratio", "must be in [0, 1)");
     if (o.max_iterations < 0) bad("optimize.max_iterations", "must be >= 0");
     if (!(o.relative_decrease >= 0.0 && o.relative_decrease < 1.0))
         bad("optimize.relative_decrease", "must be in [0, 1)");

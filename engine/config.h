@@ -86,6 +86,7 @@ struct Config {
         double flip_margin = 0.1;            ///< κ of the orientation constraint
         double constraint_weight = 10.0;     ///< μ of the orientation constraint
         int32_t lbfgs_rank = 8;
+        double restart_step_ratio = 0.1;     ///< drop the memory when a step is cut below this
         int32_t max_iterations = 1000;
         double relative_decrease = 1e-3;     ///< stop when decrease_window iterations gain less (relative)
         int32_t decrease_window = 10;

@@ -98,6 +98,31 @@ bool variables_from_string(const std::string& name, Variables& out) {
     return false;
 }
 
+OptimizeOptions optimize_options(const engine::Config::Optimize& c) {
+    OptimizeOptions o;
+    objective_from_string(c.objective, o.objective);  // validated by engine::validate
+    variables_from_string(c.variables, o.variables);
+    solver_from_string(c.solver, o.solver);
+    o.area_weight = c.area_weight;
+    o.length_weight = c.length_weight;
+    o.preconditioner = c.preconditioner;
+    o.flip_margin = c.flip_margin;
+    o.constraint_weight = c.constraint_weight;
+    o.lbfgs_rank = c.lbfgs_rank;
+    o.max_iterations = c.max_iterations;
+    o.relative_decrease = c.relative_decrease;
+    o.decrease_window = c.decrease_window;
+    o.converged_area_distortion = c.converged_area_distortion;
+    o.stall_relative_decrease = c.stall_relative_decrease;
+    o.gradient_tolerance = c.gradient_tolerance;
+    o.time_budget = c.time_budget;
+    o.target_area_distortion = c.target_area_distortion;
+    o.area_bound = c.area_bound;
+    o.area_bound_iterations = c.area_bound_iterations;
+    o.restart_step_ratio = c.restart_step_ratio;
+    return o;
+}
+
 // ---- energy ---------------------------------------------------------------------------------
 
 MapEnergy::MapEnergy(std::span<const double> vertices, std::span<const int32_t> triangles,
@@ -703,6 +728,7 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
                 t = std::min(1e-2 / std::max(max_abs(d), 1e-300), 0.8 * space.max_step(p, d, 1.0));
             }
         }
+        const double first_trial = t;
         bool accepted = false;
         double f_trial = f;
         for (int k = 0; k < 40 && t > 0.0; ++k) {
@@ -732,6 +758,11 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
             return r.message = "line search found no decrease", r;
         }
         ++r.iterations;
+        // The quasi-Newton model was far off when the line search had to cut the first trial
+        // by more than restart_step_ratio: its memory is dropped after this pair (README,
+        // "Restart").
+        const bool restart = o.restart_step_ratio > 0.0 && stored > 0 &&
+                             t < o.restart_step_ratio * first_trial;
         // s = p_new − p (tangent at p_new), y = g_new − g.
         std::vector<double>& s = s_hist[head];
         std::vector<double>& y = y_hist[head];
@@ -759,6 +790,7 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
             head = (head + 1) % m;
             stored = std::min(stored + 1, m);
         }
+        if (restart) stored = 0;
         const double decrease = f - f_trial;
         p.swap(trial);
         g.swap(g_trial);

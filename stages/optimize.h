@@ -31,6 +31,7 @@
 #include <string>
 #include <vector>
 
+#include "engine/config.h"
 #include "engine/object_record.h"
 
 namespace voxsphere::stages {
@@ -61,6 +62,11 @@ struct OptimizeOptions {
     double barrier_margin = 0.01;     ///< κ_b
     double barrier_weight = 0.01;     ///< β (0 = no barrier)
     int32_t lbfgs_rank = 8;         ///< L-BFGS memory (pairs)
+    /// Drop the L-BFGS memory after an iteration whose accepted step is below this fraction of
+    /// the line search's first trial (0 = never). With the area objective the memory can
+    /// blow the direction up along nearly flat (area-preserving) deformations; the line search
+    /// then cuts it to 1e-5 and the iterations crawl (README, "Restart").
+    double restart_step_ratio = 0.1;
     int32_t max_iterations = 3000;  ///< over both phases
     /// Flip-free phase: stop when the last `decrease_window` iterations together lowered the
     /// objective by less than relative_decrease · f and D_A ≤ converged_area_distortion (0: any).
@@ -90,6 +96,10 @@ bool objective_from_string(const std::string& name, Objective& out);
 bool variables_from_string(const std::string& name, Variables& out);
 [[nodiscard]] const char* to_string(Solver solver);
 bool solver_from_string(const std::string& name, Solver& out);
+
+/// The options of the config's `[optimize]` table (validated names; the barrier and the target
+/// areas keep their defaults).
+[[nodiscard]] OptimizeOptions optimize_options(const engine::Config::Optimize& config);
 
 /// The energy above as a function of #V×3 positions x_i ≠ 0, evaluated at u_i = x_i/‖x_i‖ (so the
 /// gradient is tangent: (I − u_i u_iᵀ)·∂F/∂u_i / ‖x_i‖). Parallel over triangles and edges with

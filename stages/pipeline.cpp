@@ -56,30 +56,6 @@ HarmonicOptions harmonic_options(const engine::Config& config, int32_t vertices)
     return o;
 }
 
-OptimizeOptions optimize_options(const engine::Config::Optimize& c) {
-    OptimizeOptions o;
-    objective_from_string(c.objective, o.objective);  // validated by engine::validate
-    variables_from_string(c.variables, o.variables);
-    solver_from_string(c.solver, o.solver);
-    o.area_weight = c.area_weight;
-    o.length_weight = c.length_weight;
-    o.preconditioner = c.preconditioner;
-    o.flip_margin = c.flip_margin;
-    o.constraint_weight = c.constraint_weight;
-    o.lbfgs_rank = c.lbfgs_rank;
-    o.max_iterations = c.max_iterations;
-    o.relative_decrease = c.relative_decrease;
-    o.decrease_window = c.decrease_window;
-    o.converged_area_distortion = c.converged_area_distortion;
-    o.stall_relative_decrease = c.stall_relative_decrease;
-    o.gradient_tolerance = c.gradient_tolerance;
-    o.time_budget = c.time_budget;
-    o.target_area_distortion = c.target_area_distortion;
-    o.area_bound = c.area_bound;
-    o.area_bound_iterations = c.area_bound_iterations;
-    return o;
-}
-
 /// theta/phi of the record follow the final map (θ = arccos z, φ = atan2(y, x) in [0, 2π)).
 void spherical_from_cartesian(engine::ObjectRecord& record) {
     const size_t n = record.sphere.size() / 3;
