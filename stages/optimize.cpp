@@ -605,14 +605,50 @@ public:
         Eigen::SparseMatrix<double> m(vertices, vertices);  // only the factor is kept
         m.setFromTriplets(t.begin(), t.end());
         ldlt_.compute(m);
-        if (ldlt_.info() != Eigen::Success)
+        if (ldlt_.info() != Eigen::Success || !ldlt_.matrixL().nestedExpression().isCompressed())
             throw engine::NumericalError("optimize: preconditioner factorization failed");
     }
-    /// v ← M⁻¹ v per coordinate (v is #V×3, row-major: the three columns in one pass).
+    /// v ← M⁻¹ v per coordinate (v is #V×3, row-major). By hand on Eigen's factor: its solve
+    /// runs the sparse triangular solves once per right-hand side column (3 passes over L each
+    /// way, strided); this one sweeps L once each way for the three coordinates together.
     void solve(std::span<double> v) {
-        Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>> x(v.data(), n_, 3);
-        rhs_ = x;
-        x = ldlt_.solve(rhs_);
+        const auto& l = ldlt_.matrixL().nestedExpression();  // strictly lower, unit diagonal
+        const int* start = l.outerIndexPtr();
+        const int* row = l.innerIndexPtr();
+        const double* value = l.valuePtr();
+        const auto& perm = ldlt_.permutationP().indices();
+        const auto& diag = ldlt_.vectorD();
+        const auto n = static_cast<size_t>(n_);
+        if (static_cast<size_t>(perm.size()) != n)
+            throw engine::NumericalError("optimize: preconditioner without its ordering");
+        y_.resize(3 * n);
+        for (size_t i = 0; i < n; ++i)  // y = P v
+            for (size_t k = 0; k < 3; ++k) y_[3 * static_cast<size_t>(perm[static_cast<Eigen::Index>(i)]) + k] = v[3 * i + k];
+        for (size_t j = 0; j < n; ++j) {  // L y' = y
+            const double a = y_[3 * j], b = y_[3 * j + 1], c = y_[3 * j + 2];
+            for (int q = start[j]; q < start[j + 1]; ++q) {
+                const auto i = static_cast<size_t>(row[q]);
+                if (i <= j) continue;
+                y_[3 * i] -= value[q] * a;
+                y_[3 * i + 1] -= value[q] * b;
+                y_[3 * i + 2] -= value[q] * c;
+            }
+        }
+        for (size_t j = 0; j < n; ++j)
+            for (size_t k = 0; k < 3; ++k) y_[3 * j + k] /= diag[static_cast<Eigen::Index>(j)];
+        for (size_t j = n; j-- > 0;) {  // Lᵀ y'' = y'
+            double a = y_[3 * j], b = y_[3 * j + 1], c = y_[3 * j + 2];
+            for (int q = start[j]; q < start[j + 1]; ++q) {
+                const auto i = static_cast<size_t>(row[q]);
+                if (i <= j) continue;
+                a -= value[q] * y_[3 * i];
+                b -= value[q] * y_[3 * i + 1];
+                c -= value[q] * y_[3 * i + 2];
+            }
+            y_[3 * j] = a, y_[3 * j + 1] = b, y_[3 * j + 2] = c;
+        }
+        for (size_t i = 0; i < n; ++i)  // v = Pᵀ y''
+            for (size_t k = 0; k < 3; ++k) v[3 * i + k] = y_[3 * static_cast<size_t>(perm[static_cast<Eigen::Index>(i)]) + k];
     }
     /// sᵀ M s = Σ_edges ‖s_i − s_j‖² + ε‖s‖² (s is #V×3).
     [[nodiscard]] double quadratic_form(std::span<const double> s) const {
@@ -632,7 +668,7 @@ private:
     double eps_;                  ///< ε of M = L + εI
     std::vector<int32_t> edges_;  ///< #E×2
     Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt_;
-    Eigen::Matrix<double, Eigen::Dynamic, 3> rhs_;  // column-major: contiguous columns
+    std::vector<double> y_;       ///< solve's scratch (#V×3)
 };
 
 struct PhaseResult {
