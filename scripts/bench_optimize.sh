@@ -5,7 +5,7 @@
 # (BM_optimize_small: default config, one thread). Usage: scripts/bench_optimize.sh [filter]
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh > /dev/null
+[[ -n "${BENCH_NO_SETUP:-}" ]] || bash scripts/setup.sh > /dev/null
 filter=${1:-.}
 out=$(mktemp)
 echo "machine: $(nproc) cores, $(lscpu | sed -n 's/^Model name: *//p'), load: $(cut -d' ' -f1-3 /proc/loadavg)"
