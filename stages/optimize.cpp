@@ -98,6 +98,31 @@ bool variables_from_string(const std::string& name, Variables& out) {
     return false;
 }
 
+OptimizeOptions optimize_options(const engine::Config::Optimize& c) {
+    OptimizeOptions o;
+    objective_from_string(c.objective, o.objective);  // validated by engine::validate
+    variables_from_string(c.variables, o.variables);
+    solver_from_string(c.solver, o.solver);
+    o.area_weight = c.area_weight;
+    o.length_weight = c.length_weight;
+    o.preconditioner = c.preconditioner;
+    o.flip_margin = c.flip_margin;
+    o.constraint_weight = c.constraint_weight;
+    o.lbfgs_rank = c.lbfgs_rank;
+    o.max_iterations = c.max_iterations;
+    o.relative_decrease = c.relative_decrease;
+    o.decrease_window = c.decrease_window;
+    o.converged_area_distortion = c.converged_area_distortion;
+    o.stall_relative_decrease = c.stall_relative_decrease;
+    o.gradient_tolerance = c.gradient_tolerance;
+    o.time_budget = c.time_budget;
+    o.target_area_distortion = c.target_area_distortion;
+    o.area_bound = c.area_bound;
+    o.area_bound_iterations = c.area_bound_iterations;
+    o.restart_step_ratio = c.restart_step_ratio;
+    return o;
+}
+
 // ---- energy ---------------------------------------------------------------------------------
 
 MapEnergy::MapEnergy(std::span<const double> vertices, std::span<const int32_t> triangles,
@@ -580,14 +605,50 @@ public:
         Eigen::SparseMatrix<double> m(vertices, vertices);  // only the factor is kept
         m.setFromTriplets(t.begin(), t.end());
         ldlt_.compute(m);
-        if (ldlt_.info() != Eigen::Success)
+        if (ldlt_.info() != Eigen::Success || !ldlt_.matrixL().nestedExpression().isCompressed())
             throw engine::NumericalError("optimize: preconditioner factorization failed");
     }
-    /// v ← M⁻¹ v per coordinate (v is #V×3, row-major: the three columns in one pass).
+    /// v ← M⁻¹ v per coordinate (v is #V×3, row-major). By hand on Eigen's factor: its solve
+    /// runs the sparse triangular solves once per right-hand side column (3 passes over L each
+    /// way, strided); this one sweeps L once each way for the three coordinates together.
     void solve(std::span<double> v) {
-        Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>> x(v.data(), n_, 3);
-        rhs_ = x;
-        x = ldlt_.solve(rhs_);
+        const auto& l = ldlt_.matrixL().nestedExpression();  // strictly lower, unit diagonal
+        const int* start = l.outerIndexPtr();
+        const int* row = l.innerIndexPtr();
+        const double* value = l.valuePtr();
+        const auto& perm = ldlt_.permutationP().indices();
+        const auto& diag = ldlt_.vectorD();
+        const auto n = static_cast<size_t>(n_);
+        if (static_cast<size_t>(perm.size()) != n)
+            throw engine::NumericalError("optimize: preconditioner without its ordering");
+        y_.resize(3 * n);
+        for (size_t i = 0; i < n; ++i)  // y = P v
+            for (size_t k = 0; k < 3; ++k) y_[3 * static_cast<size_t>(perm[static_cast<Eigen::Index>(i)]) + k] = v[3 * i + k];
+        for (size_t j = 0; j < n; ++j) {  // L y' = y
+            const double a = y_[3 * j], b = y_[3 * j + 1], c = y_[3 * j + 2];
+            for (int q = start[j]; q < start[j + 1]; ++q) {
+                const auto i = static_cast<size_t>(row[q]);
+                if (i <= j) continue;
+                y_[3 * i] -= value[q] * a;
+                y_[3 * i + 1] -= value[q] * b;
+                y_[3 * i + 2] -= value[q] * c;
+            }
+        }
+        for (size_t j = 0; j < n; ++j)
+            for (size_t k = 0; k < 3; ++k) y_[3 * j + k] /= diag[static_cast<Eigen::Index>(j)];
+        for (size_t j = n; j-- > 0;) {  // Lᵀ y'' = y'
+            double a = y_[3 * j], b = y_[3 * j + 1], c = y_[3 * j + 2];
+            for (int q = start[j]; q < start[j + 1]; ++q) {
+                const auto i = static_cast<size_t>(row[q]);
+                if (i <= j) continue;
+                a -= value[q] * y_[3 * i];
+                b -= value[q] * y_[3 * i + 1];
+                c -= value[q] * y_[3 * i + 2];
+            }
+            y_[3 * j] = a, y_[3 * j + 1] = b, y_[3 * j + 2] = c;
+        }
+        for (size_t i = 0; i < n; ++i)  // v = Pᵀ y''
+            for (size_t k = 0; k < 3; ++k) v[3 * i + k] = y_[3 * static_cast<size_t>(perm[static_cast<Eigen::Index>(i)]) + k];
     }
     /// sᵀ M s = Σ_edges ‖s_i − s_j‖² + ε‖s‖² (s is #V×3).
     [[nodiscard]] double quadratic_form(std::span<const double> s) const {
@@ -607,7 +668,7 @@ private:
     double eps_;                  ///< ε of M = L + εI
     std::vector<int32_t> edges_;  ///< #E×2
     Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt_;
-    Eigen::Matrix<double, Eigen::Dynamic, 3> rhs_;  // column-major: contiguous columns
+    std::vector<double> y_;       ///< solve's scratch (#V×3)
 };
 
 struct PhaseResult {
@@ -703,6 +764,7 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
                 t = std::min(1e-2 / std::max(max_abs(d), 1e-300), 0.8 * space.max_step(p, d, 1.0));
             }
         }
+        const double first_trial = t;
         bool accepted = false;
         double f_trial = f;
         for (int k = 0; k < 40 && t > 0.0; ++k) {
@@ -732,6 +794,11 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
             return r.message = "line search found no decrease", r;
         }
         ++r.iterations;
+        // The quasi-Newton model was far off when the line search had to cut the first trial
+        // by more than restart_step_ratio: its memory is dropped after this pair (README,
+        // "Restart").
+        const bool restart = o.restart_step_ratio > 0.0 && stored > 0 &&
+                             t < o.restart_step_ratio * first_trial;
         // s = p_new − p (tangent at p_new), y = g_new − g.
         std::vector<double>& s = s_hist[head];
         std::vector<double>& y = y_hist[head];
@@ -759,6 +826,7 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
             head = (head + 1) % m;
             stored = std::min(stored + 1, m);
         }
+        if (restart) stored = 0;
         const double decrease = f - f_trial;
         p.swap(trial);
         g.swap(g_trial);
