@@ -1,12 +1,23 @@
 // Exact k-NN query over a store-layout descriptor matrix (issue 7 target: 1,000,000 × 64 in
-// ≤ 0.5 s on this 2-core machine). The matrix (Gaussian random floats, fixed seed) is written
-// once with io::write_descriptor_matrix into the system temp folder and removed at exit.
+// ≤ 0.5 s on this 2-core machine) and FAISS IVF-Flat (target ≤ 10 ms at recall@10 ≥ 0.95).
+// Two kinds of data (fixed seed), written once with io::write_descriptor_matrix into the system
+// temp folder and removed at exit:
+//   0  i.i.d. standard Gaussian coordinates: no structure at all, the worst case of any
+//      approximate index (every direction carries the same variance);
+//   1  descriptor-like: Gaussian with a decaying variance spectrum λ_j = j^-3.7 (j = 1…dim), the
+//      power law fitted to the principal-component spectrum of the real descriptor matrix
+//      (1,405 objects of ../shared/data, default config, 30 singular values: λ_j/λ_1 = 1, 0.087,
+//      0.037, 0.011, 0.009, …, 3e-6 at j = 30; 87 % of the variance in the first component,
+//      99 % in the first five). L2 search and k-means are rotation invariant, so the principal
+//      axes are left on the coordinate axes.
+// The queries are drawn from the same distribution as the rows (not rows of the matrix).
 // Run: query_bench [--benchmark_filter=...]. "hdf5" streams row blocks from the file (the
 // `voxsphere query` path; the file is in the page cache after the first repetition), "memory"
 // scans a matrix already in RAM (the compute part alone).
 #include <benchmark/benchmark.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
@@ -25,8 +36,26 @@ namespace {
 
 using namespace voxsphere;
 
+enum DataKind : int64_t { kGaussian = 0, kDescriptorLike = 1 };
+
+/// Standard deviation of coordinate j (0-based) for the data kind.
+float coordinate_scale(int64_t kind, int64_t j) {
+    return kind == kDescriptorLike ? static_cast<float>(std::pow(static_cast<double>(j + 1), -1.85))
+                                   : 1.0F;
+}
+
+std::vector<float> random_rows(int64_t rows, int64_t dim, int64_t kind, uint64_t seed) {
+    std::mt19937_64 rng(seed);
+    std::normal_distribution<float> n;
+    std::vector<float> v(static_cast<size_t>(rows * dim));
+    for (int64_t r = 0; r < rows; ++r)
+        for (int64_t j = 0; j < dim; ++j)
+            v[static_cast<size_t>(r * dim + j)] = coordinate_scale(kind, j) * n(rng);
+    return v;
+}
+
 struct Fixture {
-    int64_t rows = 0, dim = 0;
+    int64_t rows = 0, dim = 0, kind = -1;
     std::vector<float> data;
     std::filesystem::path file;
     ~Fixture() {
@@ -35,28 +64,24 @@ struct Fixture {
     }
 };
 
-Fixture& fixture(int64_t rows, int64_t dim) {
+Fixture& fixture(int64_t rows, int64_t dim, int64_t kind = kGaussian) {
     static Fixture f;
-    if (f.rows != rows || f.dim != dim) {
-        std::mt19937_64 rng(42);
-        std::normal_distribution<float> n;
-        f.data.resize(static_cast<size_t>(rows * dim));
-        for (auto& x : f.data) x = n(rng);
+    if (f.rows != rows || f.dim != dim || f.kind != kind) {
+        f.data = random_rows(rows, dim, kind, 42);
         f.rows = rows;
         f.dim = dim;
+        f.kind = kind;
         f.file = std::filesystem::temp_directory_path() /
                  ("voxsphere_query_bench_" + std::to_string(::getpid()) + ".h5");
+        std::error_code ec;
+        std::filesystem::remove(f.file, ec);
         io::write_descriptor_matrix(f.file.string(), f.data, dim);
     }
     return f;
 }
 
-std::vector<float> query_vector(int64_t dim, uint64_t seed) {
-    std::mt19937_64 rng(seed);
-    std::normal_distribution<float> n;
-    std::vector<float> q(static_cast<size_t>(dim));
-    for (auto& x : q) x = n(rng);
-    return q;
+std::vector<float> query_vector(int64_t dim, uint64_t seed, int64_t kind = kGaussian) {
+    return random_rows(1, dim, kind, seed);
 }
 
 /// k = 10 and the metric of argument 2 (0: l2, 1: cosine).
@@ -102,34 +127,37 @@ void BM_exact_query_memory(benchmark::State& state) {
     }
 }
 
-/// FAISS IVF-Flat over the same matrix (nlist 1024, built once: its build time is printed),
-/// nprobe = argument 2; recall@10 against the exact search over 20 fixed queries.
+/// FAISS IVF-Flat over the matrix of data kind argument 3 (nlist 1024, built once per kind: its
+/// build time is printed), nprobe = argument 2; recall@10 against the exact search over 100
+/// queries of the same distribution.
 void BM_approximate_query(benchmark::State& state) {
-    const int64_t rows = state.range(0), dim = state.range(1);
+    const int64_t rows = state.range(0), dim = state.range(1), kind = state.range(3);
     const auto nprobe = static_cast<int32_t>(state.range(2));
-    Fixture& f = fixture(rows, dim);
+    Fixture& f = fixture(rows, dim, kind);
     static std::unique_ptr<io::ApproximateIndex> index;
+    static int64_t index_kind = -1;
     const stages::RowBlockReader read = [&](int64_t first, int64_t count, float* out) {
         std::copy_n(f.data.data() + first * dim, count * dim, out);
     };
-    if (!index) {
+    if (!index || index_kind != kind) {
         const auto start = std::chrono::steady_clock::now();
         io::IvfOptions o;
         o.nlist = 1024;
         o.train_rows = 40 * 1024;
         index = std::make_unique<io::ApproximateIndex>(
             io::ApproximateIndex::build(rows, dim, read, o));
-        std::fprintf(stderr, "IVF-Flat build (nlist 1024, %lld rows): %.1f s\n",
-                     static_cast<long long>(rows),
+        index_kind = kind;
+        std::fprintf(stderr, "IVF-Flat build (nlist 1024, %lld rows, data kind %lld): %.1f s\n",
+                     static_cast<long long>(rows), static_cast<long long>(kind),
                      std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
                          .count());
     }
     double hits = 0.0;
-    constexpr int kQueries = 20;
+    constexpr int kQueries = 100;
     stages::SearchOptions exact;
     exact.k = 10;
     for (int q = 0; q < kQueries; ++q) {
-        const auto query = query_vector(dim, 1000 + static_cast<uint64_t>(q));
+        const auto query = query_vector(dim, 1000 + static_cast<uint64_t>(q), kind);
         std::set<int64_t> truth;
         for (const auto& n : stages::exact_knn(rows, dim, read, query, exact)) truth.insert(n.row);
         for (const auto& n : index->search(query, 10, nprobe))
@@ -137,7 +165,7 @@ void BM_approximate_query(benchmark::State& state) {
     }
     uint64_t seed = 1;
     for (auto _ : state) {
-        const auto q = query_vector(dim, seed++);
+        const auto q = query_vector(dim, seed++, kind);
         auto r = index->search(q, 10, nprobe);
         benchmark::DoNotOptimize(r.data());
     }
@@ -147,9 +175,14 @@ void BM_approximate_query(benchmark::State& state) {
 }  // namespace
 
 BENCHMARK(BM_approximate_query)
-    ->Args({1'000'000, 64, 16})
-    ->Args({1'000'000, 64, 64})
-    ->Args({1'000'000, 64, 256})
+    ->ArgNames({"rows", "dim", "nprobe", "kind"})
+    ->Args({1'000'000, 64, 4, kDescriptorLike})
+    ->Args({1'000'000, 64, 8, kDescriptorLike})
+    ->Args({1'000'000, 64, 16, kDescriptorLike})
+    ->Args({1'000'000, 64, 32, kDescriptorLike})
+    ->Args({1'000'000, 64, 16, kGaussian})
+    ->Args({1'000'000, 64, 64, kGaussian})
+    ->Args({1'000'000, 64, 256, kGaussian})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 BENCHMARK(BM_exact_query_hdf5)

@@ -73,10 +73,16 @@ RunSummary run_objects(const RunCallbacks& callbacks, const RunOptions& options)
     };
     RunSummary summary;
     size_t sequence = 0;
+    // The source and writer nodes run their bodies one at a time, though not always on the same
+    // thread; TBB orders them inside libtbb.so, where ThreadSanitizer cannot see it (Debian's
+    // oneTBB is not built with it). These locks make the order visible to it and cost one
+    // uncontended lock per object.
+    std::mutex source_mutex, writer_mutex;
     MemoryBudget budget(callbacks.estimate_bytes ? options.memory_limit_bytes : 0);
 
     flow::graph g;
     flow::input_node<Message> source(g, [&](oneapi::tbb::flow_control& fc) -> Message {
+        std::lock_guard lock(source_mutex);
         if (stop) {
             fc.stop();
             return {};
@@ -130,6 +136,7 @@ RunSummary run_objects(const RunCallbacks& callbacks, const RunOptions& options)
     flow::sequencer_node<Message> order(g, [](const Message& m) { return m.sequence; });
     flow::function_node<Message, flow::continue_msg> writer(
         g, flow::serial, [&](const Message& m) {
+            std::lock_guard lock(writer_mutex);
             if (!stop && m.record->status != ObjectStatus::pending) {
                 try {
                     callbacks.write(*m.record);
@@ -150,6 +157,7 @@ RunSummary run_objects(const RunCallbacks& callbacks, const RunOptions& options)
     source.activate();
     g.wait_for_all();
 
+    std::scoped_lock lock(source_mutex, writer_mutex, failure_mutex);
     summary.seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (failure) std::rethrow_exception(failure);
