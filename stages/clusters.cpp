@@ -162,20 +162,10 @@ engine::ClusterReport resolve_clusters(const engine::Adjacency& graph,
     // Per-triangle area ratios r_t = (E_t/4π)/(A_t/A): the global minimum is what a transform
     // must raise (issue #4 measures it), so clusters are taken in order of their smallest r_t.
     const size_t nf = triangles.size() / 3;
-    std::vector<double> surface_share(nf, 0.0);
+    std::vector<double> surface_share = surface_areas(vertices, triangles);
     {
         double total = 0.0;
-        for (size_t t = 0; t < nf; ++t) {
-            const double* a = &vertices[3 * static_cast<size_t>(triangles[3 * t])];
-            const double* b = &vertices[3 * static_cast<size_t>(triangles[3 * t + 1])];
-            const double* d = &vertices[3 * static_cast<size_t>(triangles[3 * t + 2])];
-            const double e1[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
-            const double e2[3] = {d[0] - a[0], d[1] - a[1], d[2] - a[2]};
-            surface_share[t] = 0.5 * std::sqrt(std::pow(e1[1] * e2[2] - e1[2] * e2[1], 2) +
-                                               std::pow(e1[2] * e2[0] - e1[0] * e2[2], 2) +
-                                               std::pow(e1[0] * e2[1] - e1[1] * e2[0], 2));
-            total += surface_share[t];
-        }
+        for (const double x : surface_share) total += x;
         for (double& x : surface_share) x /= total;
     }
     auto ratios = [&](std::span<const double> map) {

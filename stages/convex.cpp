@@ -231,18 +231,9 @@ std::vector<int32_t> regions_below(const ConvexWeights& weights, std::span<const
                                    std::span<const int32_t> triangles,
                                    std::span<const double> sphere, double ratio) {
     const size_t nf = triangles.size() / 3;
-    std::vector<double> area(nf, 0.0);
+    const std::vector<double> area = surface_areas(vertices, triangles);
     double total = 0.0;
-    for (size_t t = 0; t < nf; ++t) {
-        const double* a = &vertices[3 * static_cast<size_t>(triangles[3 * t])];
-        const double* b = &vertices[3 * static_cast<size_t>(triangles[3 * t + 1])];
-        const double* c = &vertices[3 * static_cast<size_t>(triangles[3 * t + 2])];
-        const double e[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
-        const double f[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
-        area[t] = 0.5 * std::hypot(e[1] * f[2] - e[2] * f[1], e[2] * f[0] - e[0] * f[2],
-                                   e[0] * f[1] - e[1] * f[0]);
-        total += area[t];
-    }
+    for (const double x : area) total += x;
     const auto spherical = spherical_areas(sphere, triangles);
     std::vector<uint8_t> hit(weights.sizes.size(), 0);
     for (size_t t = 0; t < nf; ++t) {

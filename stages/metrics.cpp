@@ -105,6 +105,23 @@ std::vector<double> spherical_areas(std::span<const double> sphere,
     return areas;
 }
 
+std::vector<double> surface_areas(std::span<const double> vertices,
+                                  std::span<const int32_t> triangles) {
+    check_mesh("surface_areas", vertices, triangles);
+    const size_t nf = triangles.size() / 3;
+    std::vector<double> areas(nf);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, nf, kGrain),
+                      [&](const tbb::blocked_range<size_t>& r) {
+                          for (size_t t = r.begin(); t != r.end(); ++t) {
+                              const Vec3 a = at(vertices, triangles[3 * t]);
+                              const Vec3 b = at(vertices, triangles[3 * t + 1]);
+                              const Vec3 c = at(vertices, triangles[3 * t + 2]);
+                              areas[t] = 0.5 * norm(cross(sub(b, a), sub(c, a)));
+                          }
+                      });
+    return areas;
+}
+
 int64_t count_flips(std::span<const double> sphere, std::span<const int32_t> triangles) {
     return tbb::parallel_reduce(
         tbb::blocked_range<size_t>(0, triangles.size() / 3, kGrain), int64_t{0},

@@ -15,6 +15,10 @@ namespace voxsphere::stages {
 [[nodiscard]] std::vector<double> spherical_areas(std::span<const double> sphere,
                                                   std::span<const int32_t> triangles);
 
+/// Per-triangle surface areas A_t = ½‖(b − a) × (c − a)‖ (#F) of the mesh `vertices` (#V×3).
+[[nodiscard]] std::vector<double> surface_areas(std::span<const double> vertices,
+                                                std::span<const int32_t> triangles);
+
 /// Flips, D_A, r_t range and outside fraction, D_L, Σ E_t, A for a map of `vertices` (#V×3,
 /// physical) with `triangles` (#F×3, outward) onto `sphere` (#V×3).
 [[nodiscard]] engine::MapMetrics compute_map_metrics(std::span<const double> vertices,

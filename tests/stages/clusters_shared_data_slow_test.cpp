@@ -129,8 +129,9 @@ TEST(ClustersSharedDataSlowTest, paper_ii_or_iii_resolve_the_clustered_real_obje
             line += buffer;
             if (std::string(method) == "cluster_resolve") {
                 EXPECT_GE(gain, 1.0) << name << ": Paper II lowered the min ratio";
-                if (hm.flips == 0)
+                if (hm.flips == 0) {
                     EXPECT_EQ(c.flips_after, 0) << name << ": Paper II flipped a flip-free map";
+                }
             }
             if (!(gain >= 1e4 && c.flips_after == 0)) continue;
             const auto opt = map_of(image, o.label, method, true);
@@ -149,6 +150,7 @@ TEST(ClustersSharedDataSlowTest, paper_ii_or_iii_resolve_the_clustered_real_obje
     std::string list;
     for (const auto& m : missed) list += "\n  " + m;
     EXPECT_GE(passed, 2) << "fewer objects than measured in session 7 meet the criterion";
-    if (const char* strict = std::getenv("VOXSPHERE_ISSUE4_STRICT"); strict && *strict == '1')
+    if (const char* strict = std::getenv("VOXSPHERE_ISSUE4_STRICT"); strict && *strict == '1') {
         EXPECT_TRUE(missed.empty()) << missed.size() << " objects miss the criterion:" << list;
+    }
 }
