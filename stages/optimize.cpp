@@ -19,6 +19,7 @@
 #include <tbb/parallel_reduce.h>
 
 #include "engine/errors.h"
+#include "engine/fast_math.h"
 #include "stages/metrics.h"
 
 namespace voxsphere::stages {
@@ -35,9 +36,6 @@ inline Vec3 load(const double* p) { return {p[0], p[1], p[2]}; }
 inline double dot(const Vec3& a, const Vec3& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
 inline Vec3 cross(const Vec3& a, const Vec3& b) {
     return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
-}
-inline void store(double* p, double s, const Vec3& a, double t, const Vec3& b) {
-    for (int k = 0; k < 3; ++k) p[k] = s * a[k] + t * b[k];
 }
 
 template <class F>
@@ -181,7 +179,7 @@ MapEnergy::MapEnergy(std::span<const double> vertices, std::span<const int32_t> 
     }
     for (double& a : target_area_) a = std::max(kFourPi * a / total, 1e-6 * mean);
     tri_value_.resize(faces);
-    tri_grad_.resize(faces * 9);
+    tri_grad_.resize(faces * 2);
     tri_flip_.resize(faces);
     incidence(triangles, vertex_count_, tri_start_, tri_slots_);
 
@@ -211,7 +209,7 @@ MapEnergy::MapEnergy(std::span<const double> vertices, std::span<const int32_t> 
         }
         length_norm_ = norm;
         edge_value_.resize(e.size());
-        edge_grad_.resize(e.size() * 6);
+        edge_grad_.resize(e.size());
         incidence(edges_, vertex_count_, edge_start_, edge_slots_);
     }
     u_.resize(static_cast<size_t>(vertex_count_) * 3);
@@ -242,7 +240,7 @@ double MapEnergy::evaluate(std::span<const double> x, double* gradient, int64_t*
         const double target = target_area_[t];
         double value = 0.0, d_det = 0.0, d_den = 0.0;
         if (wa > 0.0) {
-            const double e = 2.0 * std::atan2(det, den);  // signed spherical area
+            const double e = 2.0 * engine::fast_atan2(det, den);  // signed spherical area
             const double dev = (e - target) * it;
             value += wa * dev * dev;
             const double d_e = 2.0 * wa * dev * it;
@@ -263,12 +261,8 @@ double MapEnergy::evaluate(std::span<const double> x, double* gradient, int64_t*
         }
         tri_value_[t] = value;
         tri_flip_[t] = !(det > 0.0);  // a NaN determinant is a flip too
-        if (gradient != nullptr) {
-            double* g = &tri_grad_[9 * t];
-            store(g, d_det, bc, d_den, {b[0] + c[0], b[1] + c[1], b[2] + c[2]});
-            store(g + 3, d_det, cross(c, a), d_den, {c[0] + a[0], c[1] + a[1], c[2] + a[2]});
-            store(g + 6, d_det, cross(a, b), d_den, {a[0] + b[0], a[1] + b[1], a[2] + b[2]});
-        }
+        tri_grad_[2 * t] = d_det;
+        tri_grad_[2 * t + 1] = d_den;
     });
     double value = deterministic_sum(tri_value_);
     if (flips != nullptr) {
@@ -281,48 +275,53 @@ double MapEnergy::evaluate(std::span<const double> x, double* gradient, int64_t*
         parallel_range(edge_value_.size(), [&](size_t e) {
             const Vec3 a = load(&u_[3 * static_cast<size_t>(edges_[2 * e])]);
             const Vec3 b = load(&u_[3 * static_cast<size_t>(edges_[2 * e + 1])]);
-            const Vec3 w = cross(a, b);
-            const double s = std::sqrt(dot(w, w)), c = dot(a, b);
-            const double len = std::atan2(s, c);  // geodesic length, robust at 0 and π
+            const Vec3 ab{a[0] - b[0], a[1] - b[1], a[2] - b[2]};
+            const double len = std::sqrt(dot(ab, ab));  // chord, like the surface's edge length
             const double dev = len - target_length_[e];
             edge_value_[e] = wl * dev * dev;
-            if (gradient != nullptr) {
-                double* g = &edge_grad_[6 * e];
-                if (s > 1e-300) {
-                    // ∂λ/∂a = (c·∂s/∂a − s·b)/(s² + c²), ∂s/∂a = (b × w)/s; likewise for b.
-                    const double k = 2.0 * wl * dev / (s * s + c * c);
-                    store(g, k * c / s, cross(b, w), -k * s, b);
-                    store(g + 3, k * c / s, cross(w, a), -k * s, a);
-                } else {
-                    std::fill(g, g + 6, 0.0);  // coincident points: no direction to move apart
-                }
-            }
+            // ∂λ/∂a = (a − b)/λ = −∂λ/∂b; coincident points (λ = 0) have no direction to move
+            // apart: no gradient.
+            edge_grad_[e] = len > 1e-300 ? 2.0 * wl * dev / len : 0.0;
         });
         value += deterministic_sum(edge_value_);
     }
-    if (gradient != nullptr) {
-        const bool with_edges = length_weight_ > 0.0;
-        parallel_range(norm_.size(), [&](size_t i) {
-            Vec3 g{0.0, 0.0, 0.0};
-            for (int32_t k = tri_start_[i]; k < tri_start_[i + 1]; ++k) {
-                const double* p = &tri_grad_[3 * static_cast<size_t>(tri_slots_[static_cast<size_t>(k)])];
-                for (int d = 0; d < 3; ++d) g[static_cast<size_t>(d)] += p[d];
-            }
-            if (with_edges)
-                for (int32_t k = edge_start_[i]; k < edge_start_[i + 1]; ++k) {
-                    const double* p =
-                        &edge_grad_[3 * static_cast<size_t>(edge_slots_[static_cast<size_t>(k)])];
-                    for (int d = 0; d < 3; ++d) g[static_cast<size_t>(d)] += p[d];
-                }
-            // d/dx F(x/‖x‖) = (I − u uᵀ) ∂F/∂u / ‖x‖
-            const Vec3 u = load(&u_[3 * i]);
-            const double r = dot(g, u);
-            for (int d = 0; d < 3; ++d)
-                gradient[3 * i + static_cast<size_t>(d)] =
-                    (g[static_cast<size_t>(d)] - r * u[static_cast<size_t>(d)]) / norm_[i];
-        });
-    }
+    if (gradient != nullptr) last_gradient(gradient);
     return value;
+}
+
+void MapEnergy::last_gradient(double* gradient) const {
+    // Each vertex gathers its triangles' and edges' terms from the scalars evaluate() cached
+    // (∂F/∂det and ∂F/∂den per triangle, ∂F/∂λ / λ per edge), recomputing the cross products: a
+    // rejected line-search trial costs no gradient, and no per-element 9- or 6-vector is stored.
+    const bool with_edges = length_weight_ > 0.0;
+    parallel_range(norm_.size(), [&](size_t i) {
+        Vec3 g{0.0, 0.0, 0.0};
+        const auto add = [&](double s, const Vec3& a, double t, const Vec3& b) {
+            for (size_t d = 0; d < 3; ++d) g[d] += s * a[d] + t * b[d];
+        };
+        for (int32_t q = tri_start_[i]; q < tri_start_[i + 1]; ++q) {
+            const auto slot = static_cast<size_t>(tri_slots_[static_cast<size_t>(q)]);
+            const size_t t = slot / 3, k = slot % 3;
+            // The corner's two others in cyclic order: ∂det/∂u_k = o1 × o2, ∂den/∂u_k = o1 + o2.
+            const Vec3 o1 = load(&u_[3 * static_cast<size_t>(triangles_[3 * t + (k + 1) % 3])]);
+            const Vec3 o2 = load(&u_[3 * static_cast<size_t>(triangles_[3 * t + (k + 2) % 3])]);
+            add(tri_grad_[2 * t], cross(o1, o2), tri_grad_[2 * t + 1],
+                {o1[0] + o2[0], o1[1] + o2[1], o1[2] + o2[2]});
+        }
+        if (with_edges)
+            for (int32_t q = edge_start_[i]; q < edge_start_[i + 1]; ++q) {
+                const auto slot = static_cast<size_t>(edge_slots_[static_cast<size_t>(q)]);
+                const size_t e = slot / 2;
+                const Vec3 o = load(&u_[3 * static_cast<size_t>(edges_[2 * e + 1 - slot % 2])]);
+                const Vec3 v = load(&u_[3 * i]);
+                const double k = edge_grad_[e];
+                for (size_t d = 0; d < 3; ++d) g[d] += k * (v[d] - o[d]);
+            }
+        // d/dx F(x/‖x‖) = (I − u uᵀ) ∂F/∂u / ‖x‖
+        const Vec3 u = load(&u_[3 * i]);
+        const double r = dot(g, u);
+        for (size_t d = 0; d < 3; ++d) gradient[3 * i + d] = (g[d] - r * u[d]) / norm_[i];
+    });
 }
 
 int64_t MapEnergy::count_flips(std::span<const double> x) const {
@@ -349,7 +348,7 @@ double MapEnergy::area_distortion(std::span<const double> x) const {
         };
         const Vec3 a = at(0), b = at(1), c = at(2);
         const double det = dot(a, cross(b, c));
-        const double e = 2.0 * std::atan2(det, 1.0 + dot(a, b) + dot(b, c) + dot(c, a));
+        const double e = 2.0 * engine::fast_atan2(det, 1.0 + dot(a, b) + dot(b, c) + dot(c, a));
         tri_value_[t] = det > 0.0 ? target_area_[t] / kFourPi * std::abs(std::log(e / target_area_[t]))
                                   : std::numeric_limits<double>::infinity();
     });
@@ -361,6 +360,11 @@ namespace {
 /// First t ∈ (0, cap] with p(t) = c0 + c1·t + c2·t² + c3·t³ ≤ 0, for p(0) = c0 > 0; cap if none.
 /// p is monotone between its critical points, so a sign change is found exactly, then bisected.
 double first_root(double c0, double c1, double c2, double c3, double cap) {
+    // No root in (0, cap] when even the negative terms at their largest cannot reach c0:
+    // p(t) ≥ c0 + min(c1,0)·cap + min(c2,0)·cap² + min(c3,0)·cap³ for t ∈ [0, cap]. Most
+    // triangles of a step pass this test; it halved the cost of the flip bound (README).
+    if (c0 + ((std::min(c3, 0.0) * cap + std::min(c2, 0.0)) * cap + std::min(c1, 0.0)) * cap > 0.0)
+        return cap;
     const auto p = [&](double t) { return ((c3 * t + c2) * t + c1) * t + c0; };
     double knots[2];
     int n = 0;
@@ -471,21 +475,27 @@ public:
         return variables_ == Variables::tangent ? 3 * n_ : 2 * n_;
     }
 
-    /// F(p) and its gradient (tangent for unit vectors); flips of the map.
+    /// F(p) and its gradient (tangent for unit vectors) when `gradient` is non-null; flips of
+    /// the map.
     double evaluate(std::span<const double> p, double* gradient, int64_t& flips) {
         if (variables_ == Variables::tangent) return energy_.evaluate(p, gradient, &flips);
         to_unit(p, x_.data());
-        const double f = energy_.evaluate(x_, gradient != nullptr ? g3_.data() : nullptr, &flips);
-        if (gradient != nullptr) {
-            parallel_range(n_, [&](size_t i) {
-                const double st = std::sin(p[2 * i]), ct = std::cos(p[2 * i]);
-                const double sp = std::sin(p[2 * i + 1]), cp = std::cos(p[2 * i + 1]);
-                const double* g = &g3_[3 * i];
-                gradient[2 * i] = g[0] * ct * cp + g[1] * ct * sp - g[2] * st;
-                gradient[2 * i + 1] = -g[0] * st * sp + g[1] * st * cp;
-            });
-        }
+        const double f = energy_.evaluate(x_, nullptr, &flips);
+        if (gradient != nullptr) last_gradient(p, gradient);
         return f;
+    }
+
+    /// The gradient at p, which must be the point of the last evaluate() call.
+    void last_gradient(std::span<const double> p, double* gradient) {
+        if (variables_ == Variables::tangent) return energy_.last_gradient(gradient);
+        energy_.last_gradient(g3_.data());
+        parallel_range(n_, [&](size_t i) {
+            const double st = std::sin(p[2 * i]), ct = std::cos(p[2 * i]);
+            const double sp = std::sin(p[2 * i + 1]), cp = std::cos(p[2 * i + 1]);
+            const double* g = &g3_[3 * i];
+            gradient[2 * i] = g[0] * ct * cp + g[1] * ct * sp - g[2] * st;
+            gradient[2 * i + 1] = -g[0] * st * sp + g[1] * st * cp;
+        });
     }
 
     /// out = p ⊕ t·d: a step and re-projection (unit vectors) or a plain step (θ, φ).
@@ -744,6 +754,10 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
             slope = pdot(g, d);
         }
         // First step: 1 for a quasi-Newton direction; a small rotation for steepest descent.
+        // (Measured in session 8 and dropped: Nocedal & Wright's (3.60) t = 2(f_{k−1} − f_k)/φ'(0),
+        // capped at 1, cut the evaluations of BM_optimize_small from 961 to 598 but left the
+        // 101k ellipsoid on short steps: 7,150 iterations instead of 40; doubling the last
+        // accepted step was worse still. A rejected trial costs only a value pass.)
         double t = stored > 0 ? 1.0 : std::min(1.0, 1e-2 / std::max(max_abs(d), 1e-300));
         if (!limits.untangle) {
             // Vertices of triangles that would flip within a small fraction of the step are
@@ -770,12 +784,13 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
         for (int k = 0; k < 40 && t > 0.0; ++k) {
             space.retract(p, d, t, trial);
             int64_t trial_flips = 0;
-            f_trial = space.evaluate(trial, g_trial.data(), trial_flips);
+            f_trial = space.evaluate(trial, nullptr, trial_flips);  // the value decides
             ++r.evaluations;
             if (std::isfinite(f_trial) && (limits.untangle || trial_flips == 0) &&
                 f_trial <= f + kArmijo * t * slope) {
                 accepted = true;
                 flips = trial_flips;
+                space.last_gradient(trial, g_trial.data());
                 break;
             }
             // Quadratic interpolation of f along d, kept within [0.1 t, 0.5 t].

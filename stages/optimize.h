@@ -7,7 +7,7 @@
 /// Energy, for a map u (unit vectors) of a surface with triangle areas A_t (total A) and edges
 /// of length ℓ_e, with T_t = 4π·A_t/A, T̄ = 4π/F and ℓ'_e = ℓ_e·sqrt(4π/A):
 ///   area       F_A = (1/F) Σ_t ((E_t − T_t)/T̄)²          (Paper II: least squares on E_t)
-///   isometric  F_L = Σ_e (λ_e − ℓ'_e)² / Σ_e ℓ'_e²       (Paper IV: λ_e geodesic edge length)
+///   isometric  F_L = Σ_e (λ_e − ℓ'_e)² / Σ_e ℓ'_e²       (Paper IV; λ_e = ‖u_i − u_j‖)
 ///   constraint F_C = (μ/F) Σ_t max(0, κ − D_t/(2T_t))²    (D_t = det[u_a,u_b,u_c])
 ///   barrier    F_B = (β/F) Σ_t ln²(s_t/κ_b) for 0 < s_t = D_t/(2T_t) < κ_b  (flip-free phase)
 /// E_t is the *signed* Van Oosterom–Strackee area 2·atan2(D_t, 1 + a·b + b·c + c·a), so a flipped
@@ -16,6 +16,10 @@
 /// flipped triangle D_t < 0, so it pulls until the orientation is right, which Brechbühler's
 /// angle inequalities cannot do (thesis §2.2.3). The constants 1/F, T̄ and Σℓ'² only scale the
 /// terms to O(1); the minimizers are those of Σ(E_t − T_t)² and Σ(λ_e − ℓ'_e)².
+/// λ_e is the chord, as the surface's ℓ_e is: it differs from the geodesic length θ by a factor
+/// 2·sin(θ/2)/θ = 1 − θ²/24 (5e-5 at a 5k-vertex object's mean edge of 0.035 rad) and costs a
+/// square root instead of an atan2 (session 8: the geodesic version's edge pass was 19 % of the
+/// optimizer's time). D_L (DESIGN §6) is still measured on geodesic lengths.
 ///
 /// The barrier is what lets the flip-free phase move far: without it the line search's flip bound
 /// lets triangles degenerate geometrically and the steps shrink to nothing (a 100k-vertex
@@ -103,7 +107,7 @@ bool solver_from_string(const std::string& name, Solver& out);
 
 /// The energy above as a function of #V×3 positions x_i ≠ 0, evaluated at u_i = x_i/‖x_i‖ (so the
 /// gradient is tangent: (I − u_i u_iᵀ)·∂F/∂u_i / ‖x_i‖). Parallel over triangles and edges with
-/// TBB; each element writes its own gradient slots and the vertices gather them, and the sum runs
+/// TBB; each element caches two scalars of its gradient and the vertices gather them, and the sum runs
 /// in fixed blocks, so results do not depend on the thread count. Not re-entrant (scratch buffers).
 class MapEnergy {
 public:
@@ -112,6 +116,10 @@ public:
 
     /// F(x); fills `gradient` (#V×3) when non-null and `flips` (det ≤ 0) when non-null.
     double evaluate(std::span<const double> x, double* gradient, int64_t* flips) const;
+
+    /// The gradient (#V×3) at the x of the last evaluate() call, from the scalars it cached:
+    /// a line search evaluates trials without gradient and asks for it once one is accepted.
+    void last_gradient(double* gradient) const;
 
     /// The barrier term on (flip-free phase) or off (untangling).
     void set_barrier(bool on) { barrier_ = on; }
@@ -149,7 +157,7 @@ private:
     std::vector<double> target_length_;  ///< ℓ'_e
     // vertex → (triangle·3 + corner) and vertex → (edge·2 + end), CSR
     std::vector<int32_t> tri_start_, tri_slots_, edge_start_, edge_slots_;
-    // scratch
+    // scratch; tri_grad_: ∂F/∂det, ∂F/∂den per triangle; edge_grad_: ∂F/∂λ / λ per edge
     mutable std::vector<double> u_, norm_, tri_value_, tri_grad_, edge_value_, edge_grad_;
     mutable std::vector<int8_t> tri_flip_;
 };

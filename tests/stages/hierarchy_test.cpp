@@ -104,11 +104,13 @@ TEST(HierarchyTest, every_level_of_real_objects_is_a_sphere_and_reinsertion_is_e
     for (const auto& [file, label] : objects) {
         SCOPED_TRACE(std::string(file) + " label " + std::to_string(label));
         const auto path = voxsphere::testing::shared_data(file);
-        if (path.empty()) GTEST_SKIP() << "../shared/data absent";
+        if (path.empty()) { GTEST_SKIP() << "../shared/data absent"; }
         const auto image = io::read_label_image(path);
         const auto s = stages::build_surface(stages::extract_object(image, label).mask, {});
         const auto h = pipeline_hierarchy(s);
-        if (s.vertex_count() > 1000 || h.cluster_vertices > 0) EXPECT_GE(h.level_count(), 2);
+        if (s.vertex_count() > 1000 || h.cluster_vertices > 0) {
+            EXPECT_GE(h.level_count(), 2);
+        }
         expect_valid_levels(s, h);
     }
 }
