@@ -8,6 +8,7 @@
 #include "apps/mpi.h"
 #include "engine/config.h"
 #include "engine/errors.h"
+#include "engine/memory.h"
 
 using namespace voxsphere;
 
@@ -92,6 +93,7 @@ int64_t parse_memory_mib(const std::string& text) {
 }  // namespace
 
 int main(int argc, char** argv) {
+    voxsphere::engine::configure_allocator();
     const apps::Mpi mpi(&argc, &argv);
     CLI::App app{"voxsphere: spherical parameterization and SPHARM shape description of "
                  "segmented 3D objects"};

@@ -14,6 +14,7 @@
 #include <numbers>
 #include <vector>
 
+#include "benchmarks/bench_main.h"
 #include "engine/graph_util.h"
 #include "stages/latitude.h"
 #include "stages/longitude.h"
@@ -135,4 +136,4 @@ BENCHMARK(BM_factorization)->Apply(sizes);
 
 }  // namespace
 
-BENCHMARK_MAIN();
+VOXSPHERE_BENCHMARK_MAIN()

@@ -7,6 +7,7 @@
 
 #include <cmath>
 
+#include "benchmarks/bench_main.h"
 #include "engine/config.h"
 #include "engine/phantoms.h"
 #include "stages/extract.h"
@@ -76,4 +77,4 @@ BENCHMARK(BM_Hierarchy)->Arg(25'000)->Arg(50'000)->Arg(100'000)->Unit(benchmark:
 
 }  // namespace
 
-BENCHMARK_MAIN();
+VOXSPHERE_BENCHMARK_MAIN()

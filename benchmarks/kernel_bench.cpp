@@ -9,6 +9,7 @@
 #include <map>
 
 #include "engine/config.h"
+#include "engine/memory.h"
 #include "engine/phantoms.h"
 #include "stages/extract.h"
 #include "stages/kernel.h"
@@ -87,6 +88,7 @@ BENCHMARK(BM_starshaped_path)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->It
 
 int main(int argc, char** argv) {
     tbb::global_control one_core(tbb::global_control::max_allowed_parallelism, 1);
+    voxsphere::engine::configure_allocator();
     benchmark::Initialize(&argc, argv);
     if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
     benchmark::RunSpecifiedBenchmarks();

@@ -12,6 +12,7 @@
 #include <fstream>
 #include <map>
 
+#include "benchmarks/bench_main.h"
 #include "engine/config.h"
 #include "engine/errors.h"
 #include "engine/memory.h"
@@ -160,4 +161,4 @@ BENCHMARK(BM_optimize)
     ->Unit(benchmark::kSecond)
     ->Iterations(1);
 
-BENCHMARK_MAIN();
+VOXSPHERE_BENCHMARK_MAIN()

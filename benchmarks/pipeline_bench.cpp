@@ -6,6 +6,7 @@
 #include <cmath>
 #include <map>
 
+#include "benchmarks/bench_main.h"
 #include "engine/config.h"
 #include "engine/graph_util.h"
 #include "engine/phantoms.h"
@@ -129,4 +130,4 @@ BENCHMARK(BM_longitude)
     ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_sh_fit_degree20)->Arg(10'000)->Arg(50'000)->Arg(100'000)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_pipeline)->Arg(10'000)->Arg(50'000)->Arg(100'000)->Unit(benchmark::kMillisecond);
-BENCHMARK_MAIN();
+VOXSPHERE_BENCHMARK_MAIN()

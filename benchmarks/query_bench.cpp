@@ -28,6 +28,7 @@
 #include <unistd.h>
 #include <vector>
 
+#include "benchmarks/bench_main.h"
 #include "io/ann_index.h"
 #include "io/store.h"
 #include "stages/search.h"
@@ -196,4 +197,4 @@ BENCHMARK(BM_exact_query_memory)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()
     ->MinTime(2.0);
-BENCHMARK_MAIN();
+VOXSPHERE_BENCHMARK_MAIN()

@@ -4,6 +4,7 @@
 //   build/benchmarks/repair_bench --benchmark_repetitions=3 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 
+#include "benchmarks/bench_main.h"
 #include "engine/phantoms.h"
 #include "stages/extract.h"
 #include "stages/repair.h"
@@ -60,4 +61,4 @@ BENCHMARK(BM_repair)
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);
 BENCHMARK(BM_voxel_topology)->Unit(benchmark::kMillisecond)->Iterations(1);
-BENCHMARK_MAIN();
+VOXSPHERE_BENCHMARK_MAIN()

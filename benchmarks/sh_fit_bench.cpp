@@ -14,6 +14,7 @@
 #include <utility>
 #include <vector>
 
+#include "benchmarks/bench_main.h"
 #include "stages/metrics.h"
 #include "stages/sh_fit.h"
 
@@ -158,6 +159,7 @@ void BM_compute_map_metrics(benchmark::State& state) {
 }  // namespace
 
 BENCHMARK(BM_fit_sh)
+    ->Args({15, 5'000})  // the batch target's objects (issue #8: ~5k vertices, degree 15)
     ->Args({20, 10'000})
     ->Args({20, 50'000})
     ->Args({20, 100'000})
@@ -187,4 +189,4 @@ BENCHMARK(BM_compute_map_metrics)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
-BENCHMARK_MAIN();
+VOXSPHERE_BENCHMARK_MAIN()

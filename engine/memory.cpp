@@ -1,6 +1,9 @@
 #include "engine/memory.h"
 
 #include <cstdio>
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -20,6 +23,13 @@ int64_t current_rss_bytes() {
     std::fclose(f);
     if (n != 2) return 0;
     return static_cast<int64_t>(pages_resident) * sysconf(_SC_PAGESIZE);
+}
+
+void configure_allocator() {
+#if defined(__GLIBC__)
+    mallopt(M_MMAP_THRESHOLD, 32 << 20);
+    mallopt(M_TRIM_THRESHOLD, 64 << 20);
+#endif
 }
 
 }  // namespace voxsphere::engine

@@ -689,6 +689,9 @@ struct PhaseResult {
 
 struct PhaseLimits {
     bool untangle = false;  ///< stop at the first flip-free iterate; no feasibility test
+    /// The area-bound finish follows: a plateau above converged_area_distortion ends the phase
+    /// (the finish's area objective takes it on) instead of waiting for the stall rule.
+    bool plateau_exit = false;
     int32_t max_iterations = 0;
     double seconds = 0.0;
 };
@@ -862,10 +865,15 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
             const auto k = static_cast<size_t>(r.iterations);
             recent[k % (window + 1)] = f;
             if (k >= window &&
-                recent[(k - window) % (window + 1)] - f < o.relative_decrease * std::abs(f) &&
-                (o.converged_area_distortion <= 0.0 ||
-                 space.energy().area_distortion(space.positions(p)) <= o.converged_area_distortion))
-                return r.message = "converged: relative decrease below tolerance", r;
+                recent[(k - window) % (window + 1)] - f < o.relative_decrease * std::abs(f)) {
+                if (o.converged_area_distortion <= 0.0 ||
+                    space.energy().area_distortion(space.positions(p)) <= o.converged_area_distortion)
+                    return r.message = "converged: relative decrease below tolerance", r;
+                // A plateau above the bound: the length term holds D_A up (a bent bar: D_A 0.079
+                // from iteration 40 to the stall rule at 741; the area finish then took 10).
+                if (limits.plateau_exit)
+                    return r.message = "plateau above the converged area distortion", r;
+            }
         }
     }
 }
@@ -1085,6 +1093,8 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
     const auto run_phase = [&](bool untangle) {
         PhaseLimits limits;
         limits.untangle = untangle;
+        limits.plateau_exit = !untangle && options.area_bound > 0.0 &&
+                              options.objective != Objective::area;
         energy.set_barrier(!untangle && options.barrier_weight > 0.0);
         limits.max_iterations = options.max_iterations - report.iterations;
         limits.seconds = options.time_budget - elapsed();
