@@ -103,6 +103,9 @@ target_link_libraries(voxsphere_stages PUBLIC voxsphere_engine Eigen3::Eigen TBB
 find_library(CHOLMOD_LIBRARY cholmod REQUIRED)
 target_include_directories(voxsphere_stages PUBLIC /usr/include/suitesparse)
 target_link_libraries(voxsphere_stages PUBLIC ${CHOLMOD_LIBRARY})
+# METIS for the nested-dissection ordering of the optimizer's preconditioner (stages/optimize.cpp).
+find_library(METIS_LIBRARY metis REQUIRED)
+target_link_libraries(voxsphere_stages PUBLIC ${METIS_LIBRARY})
 # Ceres' GradientProblemSolver: L-BFGS with a Wolfe line search (stages/optimize.cpp).
 find_package(Ceres REQUIRED)
 target_link_libraries(voxsphere_stages PRIVATE Ceres::ceres)

@@ -21,4 +21,9 @@ namespace voxsphere::engine {
 /// size after a large object stays up to 64 MiB higher. A no-op on other C libraries.
 void configure_allocator();
 
+/// Returns the heap's free pages to the kernel (glibc malloc_trim): between the phases of a
+/// large object, whose freed arrays would otherwise stay resident while the next phase's differently
+/// sized ones add to the peak. A no-op on other C libraries.
+void release_free_memory();
+
 }  // namespace voxsphere::engine

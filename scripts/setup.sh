@@ -6,7 +6,7 @@ cd "$(dirname "$0")/.."
 
 PACKAGES=(
   cmake ninja-build g++ pkg-config ccache
-  libtbb-dev libeigen3-dev libsuitesparse-dev libhdf5-dev hdf5-tools
+  libtbb-dev libeigen3-dev libsuitesparse-dev libmetis-dev libhdf5-dev hdf5-tools
   libcli11-dev libgtest-dev libgmock-dev libbenchmark-dev
   libinsighttoolkit5-dev libtiff-dev
   libceres-dev libspdlog-dev libfmt-dev libtomlplusplus-dev

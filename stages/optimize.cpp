@@ -8,6 +8,8 @@
 #include <numbers>
 
 #include <Eigen/SparseCholesky>
+#include <iostream>  // Eigen/MetisSupport uses std::cerr without including it
+#include <Eigen/MetisSupport>
 #include <Eigen/SparseCore>
 #include <ceres/first_order_function.h>
 #include <ceres/gradient_problem.h>
@@ -20,6 +22,7 @@
 
 #include "engine/errors.h"
 #include "engine/fast_math.h"
+#include "engine/memory.h"
 #include "stages/metrics.h"
 
 namespace voxsphere::stages {
@@ -29,6 +32,11 @@ namespace {
 constexpr double kFourPi = 4.0 * std::numbers::pi;
 constexpr size_t kGrain = 2048;   // elements per task
 constexpr size_t kSumBlock = 4096;  // fixed summation blocks: the sum is thread-count independent
+/// From this vertex count the preconditioner's factor is ordered by METIS' nested dissection
+/// instead of AMD (measured in session 8 on voxel ellipsoids, L + εI of the triangle graph:
+/// entries of L per row AMD / METIS 32 / 27 at 9k vertices, 48 / 36 at 75k, 55 / 39 at 153k;
+/// factorization 29 / 45 ms, 560 / 530 ms, 1.94 / 1.31 s).
+constexpr int32_t kMetisVertices = 50'000;
 
 using Vec3 = std::array<double, 3>;
 
@@ -46,14 +54,24 @@ void parallel_range(size_t n, F&& f) {
                       });
 }
 
-double deterministic_sum(const std::vector<double>& v) {
-    return tbb::parallel_deterministic_reduce(
-        tbb::blocked_range<size_t>(0, v.size(), kSumBlock), 0.0,
-        [&](const tbb::blocked_range<size_t>& r, double s) {
-            for (size_t i = r.begin(); i != r.end(); ++i) s += v[i];
-            return s;
-        },
-        [](double a, double b) { return a + b; });
+/// Σ_{i<n} term(i), summed per fixed block of kSumBlock terms (in parallel, each block in order)
+/// and then over the blocks in order: the result does not depend on the thread count, and no
+/// per-term array is needed (it was 16–40 B per vertex of the optimizer's peak).
+template <class F>
+double blocked_sum(size_t n, F&& term) {
+    std::vector<double> partial((n + kSumBlock - 1) / kSumBlock, 0.0);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, partial.size(), 1),
+                      [&](const tbb::blocked_range<size_t>& r) {
+                          for (size_t b = r.begin(); b != r.end(); ++b) {
+                              double sum = 0.0;
+                              const size_t end = std::min(n, (b + 1) * kSumBlock);
+                              for (size_t i = b * kSumBlock; i < end; ++i) sum += term(i);
+                              partial[b] = sum;
+                          }
+                      });
+    double total = 0.0;
+    for (const double v : partial) total += v;
+    return total;
 }
 
 /// CSR of vertex → slots: the indices into `elements` (element·arity + position) holding it.
@@ -178,7 +196,6 @@ MapEnergy::MapEnergy(std::span<const double> vertices, std::span<const int32_t> 
         if (!(total > 0.0)) throw engine::InvalidInput("optimize: the target areas sum to 0");
     }
     for (double& a : target_area_) a = std::max(kFourPi * a / total, 1e-6 * mean);
-    tri_value_.resize(faces);
     tri_grad_.resize(faces * 2);
     tri_flip_.resize(faces);
     incidence(triangles, vertex_count_, tri_start_, tri_slots_);
@@ -208,7 +225,6 @@ MapEnergy::MapEnergy(std::span<const double> vertices, std::span<const int32_t> 
             norm += target_length_[k] * target_length_[k];
         }
         length_norm_ = norm;
-        edge_value_.resize(e.size());
         edge_grad_.resize(e.size());
         incidence(edges_, vertex_count_, edge_start_, edge_slots_);
     }
@@ -226,11 +242,11 @@ double MapEnergy::evaluate(std::span<const double> x, double* gradient, int64_t*
         norm_[i] = n;
         for (int k = 0; k < 3; ++k) u_[3 * i + static_cast<size_t>(k)] = x[3 * i + static_cast<size_t>(k)] / n;
     });
-    const double inv_f = 1.0 / static_cast<double>(tri_value_.size());
+    const double inv_f = 1.0 / static_cast<double>(tri_flip_.size());
     const double wa = area_weight_ * inv_f, wc = constraint_weight_ * inv_f;
     const double wb = barrier_weight_ * inv_f;
     const double it = inv_mean_target_;
-    parallel_range(tri_value_.size(), [&](size_t t) {
+    double value = blocked_sum(tri_flip_.size(), [&](size_t t) {
         const Vec3 a = load(&u_[3 * static_cast<size_t>(triangles_[3 * t])]);
         const Vec3 b = load(&u_[3 * static_cast<size_t>(triangles_[3 * t + 1])]);
         const Vec3 c = load(&u_[3 * static_cast<size_t>(triangles_[3 * t + 2])]);
@@ -238,11 +254,11 @@ double MapEnergy::evaluate(std::span<const double> x, double* gradient, int64_t*
         const double det = dot(a, bc);
         const double den = 1.0 + dot(a, b) + dot(b, c) + dot(c, a);
         const double target = target_area_[t];
-        double value = 0.0, d_det = 0.0, d_den = 0.0;
+        double term = 0.0, d_det = 0.0, d_den = 0.0;
         if (wa > 0.0) {
             const double e = 2.0 * engine::fast_atan2(det, den);  // signed spherical area
             const double dev = (e - target) * it;
-            value += wa * dev * dev;
+            term += wa * dev * dev;
             const double d_e = 2.0 * wa * dev * it;
             const double q = 2.0 / (den * den + det * det);
             d_det += d_e * q * den;
@@ -250,21 +266,20 @@ double MapEnergy::evaluate(std::span<const double> x, double* gradient, int64_t*
         }
         const double s = det / (2.0 * target);
         if (s < margin_) {
-            value += wc * (margin_ - s) * (margin_ - s);
+            term += wc * (margin_ - s) * (margin_ - s);
             d_det -= wc * (margin_ - s) / target;
         }
         if (barrier_ && s > 0.0 && s < barrier_margin_) {
             // Flip-free phase: β·ln²(s/κ_b) → ∞ as the triangle degenerates (see header).
             const double l = std::log(s / barrier_margin_);
-            value += wb * l * l;
+            term += wb * l * l;
             d_det += wb * l / (s * target);
         }
-        tri_value_[t] = value;
         tri_flip_[t] = !(det > 0.0);  // a NaN determinant is a flip too
         tri_grad_[2 * t] = d_det;
         tri_grad_[2 * t + 1] = d_den;
+        return term;
     });
-    double value = deterministic_sum(tri_value_);
     if (flips != nullptr) {
         int64_t n = 0;
         for (int8_t f : tri_flip_) n += f;
@@ -272,18 +287,18 @@ double MapEnergy::evaluate(std::span<const double> x, double* gradient, int64_t*
     }
     if (length_weight_ > 0.0) {
         const double wl = length_weight_ / length_norm_;
-        parallel_range(edge_value_.size(), [&](size_t e) {
+        value += blocked_sum(target_length_.size(), [&](size_t e) {
             const Vec3 a = load(&u_[3 * static_cast<size_t>(edges_[2 * e])]);
             const Vec3 b = load(&u_[3 * static_cast<size_t>(edges_[2 * e + 1])]);
             const Vec3 ab{a[0] - b[0], a[1] - b[1], a[2] - b[2]};
             const double len = std::sqrt(dot(ab, ab));  // chord, like the surface's edge length
             const double dev = len - target_length_[e];
-            edge_value_[e] = wl * dev * dev;
+            const double term = wl * dev * dev;
             // ∂λ/∂a = (a − b)/λ = −∂λ/∂b; coincident points (λ = 0) have no direction to move
             // apart: no gradient.
             edge_grad_[e] = len > 1e-300 ? 2.0 * wl * dev / len : 0.0;
+            return term;
         });
-        value += deterministic_sum(edge_value_);
     }
     if (gradient != nullptr) last_gradient(gradient);
     return value;
@@ -326,7 +341,7 @@ void MapEnergy::last_gradient(double* gradient) const {
 
 int64_t MapEnergy::count_flips(std::span<const double> x) const {
     return tbb::parallel_deterministic_reduce(
-        tbb::blocked_range<size_t>(0, tri_value_.size(), kSumBlock), int64_t{0},
+        tbb::blocked_range<size_t>(0, tri_flip_.size(), kSumBlock), int64_t{0},
         [&](const tbb::blocked_range<size_t>& r, int64_t n) {
             for (size_t t = r.begin(); t != r.end(); ++t) {
                 const Vec3 a = load(&x[3 * static_cast<size_t>(triangles_[3 * t])]);
@@ -340,7 +355,7 @@ int64_t MapEnergy::count_flips(std::span<const double> x) const {
 }
 
 double MapEnergy::area_distortion(std::span<const double> x) const {
-    parallel_range(tri_value_.size(), [&](size_t t) {
+    return blocked_sum(tri_flip_.size(), [&](size_t t) {
         const auto at = [&](int k) {
             const double* p = &x[3 * static_cast<size_t>(triangles_[3 * t + static_cast<size_t>(k)])];
             const double n = std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
@@ -349,10 +364,9 @@ double MapEnergy::area_distortion(std::span<const double> x) const {
         const Vec3 a = at(0), b = at(1), c = at(2);
         const double det = dot(a, cross(b, c));
         const double e = 2.0 * engine::fast_atan2(det, 1.0 + dot(a, b) + dot(b, c) + dot(c, a));
-        tri_value_[t] = det > 0.0 ? target_area_[t] / kFourPi * std::abs(std::log(e / target_area_[t]))
-                                  : std::numeric_limits<double>::infinity();
+        return det > 0.0 ? target_area_[t] / kFourPi * std::abs(std::log(e / target_area_[t]))
+                         : std::numeric_limits<double>::infinity();
     });
-    return deterministic_sum(tri_value_);
 }
 
 namespace {
@@ -416,7 +430,7 @@ std::array<double, 4> flip_cubic(std::span<const int32_t> triangles, std::span<c
 double MapEnergy::max_feasible_step(std::span<const double> x, std::span<const double> d,
                                     double cap) const {
     return tbb::parallel_deterministic_reduce(
-        tbb::blocked_range<size_t>(0, tri_value_.size(), kSumBlock), cap,
+        tbb::blocked_range<size_t>(0, tri_flip_.size(), kSumBlock), cap,
         [&](const tbb::blocked_range<size_t>& r, double best) {
             for (size_t t = r.begin(); t != r.end(); ++t) {
                 const auto c = flip_cubic(triangles_, x, d, t);
@@ -430,12 +444,12 @@ double MapEnergy::max_feasible_step(std::span<const double> x, std::span<const d
 
 int64_t MapEnergy::freeze_blocking(std::span<const double> x, std::span<double> d,
                                    double step) const {
-    parallel_range(tri_value_.size(), [&](size_t t) {
+    parallel_range(tri_flip_.size(), [&](size_t t) {
         const auto c = flip_cubic(triangles_, x, d, t);
         tri_flip_[t] = c[0] <= 0.0 || first_root(c[0], c[1], c[2], c[3], step) < step;
     });
     int64_t frozen = 0;
-    for (size_t t = 0; t < tri_value_.size(); ++t) {
+    for (size_t t = 0; t < tri_flip_.size(); ++t) {
         if (!tri_flip_[t]) continue;
         for (size_t k = 0; k < 3; ++k) {
             double* v = &d[3 * static_cast<size_t>(triangles_[3 * t + k])];
@@ -594,90 +608,156 @@ double max_abs(std::span<const double> v) {
 class LaplacianPreconditioner {
 public:
     LaplacianPreconditioner(std::span<const int32_t> triangles, int32_t vertices)
-        : n_(vertices), eps_(4.0 * std::numbers::pi / vertices) {
+        : n_(vertices), eps_(4.0 * std::numbers::pi / vertices), triangles_(triangles) {
         // Each edge of the closed oriented surface once: as the directed edge with i < j.
-        edges_.reserve(triangles.size());
+        std::vector<int32_t> edges;
+        edges.reserve(triangles.size());
         for (size_t f = 0; f < triangles.size() / 3; ++f)
             for (size_t k = 0; k < 3; ++k) {
                 const int32_t i = triangles[3 * f + k], j = triangles[3 * f + (k + 1) % 3];
-                if (i < j) edges_.insert(edges_.end(), {i, j});
+                if (i < j) edges.insert(edges.end(), {i, j});
             }
-        std::vector<Eigen::Triplet<double>> t;
-        t.reserve(edges_.size() * 2 + static_cast<size_t>(vertices));
-        for (size_t e = 0; e < edges_.size(); e += 2) {
-            const int32_t i = edges_[e], j = edges_[e + 1];
-            t.emplace_back(i, j, -1.0);
-            t.emplace_back(j, i, -1.0);
-            t.emplace_back(i, i, 1.0);
-            t.emplace_back(j, j, 1.0);
+        // The lower triangle of M column by column, written in place (a triplet list and
+        // setFromTriplets' transposed copy were 2.5× the matrix at the factorization's peak).
+        const auto n = static_cast<size_t>(vertices);
+        std::vector<int32_t> degree(n, 0), below(n + 1, 0);
+        for (size_t e = 0; e < edges.size(); e += 2) {
+            ++degree[static_cast<size_t>(edges[e])];
+            ++degree[static_cast<size_t>(edges[e + 1])];
+            ++below[static_cast<size_t>(edges[e]) + 1];  // entry (max, min) in column min
         }
-        for (int32_t i = 0; i < vertices; ++i) t.emplace_back(i, i, eps_);
-        Eigen::SparseMatrix<double> m(vertices, vertices);  // only the factor is kept
-        m.setFromTriplets(t.begin(), t.end());
-        ldlt_.compute(m);
-        if (ldlt_.info() != Eigen::Success || !ldlt_.matrixL().nestedExpression().isCompressed())
-            throw engine::NumericalError("optimize: preconditioner factorization failed");
+        for (size_t k = 0; k < n; ++k) below[k + 1] += below[k];
+        std::vector<int32_t> rows(static_cast<size_t>(below[n]));
+        {
+            std::vector<int32_t> fill(below.begin(), below.end() - 1);
+            for (size_t e = 0; e < edges.size(); e += 2)
+                rows[static_cast<size_t>(fill[static_cast<size_t>(edges[e])]++)] = edges[e + 1];
+        }
+        Eigen::SparseMatrix<float> m(vertices, vertices);  // only the factor is kept
+        Eigen::VectorXi sizes(vertices);
+        for (size_t k = 0; k < n; ++k) sizes[static_cast<Eigen::Index>(k)] = 1 + below[k + 1] - below[k];
+        m.reserve(sizes);
+        for (size_t k = 0; k < n; ++k) {
+            const auto col = static_cast<int>(k);
+            m.insert(col, col) = static_cast<float>(degree[k] + eps_);
+            std::sort(rows.begin() + below[k], rows.begin() + below[k + 1]);
+            for (int32_t q = below[k]; q < below[k + 1]; ++q)
+                m.insert(rows[static_cast<size_t>(q)], col) = -1.0f;
+        }
+        m.makeCompressed();
+        degree = {};
+        below = {};
+        rows = {};
+        edges = {};
+        if (vertices >= kMetisVertices)
+            factor<Eigen::MetisOrdering<int>>(m);
+        else
+            factor<Eigen::AMDOrdering<int>>(m);
+        m = {};
+        if (vertices >= kMetisVertices) engine::release_free_memory();
     }
-    /// v ← M⁻¹ v per coordinate (v is #V×3, row-major). By hand on Eigen's factor: its solve
-    /// runs the sparse triangular solves once per right-hand side column (3 passes over L each
-    /// way, strided); this one sweeps L once each way for the three coordinates together.
+    /// v ← M⁻¹ v per coordinate (v is #V×3, row-major). By hand on Eigen's factor: Eigen's
+    /// solve runs the sparse triangular solves once per right-hand side column (3 passes over L
+    /// each way, strided); this one sweeps L once each way for the three coordinates together.
     void solve(std::span<double> v) {
-        const auto& l = ldlt_.matrixL().nestedExpression();  // strictly lower, unit diagonal
+        const auto& l = ldlt_->matrixL().nestedExpression();  // strictly lower, unit diagonal
         const int* start = l.outerIndexPtr();
         const int* row = l.innerIndexPtr();
-        const double* value = l.valuePtr();
-        const auto& perm = ldlt_.permutationP().indices();
-        const auto& diag = ldlt_.vectorD();
+        const float* value = l.valuePtr();
+        const auto& perm = p_.indices();
+        const auto& diag = ldlt_->vectorD();
         const auto n = static_cast<size_t>(n_);
-        if (static_cast<size_t>(perm.size()) != n)
-            throw engine::NumericalError("optimize: preconditioner without its ordering");
         y_.resize(3 * n);
         for (size_t i = 0; i < n; ++i)  // y = P v
-            for (size_t k = 0; k < 3; ++k) y_[3 * static_cast<size_t>(perm[static_cast<Eigen::Index>(i)]) + k] = v[3 * i + k];
+            for (size_t k = 0; k < 3; ++k)
+                y_[3 * static_cast<size_t>(perm[static_cast<Eigen::Index>(i)]) + k] = v[3 * i + k];
         for (size_t j = 0; j < n; ++j) {  // L y' = y
             const double a = y_[3 * j], b = y_[3 * j + 1], c = y_[3 * j + 2];
             for (int q = start[j]; q < start[j + 1]; ++q) {
                 const auto i = static_cast<size_t>(row[q]);
                 if (i <= j) continue;
-                y_[3 * i] -= value[q] * a;
-                y_[3 * i + 1] -= value[q] * b;
-                y_[3 * i + 2] -= value[q] * c;
+                const double lij = value[q];
+                y_[3 * i] -= lij * a;
+                y_[3 * i + 1] -= lij * b;
+                y_[3 * i + 2] -= lij * c;
             }
         }
-        for (size_t j = 0; j < n; ++j)
-            for (size_t k = 0; k < 3; ++k) y_[3 * j + k] /= diag[static_cast<Eigen::Index>(j)];
+        for (size_t j = 0; j < n; ++j) {
+            const double inv = 1.0 / static_cast<double>(diag[static_cast<Eigen::Index>(j)]);
+            for (size_t k = 0; k < 3; ++k) y_[3 * j + k] *= inv;
+        }
         for (size_t j = n; j-- > 0;) {  // Lᵀ y'' = y'
             double a = y_[3 * j], b = y_[3 * j + 1], c = y_[3 * j + 2];
             for (int q = start[j]; q < start[j + 1]; ++q) {
                 const auto i = static_cast<size_t>(row[q]);
                 if (i <= j) continue;
-                a -= value[q] * y_[3 * i];
-                b -= value[q] * y_[3 * i + 1];
-                c -= value[q] * y_[3 * i + 2];
+                const double lij = value[q];
+                a -= lij * y_[3 * i];
+                b -= lij * y_[3 * i + 1];
+                c -= lij * y_[3 * i + 2];
             }
             y_[3 * j] = a, y_[3 * j + 1] = b, y_[3 * j + 2] = c;
         }
         for (size_t i = 0; i < n; ++i)  // v = Pᵀ y''
-            for (size_t k = 0; k < 3; ++k) v[3 * i + k] = y_[3 * static_cast<size_t>(perm[static_cast<Eigen::Index>(i)]) + k];
+            for (size_t k = 0; k < 3; ++k)
+                v[3 * i + k] = y_[3 * static_cast<size_t>(perm[static_cast<Eigen::Index>(i)]) + k];
     }
-    /// sᵀ M s = Σ_edges ‖s_i − s_j‖² + ε‖s‖² (s is #V×3).
+    /// sᵀ M s = Σ_edges ‖s_i − s_j‖² + ε‖s‖² (s is #V×3), the edges from the triangles (each
+    /// edge of the closed surface is in two).
     [[nodiscard]] double quadratic_form(std::span<const double> s) const {
         double sum = 0.0;
-        for (size_t e = 0; e < edges_.size(); e += 2) {
-            const double* a = &s[3 * static_cast<size_t>(edges_[e])];
-            const double* b = &s[3 * static_cast<size_t>(edges_[e + 1])];
-            for (int k = 0; k < 3; ++k) sum += (a[k] - b[k]) * (a[k] - b[k]);
-        }
+        for (size_t f = 0; f < triangles_.size() / 3; ++f)
+            for (size_t k = 0; k < 3; ++k) {
+                const double* a = &s[3 * static_cast<size_t>(triangles_[3 * f + k])];
+                const double* b = &s[3 * static_cast<size_t>(triangles_[3 * f + (k + 1) % 3])];
+                for (int c = 0; c < 3; ++c) sum += (a[c] - b[c]) * (a[c] - b[c]);
+            }
         double norm2 = 0.0;
         for (const double v : s) norm2 += v * v;
-        return sum + eps_ * norm2;
+        return 0.5 * sum + eps_ * norm2;
     }
 
 private:
+    /// Sparse LDLᵀ of m with `Ordering`, kept as a compact copy: the strictly lower part of L by
+    /// columns with float values (a preconditioner needs no more digits; 8 instead of 12 bytes
+    /// per entry), the permutation and 1/D. Eigen's factor is freed before any L-BFGS vector
+    /// exists, so it does not add to the optimizer's peak memory.
+    /// Sparse LDLᵀ of M in single precision (a preconditioner needs no more digits; κ(M) ≈
+    /// 3V/π, so ~1e-3 relative at 100k vertices; BM_optimize_small: 539 iterations, 963
+    /// evaluations, as in double): 8 instead of 12 bytes per entry of L. For a large object
+    /// the ordering runs on its own first and its workspace (METIS': ~440 B per vertex at 100k)
+    /// is returned to the kernel before the factor is allocated; then P·M·Pᵀ is factored in
+    /// natural order. The optimizer's peak memory on the 101k-vertex ellipsoid (README
+    /// "Benchmarks"): 1.42 KiB per vertex with SimplicialLDLT's own AMD ordering and a double
+    /// factor, 1.24 with METIS and the matrix built without triplets, 968 B like this.
+    template <class Ordering>
+    void factor(const Eigen::SparseMatrix<float>& m) {
+        using Permutation = Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int>;
+        {
+            Eigen::SparseMatrix<float> full;
+            full = m.selfadjointView<Eigen::Lower>();
+            Permutation pinv;
+            Ordering()(full, pinv);
+            p_ = pinv.inverse();
+        }
+        if (n_ >= kMetisVertices) engine::release_free_memory();
+        Eigen::SparseMatrix<float> pm(m.rows(), m.cols());
+        pm.selfadjointView<Eigen::Lower>() = m.selfadjointView<Eigen::Lower>().twistedBy(p_);
+        ldlt_ = std::make_unique<Factor>();
+        ldlt_->compute(pm);
+        if (ldlt_->info() != Eigen::Success || !ldlt_->matrixL().nestedExpression().isCompressed())
+            throw engine::NumericalError("optimize: preconditioner factorization failed");
+        if (static_cast<size_t>(p_.indices().size()) != static_cast<size_t>(n_))
+            throw engine::NumericalError("optimize: preconditioner without its ordering");
+    }
+
+    using Factor =
+        Eigen::SimplicialLDLT<Eigen::SparseMatrix<float>, Eigen::Lower, Eigen::NaturalOrdering<int>>;
     int32_t n_;
     double eps_;                  ///< ε of M = L + εI
-    std::vector<int32_t> edges_;  ///< #E×2
-    Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt_;
+    std::span<const int32_t> triangles_;  ///< not owned (the caller's, outlives this)
+    std::unique_ptr<Factor> ldlt_;  ///< of P·M·Pᵀ
+    Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> p_;  ///< the ordering P
     std::vector<double> y_;       ///< solve's scratch (#V×3)
 };
 
@@ -1115,6 +1195,11 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
     }
     if (flips == 0) run_phase(false);
     if (report.termination.empty()) report.termination = "no iteration budget";
+    // A large object's L-BFGS vectors go back to the kernel before the metrics allocate theirs
+    // (heap fragments of #V×3 doubles do not fit #E-sized arrays: the peak grew by 90 B per
+    // vertex at 101k).
+    const bool large = energy.vertex_count() >= kMetisVertices;
+    if (large) engine::release_free_memory();
 
     // Area-bound finish: the area objective alone, from the flip-free result, until D_A ≤ bound.
     if (flips == 0 && options.area_bound > 0.0 && options.objective != Objective::area &&
@@ -1138,6 +1223,7 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
             report.evaluations += r.evaluations;
             report.area_bound_iterations = r.iterations;
             report.termination += "; area bound: " + r.message;
+            if (large) engine::release_free_memory();
         }
     }
 

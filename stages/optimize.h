@@ -158,7 +158,7 @@ private:
     // vertex → (triangle·3 + corner) and vertex → (edge·2 + end), CSR
     std::vector<int32_t> tri_start_, tri_slots_, edge_start_, edge_slots_;
     // scratch; tri_grad_: ∂F/∂det, ∂F/∂den per triangle; edge_grad_: ∂F/∂λ / λ per edge
-    mutable std::vector<double> u_, norm_, tri_value_, tri_grad_, edge_value_, edge_grad_;
+    mutable std::vector<double> u_, norm_, tri_grad_, edge_grad_;
     mutable std::vector<int8_t> tri_flip_;
 };
 
