@@ -806,7 +806,7 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
             limits.seconds)
             return r.message = "time budget", r;
         if (max_abs(g) <= o.gradient_tolerance) return r.message = "gradient tolerance", r;
-        if (!limits.untangle && o.target_area_distortion > 0.0 && r.iterations % 10 == 0 &&
+        if (!limits.untangle && o.target_area_distortion > 0.0 &&
             space.energy().area_distortion(space.positions(p)) <= o.target_area_distortion)
             return r.message = "target area distortion reached", r;
 

@@ -81,7 +81,7 @@ struct OptimizeOptions {
     double stall_relative_decrease = 1e-9;
     double gradient_tolerance = 0.0;  ///< stop when max |projected gradient| ≤ this (0 = off)
     double time_budget = 120.0;       ///< seconds over both phases
-    double target_area_distortion = 0.0;  ///< stop once D_A ≤ this (0 = off; checked every 10 it.)
+    double target_area_distortion = 0.0;  ///< stop once D_A ≤ this (0 = off; checked every iteration)
     /// Area-bound finish: when the result of a combined/isometric objective has D_A above this,
     /// continue from it with the area objective alone until D_A ≤ area_bound (0 = off). The length
     /// term trades area for edge lengths; this caps the trade where the area bound matters more.
