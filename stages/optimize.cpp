@@ -807,6 +807,7 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
             return r.message = "time budget", r;
         if (max_abs(g) <= o.gradient_tolerance) return r.message = "gradient tolerance", r;
         if (!limits.untangle && o.target_area_distortion > 0.0 &&
+            r.iterations % std::max(1, o.target_check_interval) == 0 &&
             space.energy().area_distortion(space.positions(p)) <= o.target_area_distortion)
             return r.message = "target area distortion reached", r;
 

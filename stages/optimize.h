@@ -81,7 +81,11 @@ struct OptimizeOptions {
     double stall_relative_decrease = 1e-9;
     double gradient_tolerance = 0.0;  ///< stop when max |projected gradient| ≤ this (0 = off)
     double time_budget = 120.0;       ///< seconds over both phases
-    double target_area_distortion = 0.0;  ///< stop once D_A ≤ this (0 = off; checked every iteration)
+    double target_area_distortion = 0.0;  ///< stop once D_A ≤ this (0 = off)
+    /// ... checked every this many iterations. 10 in the pipeline (the area-bound finish): a
+    /// finish stopped at the first iterate with D_A ≤ 0.05 left min r at 0.13 on 40 ~5k-vertex
+    /// phantoms, against 0.55 after the tenth; the optimizer benchmark checks every iteration.
+    int32_t target_check_interval = 10;
     /// Area-bound finish: when the result of a combined/isometric objective has D_A above this,
     /// continue from it with the area objective alone until D_A ≤ area_bound (0 = off). The length
     /// term trades area for edge lengths; this caps the trade where the area bound matters more.
