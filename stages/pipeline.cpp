@@ -97,6 +97,7 @@ void repair_mask(engine::VoxelMask& mask, RepairMode mode, const engine::Config&
     RepairOptions o;
     o.mode = mode;
     o.connectivity = config.input.connectivity;
+    o.alternatives_above = config.repair.max_changed_fraction;
     RepairResult result = repair_topology(mask, o);
     auto& rep = record.repair;
     rep = result.report;

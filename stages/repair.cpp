@@ -545,6 +545,55 @@ int64_t remove_pinches(Grid& g, int32_t k, bool add, bool remove) {
     return left;
 }
 
+/// Pinched 2×2×2 blocks among the eight that contain voxel v (not on the grid's outer layer).
+int pinches_around(const Grid& g, int64_t v, int32_t k) {
+    int n = 0;
+    for (int c = 0; c < 8; ++c) {
+        // The block whose corner c is v: its lowest corner is v − c.
+        const int64_t low = v - g.index(c & 1, c >> 1 & 1, c >> 2);
+        uint32_t config = 0;
+        for (int b = 0; b < 8; ++b)
+            if ((g.flags[static_cast<size_t>(low + g.index(b & 1, b >> 1 & 1, b >> 2))] &
+                 kCurrent) != 0)
+                config |= 1u << b;
+        n += is_pinch(config, k) ? 1 : 0;
+    }
+    return n;
+}
+
+/// Gives back changed voxels that are not needed: a voxel whose change (kObject ≠ kCurrent) can
+/// be undone by a simple point (so the result stays a ball) without a new surface pinch is
+/// given back; passes over the changed voxels, in increasing linear order, until one gives
+/// nothing back. After `minimal` the pieces of the two growths overlap in what they achieve (a
+/// fill piece can make part of a cut piece unnecessary, the `cut` finish removes voxels the
+/// earlier pieces made redundant): measured on the atlas labels (README).
+/// \returns the voxels given back.
+int64_t give_back(Grid& g, int32_t k) {
+    std::vector<int64_t> changed;
+    for (int64_t v = 0; v < g.count(); ++v) {
+        const uint8_t f = g.flags[static_cast<size_t>(v)];
+        if (((f & kObject) != 0) != ((f & kCurrent) != 0)) changed.push_back(v);
+    }
+    int64_t given = 0;
+    for (bool again = true; again;) {
+        again = false;
+        for (const int64_t v : changed) {
+            uint8_t& f = g.flags[static_cast<size_t>(v)];
+            if (((f & kObject) != 0) == ((f & kCurrent) != 0)) continue;  // given back
+            if (!is_simple(g.neighbourhood(v, kCurrent), k)) continue;
+            const int before = pinches_around(g, v, k);
+            f ^= kCurrent;
+            if (pinches_around(g, v, k) > before) {
+                f ^= kCurrent;
+                continue;
+            }
+            ++given;
+            again = true;
+        }
+    }
+    return given;
+}
+
 void check_margin(const engine::VoxelMask& mask) {
     const auto& s = mask.frame.size;
     if (s[0] < 3 || s[1] < 3 || s[2] < 3 ||
@@ -657,7 +706,9 @@ std::vector<int32_t> mask_runs(const engine::VoxelMask& mask) {
     return runs;
 }
 
-RepairResult repair_topology(const engine::VoxelMask& mask, const RepairOptions& options) {
+namespace {
+
+RepairResult repair_once(const engine::VoxelMask& mask, const RepairOptions& options) {
     const int32_t k = options.connectivity;
     if (k != 6 && k != 26)
         throw engine::InvalidInput("repair: connectivity must be 6 or 26, not " +
@@ -718,6 +769,7 @@ RepairResult repair_topology(const engine::VoxelMask& mask, const RepairOptions&
 
     rep.pinches_left =
         remove_pinches(g, k, options.mode != RepairMode::cut, options.mode != RepairMode::fill);
+    if (options.give_back) give_back(g, k);
 
     // Result mask, changes, figures.
     result.mask.frame = mask.frame;
@@ -749,6 +801,30 @@ RepairResult repair_topology(const engine::VoxelMask& mask, const RepairOptions&
     rep.dice = 2.0 * static_cast<double>(before.voxels - rep.voxels_removed) / (a + b);
     rep.changed_fraction = static_cast<double>(rep.voxels_added + rep.voxels_removed) / a;
     return result;
+}
+
+}  // namespace
+
+RepairResult repair_topology(const engine::VoxelMask& mask, const RepairOptions& options) {
+    RepairResult best = repair_once(mask, options);
+    if (options.mode != RepairMode::minimal || !best.report.repaired ||
+        !(best.report.changed_fraction > options.alternatives_above))
+        return best;
+    // Over the threshold: `fill` and `cut` alone (each with the give-back) too, and the one
+    // that changes the fewest voxels is kept (ties: the higher Dice, then minimal first).
+    // Measured on the atlas labels whose minimal repair is over the 5 % budget (README): on 16
+    // of 65 one of them changes fewer voxels or reaches a higher Dice (a fill where the greedy
+    // rounds ended in the `cut` finish: 15 voxels instead of 88).
+    auto cost = [](const engine::RepairReport& r) { return r.voxels_added + r.voxels_removed; };
+    for (const RepairMode mode : {RepairMode::fill, RepairMode::cut}) {
+        RepairOptions o = options;
+        o.mode = mode;
+        RepairResult other = repair_once(mask, o);
+        if (cost(other.report) < cost(best.report) ||
+            (cost(other.report) == cost(best.report) && other.report.dice > best.report.dice))
+            best = std::move(other);
+    }
+    return best;
 }
 
 }  // namespace voxsphere::stages

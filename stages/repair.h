@@ -19,10 +19,14 @@
 ///   the 3×3×3 neighbourhoods, is +1 while handles remain, or −1 while cavities remain), until
 ///   none remains; up to three rounds on the result, and if a defect is still left (pieces
 ///   that were not one defect each), `cut` is run on the result (always a ball).
-/// Afterwards surface pinches (surface_pinches) are removed by simple points.
+///   When the result changes more than RepairOptions::alternatives_above of the voxels, `fill`
+///   and `cut` alone are computed too and the one with the fewest changes is kept.
+/// Afterwards surface pinches (surface_pinches) are removed by simple points, and every changed
+/// voxel that a simple point can give back without a new pinch is given back (give_back), until
+/// none is left: after `minimal` the pieces of the two growths overlap in what they achieve.
 /// Guarantee: the result is a topological ball (simple-point growth never changes topology:
 /// Bertrand & Malandain 1994), changed voxels are on one side only for fill and cut, and every
-/// changed voxel of fill or cut is non-simple for the result: giving back any single one of them
+/// changed voxel (of every mode, after the give-back) is non-simple for the result: giving back any single one of them
 /// would create a defect again (inclusion-minimal voxel by voxel), except the few voxels changed
 /// afterwards to remove surface pinches (surface_pinches; giving one back brings a pinch back). It is not a global minimum
 /// cut (that problem is NP-hard in general); on a handle or tunnel whose narrowest section is
@@ -82,6 +86,13 @@ struct VoxelTopology {
 struct RepairOptions {
     RepairMode mode = RepairMode::minimal;
     int32_t connectivity = 6;  ///< of the object; the background has the other
+    /// Afterwards, give back every changed voxel whose change is not needed (simple for the
+    /// result, no new pinch), until none is left (repair.cpp give_back).
+    bool give_back = true;
+    /// `minimal` only: when its result changes more than this fraction of the voxels, `fill`
+    /// and `cut` alone are computed too and the result with the fewest changed voxels is kept
+    /// (its mode is then "fill" or "cut"). The pipeline passes repair.max_changed_fraction.
+    double alternatives_above = 0.05;
 };
 
 struct RepairResult {

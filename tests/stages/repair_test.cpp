@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <random>
 
 #include "engine/errors.h"
@@ -261,12 +262,12 @@ TEST(RepairTest, bridged_balls_lose_one_bridge_voxel) {
     }
 }
 
-// fill and cut are inclusion-minimal: giving back any one changed voxel makes a defect (or a
-// surface pinch), and the result has no pinch.
+// fill, cut and minimal are inclusion-minimal: giving back any one changed voxel makes a defect
+// (or a surface pinch), and the result has no pinch.
 TEST(RepairTest, every_changed_voxel_is_needed) {
     for (const auto& s : kShapes)
         for (const int32_t k : {6, 26})
-            for (const auto mode : {RepairMode::fill, RepairMode::cut}) {
+            for (const auto mode : {RepairMode::fill, RepairMode::cut, RepairMode::minimal}) {
                 const auto m = mask_of(s);
                 const auto r = repair(m, mode, k);
                 ASSERT_GT(r.changes.size(), 0u);
@@ -284,6 +285,60 @@ TEST(RepairTest, every_changed_voxel_is_needed) {
                         << s.name << " k=" << k << " " << stages::to_string(mode);
                 }
             }
+}
+
+// The give-back after minimal (and the fill/cut alternatives above the threshold): on porous
+// cubes (a 10³ cube with random voxels removed: many cavities and handles, as in the lace-like
+// atlas labels) the result stays a ball, changes no more voxels than without the give-back,
+// and every changed voxel is needed (giving one back makes a defect or a pinch again).
+TEST(RepairTest, give_back_leaves_only_needed_voxels) {
+    std::mt19937 rng(9);
+    int64_t with = 0, without = 0, objects = 0;
+    for (int trial = 0; trial < 12; ++trial) {
+        std::bernoulli_distribution hole(0.12 + 0.01 * trial);
+        std::vector<uint8_t> keep(14 * 14 * 14);
+        for (auto& b : keep) b = hole(rng) ? 0 : 1;
+        const auto m = mask_from({14, 14, 14}, [&](int64_t x, int64_t y, int64_t z) {
+            return x >= 2 && x <= 11 && y >= 2 && y <= 11 && z >= 2 && z <= 11 &&
+                   keep[static_cast<size_t>(x + 14 * (y + 14 * z))] != 0;
+        });
+        for (const int32_t k : {6, 26}) {
+            const auto t = stages::voxel_topology(m, k);
+            if (t.components != 1 || t.is_ball()) continue;
+            ++objects;
+            stages::RepairOptions o;
+            o.connectivity = k;
+            o.alternatives_above = 1.0;  // minimal alone
+            o.give_back = false;
+            const auto plain = stages::repair_topology(m, o);
+            o.give_back = true;
+            const auto r = stages::repair_topology(m, o);
+            expect_ball(r.mask, k);
+            const auto n = [](const auto& x) { return x.report.voxels_added + x.report.voxels_removed; };
+            EXPECT_LE(n(r), n(plain)) << trial << " k=" << k;
+            with += n(r);
+            without += n(plain);
+            for (size_t c = 0; c < r.changes.size(); c += 4) {
+                auto back = r.mask;
+                const auto v = static_cast<size_t>(
+                    back.frame.linear(r.changes[c], r.changes[c + 1], r.changes[c + 2]));
+                back.data[v] ^= 1;
+                EXPECT_TRUE(!stages::voxel_topology(back, k).is_ball() ||
+                            stages::surface_pinches(back, k) > stages::surface_pinches(r.mask, k))
+                    << trial << " k=" << k;
+            }
+            // Above the threshold: the alternatives can only lower the number of changes.
+            o.alternatives_above = 0.0;
+            const auto best = stages::repair_topology(m, o);
+            expect_ball(best.mask, k);
+            EXPECT_LE(n(best), n(r)) << trial << " k=" << k;
+        }
+    }
+    std::printf("%lld porous objects: minimal changes %lld voxels, %lld with the give-back\n",
+                static_cast<long long>(objects), static_cast<long long>(without),
+                static_cast<long long>(with));
+    EXPECT_GE(objects, 12);
+    EXPECT_LT(with, without);  // the give-back does give voxels back on such objects
 }
 
 TEST(RepairTest, genus_zero_objects_are_bit_identical) {
