@@ -378,7 +378,8 @@ std::string short_number(double x) {
 /// param.method=auto (issue #5): Paper III weights when the pre-detection finds cluster
 /// regions, Paper II cluster resolving when the harmonic map has clusters anyway, the harmonic
 /// map otherwise; each optimized, and redone with the hierarchy when the result has flips or
-/// D_A above auto.area_bound (the better of the two is kept).
+/// D_A above auto.area_bound (the better of the two is kept); after a convex start that still
+/// has flips, the harmonic map with cluster resolving (+ optimize) is tried last.
 void auto_map(const engine::Adjacency& graph, const engine::Config& config,
               engine::ObjectRecord& record) {
     const auto& surface = record.surface;
@@ -449,6 +450,41 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
         record.sphere = std::move(first_sphere);
         record.optimize = std::move(first_optimize);
         spherical_from_cartesian(record);
+    }
+    // Flips left after a convex start and the hierarchy: the harmonic map with Paper II's
+    // cluster resolving (+ optimize) is a third candidate, kept if it has fewer flips (measured
+    // on the 8 repaired atlas labels that failed so: it maps one of them without a flip, README
+    // "Topology repair"; the other seven fail with every method, in the optimizer's untangling).
+    if (const engine::MapMetrics kept = result_metrics(record);
+        kept.flips > 0 && first_method == "convex") {
+        const std::string kept_method = record.method;
+        std::vector<double> kept_sphere = record.sphere;
+        engine::OptimizeReport kept_optimize = record.optimize;
+        engine::ClusterReport kept_clusters = record.clusters;
+        const engine::SolveReport kept_latitude = record.latitude_report;
+        const engine::SolveReport kept_longitude = record.longitude_report;
+        bool third_better = false;
+        try {
+            record.clusters = {};
+            initial_map(graph, config, "cluster_resolve", record);
+            optimize_stage(config, record);
+            const engine::MapMetrics third = result_metrics(record);
+            third_better = third.flips < kept.flips;
+            outcome = std::to_string(third.flips) + " flips";
+        } catch (const std::runtime_error& e) {
+            outcome = std::string("failed: ") + e.what();
+        }
+        reason += "; cluster_resolve + optimize: " + outcome;
+        if (!third_better) {
+            reason += " (kept " + kept_method + ")";
+            record.method = kept_method;
+            record.sphere = std::move(kept_sphere);
+            record.optimize = std::move(kept_optimize);
+            record.clusters = std::move(kept_clusters);
+            record.latitude_report = kept_latitude;
+            record.longitude_report = kept_longitude;
+            spherical_from_cartesian(record);
+        }
     }
     record.method_reason = reason;
 }
