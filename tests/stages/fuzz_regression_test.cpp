@@ -327,7 +327,7 @@ TEST(FuzzRegressionTest, metaimage_header_lines_longer_than_metaio_arrays_are_re
 // compares field names as C strings; MetaIO also reads the number as a double ("1e9"). Generated.
 TEST(FuzzRegressionTest, metaimage_ndims_is_read_as_metaio_reads_it) {
     const auto dir = voxsphere::testing::scratch_dir("fuzz_regression_test");
-    for (const std::string ndims : {std::string("NDims\0=55000000000006", 22), std::string("NDims = 1e9"),
+    for (const std::string& ndims : {std::string("NDims\0=55000000000006", 22), std::string("NDims = 1e9"),
                                     std::string("NDims: 88888888"), std::string(" NDims\t= 17")}) {
         SCOPED_TRACE(ndims);
         const auto path = (dir / "ndims_variant.mha").string();
