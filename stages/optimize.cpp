@@ -718,10 +718,6 @@ public:
     }
 
 private:
-    /// Sparse LDLᵀ of m with `Ordering`, kept as a compact copy: the strictly lower part of L by
-    /// columns with float values (a preconditioner needs no more digits; 8 instead of 12 bytes
-    /// per entry), the permutation and 1/D. Eigen's factor is freed before any L-BFGS vector
-    /// exists, so it does not add to the optimizer's peak memory.
     /// Sparse LDLᵀ of M in single precision (a preconditioner needs no more digits; κ(M) ≈
     /// 3V/π, so ~1e-3 relative at 100k vertices; BM_optimize_small: 539 iterations, 963
     /// evaluations, as in double): 8 instead of 12 bytes per entry of L. For a large object

@@ -317,6 +317,41 @@ TEST(OptimizeTest, area_bound_finish_caps_the_area_distortion_of_a_length_object
               0);
 }
 
+TEST(OptimizeTest, plateau_above_the_bound_hands_over_to_the_area_finish) {
+    // A ~5k-vertex bent bar (demo --generate's shape 4): under the default combined objective the
+    // length term holds D_A near 0.08, above the converged bound 0.05. Without the area-bound
+    // finish the phase can only end by the stall rule, hundreds of iterations later; with it, the
+    // plateau ends the phase and the finish takes D_A below the bound, with far fewer iterations.
+    std::string shape;
+    const engine::Phantom p = engine::generated_phantom(9, 1, shape, 4500, 5500);
+    ASSERT_EQ(shape, "bent_bar");
+    engine::Config config;
+    config.param.method = "harmonic";
+    config.optimize.enabled = false;
+    config.sh.degree = 1;
+    config.sh.error_degrees = {1};
+    engine::ObjectRecord r;
+    stages::run_pipeline(p.image, 0, config, r);
+    ASSERT_TRUE(r.failed_stage.empty()) << r.reason;
+    OptimizeOptions o = stages::optimize_options(engine::Config{}.optimize);
+    std::vector<double> finish = r.sphere;
+    const auto with = stages::optimize_map(r.surface.vertices, r.surface.triangles, finish, o);
+    EXPECT_EQ(with.after.flips, 0) << with.termination;
+    EXPECT_NE(with.termination.find("plateau above the converged area distortion"),
+              std::string::npos)
+        << with.termination;
+    EXPECT_GT(with.area_bound_iterations, 0);
+    EXPECT_LE(with.after.area_distortion, 0.05) << with.termination;
+    o.area_bound = 0.0;
+    std::vector<double> plain = r.sphere;
+    const auto without = stages::optimize_map(r.surface.vertices, r.surface.triangles, plain, o);
+    EXPECT_EQ(without.after.flips, 0) << without.termination;
+    EXPECT_EQ(without.termination.find("plateau"), std::string::npos) << without.termination;
+    EXPECT_GT(without.after.area_distortion, 0.05) << without.termination;
+    EXPECT_GT(without.iterations, 3 * with.iterations)
+        << with.termination << " | " << without.termination;
+}
+
 TEST(OptimizeTest, rejects_mismatched_sizes) {
     const auto m = test::octahedron();
     std::vector<double> map(3 * 5, 0.0);
