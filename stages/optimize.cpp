@@ -943,12 +943,19 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
             recent[k % (window + 1)] = f;
             if (k >= window &&
                 recent[(k - window) % (window + 1)] - f < o.relative_decrease * std::abs(f)) {
-                if (o.converged_area_distortion <= 0.0 ||
-                    space.energy().area_distortion(space.positions(p)) <= o.converged_area_distortion)
+                const double da = o.converged_area_distortion <= 0.0
+                                      ? 0.0
+                                      : space.energy().area_distortion(space.positions(p));
+                if (da <= o.converged_area_distortion)
                     return r.message = "converged: relative decrease below tolerance", r;
-                // A plateau above the bound: the length term holds D_A up (a bent bar: D_A 0.079
-                // from iteration 40 to the stall rule at 741; the area finish then took 10).
-                if (limits.plateau_exit)
+                // A plateau just above the bound: the length term holds D_A up (a bent bar: D_A
+                // 0.079 from iteration 40 to the stall rule at 741; the area finish then took
+                // 10). Far above it (more than 5×) the map is still clustered and this phase
+                // opens the clusters later (colin27 hires label 9 from Paper III's map: D_A 1.07
+                // after the finish when its plateau at D_A > 1 ended the phase, 0.049 without;
+                // with 2× three of five bent bars of the batch benchmark still ran 340–550
+                // iterations).
+                if (limits.plateau_exit && da <= 5.0 * o.converged_area_distortion)
                     return r.message = "plateau above the converged area distortion", r;
             }
         }
