@@ -375,6 +375,30 @@ std::string short_number(double x) {
     return buffer;
 }
 
+/// The map of a record and the reports that describe it, kept while auto_map tries another
+/// candidate and put back when that one does worse.
+struct MapSnapshot {
+    std::string method;
+    std::vector<double> sphere;
+    engine::OptimizeReport optimize;
+    engine::ClusterReport clusters;
+    engine::SolveReport latitude, longitude;
+
+    explicit MapSnapshot(const engine::ObjectRecord& r)
+        : method(r.method), sphere(r.sphere), optimize(r.optimize), clusters(r.clusters),
+          latitude(r.latitude_report), longitude(r.longitude_report) {}
+
+    void restore(engine::ObjectRecord& r) && {
+        r.method = std::move(method);
+        r.sphere = std::move(sphere);
+        r.optimize = std::move(optimize);
+        r.clusters = std::move(clusters);
+        r.latitude_report = latitude;
+        r.longitude_report = longitude;
+        spherical_from_cartesian(r);
+    }
+};
+
 /// param.method=auto (issue #5): Paper III weights when the pre-detection finds cluster
 /// regions, Paper II cluster resolving when the harmonic map has clusters anyway, the harmonic
 /// map otherwise; each optimized, and redone with the hierarchy when the result has flips or
@@ -430,8 +454,7 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
               ": hierarchy";
     // Keep the first result in case the hierarchy does worse.
     const std::string first_method = record.method;
-    std::vector<double> first_sphere = record.sphere;
-    engine::OptimizeReport first_optimize = record.optimize;
+    MapSnapshot first_map(record);
     bool better = false;
     std::string outcome;
     try {
@@ -446,10 +469,7 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
     }
     if (!better) {
         reason += " (" + outcome + ": kept " + first_method + ")";
-        record.method = first_method;
-        record.sphere = std::move(first_sphere);
-        record.optimize = std::move(first_optimize);
-        spherical_from_cartesian(record);
+        std::move(first_map).restore(record);
     }
     // Flips left after a convex start and the hierarchy: the harmonic map with Paper II's
     // cluster resolving (+ optimize) is a third candidate, kept if it has fewer flips (measured
@@ -458,11 +478,7 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
     if (const engine::MapMetrics kept = result_metrics(record);
         kept.flips > 0 && first_method == "convex") {
         const std::string kept_method = record.method;
-        std::vector<double> kept_sphere = record.sphere;
-        engine::OptimizeReport kept_optimize = record.optimize;
-        engine::ClusterReport kept_clusters = record.clusters;
-        const engine::SolveReport kept_latitude = record.latitude_report;
-        const engine::SolveReport kept_longitude = record.longitude_report;
+        MapSnapshot kept_map(record);
         bool third_better = false;
         try {
             record.clusters = {};
@@ -477,13 +493,7 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
         reason += "; cluster_resolve + optimize: " + outcome;
         if (!third_better) {
             reason += " (kept " + kept_method + ")";
-            record.method = kept_method;
-            record.sphere = std::move(kept_sphere);
-            record.optimize = std::move(kept_optimize);
-            record.clusters = std::move(kept_clusters);
-            record.latitude_report = kept_latitude;
-            record.longitude_report = kept_longitude;
-            spherical_from_cartesian(record);
+            std::move(kept_map).restore(record);
         }
     }
     record.method_reason = reason;
