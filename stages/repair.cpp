@@ -485,6 +485,17 @@ void minimal_round(Grid& g, int32_t k, const VoxelTopology& now) {
     }
 }
 
+/// The current configuration (bit x + 2y + 4z set for object) of the 2×2×2 block whose lowest
+/// corner is `low`; its eight voxel indices in `corner`.
+uint32_t block_config(const Grid& g, int64_t low, int64_t (&corner)[8]) {
+    uint32_t config = 0;
+    for (int b = 0; b < 8; ++b) {
+        corner[b] = low + g.index(b & 1, b >> 1 & 1, b >> 2);
+        if ((g.flags[static_cast<size_t>(corner[b])] & kCurrent) != 0) config |= 1u << b;
+    }
+    return config;
+}
+
 /// A 2×2×2 block configuration (bit x + 2y + 4z) that the surface cannot make manifold.
 bool is_pinch(uint32_t config, int32_t k) {
     const uint32_t pair = k == 6 ? (~config & 0xFFu) : config;
@@ -514,12 +525,7 @@ int64_t remove_pinches(Grid& g, int32_t k, bool add, bool remove) {
             for (int64_t y = 0; y + 1 < s[1]; ++y)
                 for (int64_t x = 0; x + 1 < s[0]; ++x) {
                     int64_t corner[8];
-                    uint32_t config = 0;
-                    for (int b = 0; b < 8; ++b) {
-                        corner[b] = g.index(x + (b & 1), y + (b >> 1 & 1), z + (b >> 2));
-                        if ((g.flags[static_cast<size_t>(corner[b])] & kCurrent) != 0)
-                            config |= 1u << b;
-                    }
+                    const uint32_t config = block_config(g, g.index(x, y, z), corner);
                     if (!pinched(config)) continue;
                     // The pair first (one voxel restores the block), then the other six.
                     bool fixed = false;
@@ -550,13 +556,8 @@ int pinches_around(const Grid& g, int64_t v, int32_t k) {
     int n = 0;
     for (int c = 0; c < 8; ++c) {
         // The block whose corner c is v: its lowest corner is v − c.
-        const int64_t low = v - g.index(c & 1, c >> 1 & 1, c >> 2);
-        uint32_t config = 0;
-        for (int b = 0; b < 8; ++b)
-            if ((g.flags[static_cast<size_t>(low + g.index(b & 1, b >> 1 & 1, b >> 2))] &
-                 kCurrent) != 0)
-                config |= 1u << b;
-        n += is_pinch(config, k) ? 1 : 0;
+        int64_t corner[8];
+        n += is_pinch(block_config(g, v - g.index(c & 1, c >> 1 & 1, c >> 2), corner), k) ? 1 : 0;
     }
     return n;
 }
