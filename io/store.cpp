@@ -902,6 +902,10 @@ StoreWriter::StoreWriter(const std::string& path, const std::string& config_toml
     s.create_columns(sc.i32, s.i32_cols);
     s.create_columns(sc.f64, s.f64_cols);
     s.create_columns(sc.flag, s.flag_cols);
+    // A part is not compressed: it lives until the run's end, when the merge has compressed its
+    // object into the main file, and deflating every object twice (part, then the main file's
+    // working copy) was ~8 % of a batch run of 5k-vertex objects (session 9). A part takes
+    // ~2.5x the disk of a compressed one meanwhile.
     for (const auto& r : kRaggedSpecs) {
         s.ragged.push_back(create_appendable(s.ctx, root, r.name, kind_file(r.kind),
                                              kind_native(r.kind), r.width,
@@ -909,7 +913,7 @@ StoreWriter::StoreWriter(const std::string& path, const std::string& config_toml
                                                  ? (s.part ? 1024 : chunk_rows_for(
                                                                         r.width * kind_size(r.kind)))
                                                  : s.small_chunk,
-                                             r.compress));
+                                             r.compress && !s.part));
     }
     s.timing_stage = create_appendable(s.ctx, root, kTimingStage, s.vlen.get(), s.vlen.get(), 1,
                                        s.small_chunk, false);

@@ -46,32 +46,54 @@ inline Vec3 cross(const Vec3& a, const Vec3& b) {
     return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
 }
 
+/// Loops over fewer elements than this run on the calling thread: a 5k-vertex object's loops
+/// (15k coordinates) took longer to split into TBB tasks than to run, and in a batch run the
+/// other core works on another object anyway (session 9: ~20 such passes per iteration).
+constexpr size_t kSerialElements = 32768;
+
 template <class F>
 void parallel_range(size_t n, F&& f) {
+    if (n < kSerialElements) {
+        for (size_t i = 0; i < n; ++i) f(i);
+        return;
+    }
     tbb::parallel_for(tbb::blocked_range<size_t>(0, n, kGrain),
                       [&](const tbb::blocked_range<size_t>& r) {
                           for (size_t i = r.begin(); i != r.end(); ++i) f(i);
                       });
 }
 
-/// Σ_{i<n} term(i), summed per fixed block of kSumBlock terms (in parallel, each block in order)
-/// and then over the blocks in order: the result does not depend on the thread count, and no
-/// per-term array is needed (it was 16–40 B per vertex of the optimizer's peak).
+/// Σ over fixed blocks of kSumBlock elements of block(begin, end), the blocks in parallel (or
+/// on the calling thread when n < serial_below) and then added in order: the result does not
+/// depend on the thread count. No per-term array (it was 16–40 B per vertex of the optimizer's
+/// peak).
 template <class F>
-double blocked_sum(size_t n, F&& term) {
-    std::vector<double> partial((n + kSumBlock - 1) / kSumBlock, 0.0);
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, partial.size(), 1),
-                      [&](const tbb::blocked_range<size_t>& r) {
-                          for (size_t b = r.begin(); b != r.end(); ++b) {
-                              double sum = 0.0;
-                              const size_t end = std::min(n, (b + 1) * kSumBlock);
-                              for (size_t i = b * kSumBlock; i < end; ++i) sum += term(i);
-                              partial[b] = sum;
-                          }
-                      });
+double sum_blocks(size_t n, size_t serial_below, F&& block) {
+    const size_t blocks = (n + kSumBlock - 1) / kSumBlock;
+    const auto range = [&](size_t b) { return block(b * kSumBlock, std::min(n, (b + 1) * kSumBlock)); };
     double total = 0.0;
+    if (n < serial_below) {
+        for (size_t b = 0; b < blocks; ++b) total += range(b);
+        return total;
+    }
+    std::vector<double> partial(blocks, 0.0);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, blocks, 1),
+                      [&](const tbb::blocked_range<size_t>& r) {
+                          for (size_t b = r.begin(); b != r.end(); ++b) partial[b] = range(b);
+                      });
     for (const double v : partial) total += v;
     return total;
+}
+
+/// Σ_{i<n} term(i), each block summed in order; always split (the terms are the energy's
+/// triangles and edges, worth it even for small objects).
+template <class F>
+double blocked_sum(size_t n, F&& term) {
+    return sum_blocks(n, 0, [&](size_t begin, size_t end) {
+        double sum = 0.0;
+        for (size_t i = begin; i < end; ++i) sum += term(i);
+        return sum;
+    });
 }
 
 /// CSR of vertex → slots: the indices into `elements` (element·arity + position) holding it.
@@ -577,28 +599,31 @@ private:
     std::vector<double> x_, g3_;
 };
 
+/// a·b with four interleaved partial sums per block (one chain of dependent additions was 5.5 %
+/// of a batch run's time, session 9), blocks as in sum_blocks.
 double pdot(std::span<const double> a, std::span<const double> b) {
-    return tbb::parallel_deterministic_reduce(
-        tbb::blocked_range<size_t>(0, a.size(), kSumBlock), 0.0,
-        [&](const tbb::blocked_range<size_t>& r, double s) {
-            for (size_t i = r.begin(); i != r.end(); ++i) s += a[i] * b[i];
-            return s;
-        },
-        [](double x, double y) { return x + y; });
+    return sum_blocks(a.size(), kSerialElements, [&](size_t begin, size_t end) {
+        double s[4] = {0.0, 0.0, 0.0, 0.0};
+        size_t i = begin;
+        for (; i + 4 <= end; i += 4)
+            for (size_t k = 0; k < 4; ++k) s[k] += a[i + k] * b[i + k];
+        for (; i < end; ++i) s[0] += a[i] * b[i];
+        return (s[0] + s[1]) + (s[2] + s[3]);
+    });
 }
 
 void paxpy(double alpha, std::span<const double> x, std::span<double> y) {
     parallel_range(x.size(), [&](size_t i) { y[i] += alpha * x[i]; });
 }
 
+/// max_i |v_i| (exact in any order).
 double max_abs(std::span<const double> v) {
-    return tbb::parallel_deterministic_reduce(
-        tbb::blocked_range<size_t>(0, v.size(), kSumBlock), 0.0,
-        [&](const tbb::blocked_range<size_t>& r, double m) {
-            for (size_t i = r.begin(); i != r.end(); ++i) m = std::max(m, std::abs(v[i]));
-            return m;
-        },
-        [](double x, double y) { return std::max(x, y); });
+    double m[4] = {0.0, 0.0, 0.0, 0.0};
+    size_t i = 0;
+    for (; i + 4 <= v.size(); i += 4)
+        for (size_t k = 0; k < 4; ++k) m[k] = std::max(m[k], std::abs(v[i + k]));
+    for (; i < v.size(); ++i) m[0] = std::max(m[0], std::abs(v[i]));
+    return std::max(std::max(m[0], m[1]), std::max(m[2], m[3]));
 }
 
 /// H0 = γ·M⁻¹ for L-BFGS with M = L + ε·I, L the graph Laplacian of the triangles applied to
