@@ -36,6 +36,32 @@ option(VOXSPHERE_BUILD_TESTS "Build the tests" ON)
 option(VOXSPHERE_BUILD_BENCHMARKS "Build the benchmarks" ON)
 option(VOXSPHERE_FUZZ "Build the libFuzzer targets in fuzz/ (clang; scripts/fuzz.sh)" OFF)
 
+# x86-64-v3 (AVX2, FMA; every x86-64 CPU since ~2015) when the build machine runs it: Eigen's
+# dense kernels (the SH fit's Gram matrix) get 4-wide FMA packets. -ffp-contract=off keeps our
+# own arithmetic unfused, so it rounds exactly as the baseline build does: fused a·b − c·d broke
+# the exact antisymmetry of the orientation determinants that the star-shaped point location
+# relies on (StarshapedTest failed with contraction on). Measured in session 9 on 60 objects of
+# ~5k vertices, 2 threads: 7–10 % less CPU per object. A binary built with it does not run on
+# an older CPU (SIGILL): -DVOXSPHERE_X86_64_V3=OFF for one that must.
+option(VOXSPHERE_X86_64_V3 "Compile for x86-64-v3 (AVX2, FMA) when the build machine supports it" ON)
+if(VOXSPHERE_X86_64_V3 AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  include(CheckCXXSourceRuns)
+  set(CMAKE_REQUIRED_FLAGS "-march=x86-64-v3")
+  check_cxx_source_runs([=[
+    int main() {
+      __builtin_cpu_init();
+      return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") &&
+             __builtin_cpu_supports("bmi") && __builtin_cpu_supports("bmi2") ? 0 : 1;
+    }]=] VOXSPHERE_CPU_X86_64_V3)
+  unset(CMAKE_REQUIRED_FLAGS)
+  if(VOXSPHERE_CPU_X86_64_V3)
+    add_compile_options(-march=x86-64-v3 -ffp-contract=off)
+    message(STATUS "x86-64-v3: on (AVX2, FMA; -ffp-contract=off)")
+  else()
+    message(STATUS "x86-64-v3: this machine does not run it, baseline x86-64")
+  endif()
+endif()
+
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(TBB REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C)

@@ -19,7 +19,7 @@ JOBS=${VOXSPHERE_JOBS:-2}
 if [ "${1:-}" = "--thread" ]; then
   shift
   cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-        -DVOXSPHERE_SANITIZE=thread -DVOXSPHERE_BUILD_BENCHMARKS=OFF
+        -DVOXSPHERE_SANITIZE=thread -DVOXSPHERE_BUILD_BENCHMARKS=OFF -DVOXSPHERE_X86_64_V3=OFF
   start=$SECONDS
   cmake --build build-tsan -j"$JOBS" --target run_graph_test optimize_test starshaped_test
   echo "sanitize: TSan build $((SECONDS - start)) s"
@@ -29,8 +29,12 @@ if [ "${1:-}" = "--thread" ]; then
   echo "sanitize: TSan tests $((SECONDS - start)) s"
   exit
 fi
+# The sanitizer builds keep the baseline ISA (VOXSPHERE_X86_64_V3=OFF): the same source and our
+# own arithmetic rounds the same (the x86-64-v3 build does not contract; only Eigen's dense
+# kernels use FMA there), and their compiler cache stays warm.
 cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-      -DVOXSPHERE_SANITIZE=address,undefined -DVOXSPHERE_BUILD_BENCHMARKS=OFF
+      -DVOXSPHERE_SANITIZE=address,undefined -DVOXSPHERE_BUILD_BENCHMARKS=OFF \
+      -DVOXSPHERE_X86_64_V3=OFF
 start=$SECONDS
 cmake --build build-asan -j"$JOBS"
 echo "sanitize: ASan+UBSan build $((SECONDS - start)) s"
