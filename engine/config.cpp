@@ -73,6 +73,11 @@ std::vector<Field> fields(Config& c) {
         {"optimize.constraint_weight", &c.optimize.constraint_weight},
         {"optimize.lbfgs_rank", &c.optimize.lbfgs_rank},
         {"optimize.restart_step_ratio", &c.optimize.restart_step_ratio},
+        {"optimize.untangle_reembed", &c.optimize.untangle_reembed},
+        {"optimize.untangle_iterations", &c.optimize.untangle_iterations},
+        {"optimize.untangle_rounds", &c.optimize.untangle_rounds},
+        {"optimize.untangle_weight_growth", &c.optimize.untangle_weight_growth},
+        {"optimize.untangle_weights", &c.optimize.untangle_weights},
         {"optimize.max_iterations", &c.optimize.max_iterations},
         {"optimize.relative_decrease", &c.optimize.relative_decrease},
         {"optimize.decrease_window", &c.optimize.decrease_window},
@@ -306,6 +311,12 @@ void validate(const Config& c) {
     if (o.lbfgs_rank < 1 || o.lbfgs_rank > 100) bad("optimize.lbfgs_rank", "must be in [1, 100]");
     if (!(o.restart_step_ratio >= 0.0 && o.restart_step_ratio < 1.0))
         bad("optimize.restart_step_ratio", "must be in [0, 1)");
+    if (o.untangle_iterations < 1) bad("optimize.untangle_iterations", "must be >= 1");
+    if (o.untangle_rounds < 0) bad("optimize.untangle_rounds", "must be >= 0");
+    if (!(o.untangle_weight_growth >= 1.0 && o.untangle_weight_growth <= 1e6))
+        bad("optimize.untangle_weight_growth", "must be in [1, 1e6]");
+    if (o.untangle_weights != "mean_value" && o.untangle_weights != "uniform")
+        bad("optimize.untangle_weights", "must be mean_value or uniform");
     if (o.max_iterations < 0) bad("optimize.max_iterations", "must be >= 0");
     if (!(o.relative_decrease >= 0.0 && o.relative_decrease < 1.0))
         bad("optimize.relative_decrease", "must be in [0, 1)");

@@ -91,6 +91,15 @@ struct Config {
         double constraint_weight = 10.0;     ///< μ of the orientation constraint
         int32_t lbfgs_rank = 8;
         double restart_step_ratio = 0.1;     ///< drop the memory when a step is cut below this
+        /// Untangle phase in rounds of untangle_iterations L-BFGS iterations (up to
+        /// untangle_rounds; then the rest of the budget); after a round with flips left the
+        /// constraint weight grows by untangle_weight_growth and, with untangle_reembed, the
+        /// tangled regions are re-embedded (stages/untangle.h). README "The optimizer".
+        int32_t untangle_rounds = 3;
+        int32_t untangle_iterations = 100;
+        double untangle_weight_growth = 10.0;
+        bool untangle_reembed = true;
+        std::string untangle_weights = "mean_value";  ///< mean_value | uniform
         int32_t max_iterations = 1000;
         double relative_decrease = 1e-3;     ///< stop when decrease_window iterations gain less (relative)
         int32_t decrease_window = 10;

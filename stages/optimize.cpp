@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <memory>
+#include <limits>
 #include <numbers>
 
 #include <Eigen/SparseCholesky>
@@ -136,6 +137,11 @@ OptimizeOptions optimize_options(const engine::Config::Optimize& c) {
     o.area_bound = c.area_bound;
     o.area_bound_iterations = c.area_bound_iterations;
     o.restart_step_ratio = c.restart_step_ratio;
+    o.untangle_reembed = c.untangle_reembed;
+    o.untangle_iterations = c.untangle_iterations;
+    o.untangle_rounds = c.untangle_rounds;
+    o.untangle_weight_growth = c.untangle_weight_growth;
+    reembed_weights_from_string(c.untangle_weights.c_str(), o.reembed.weights);
     return o;
 }
 
@@ -1174,30 +1180,63 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
     int64_t flips = 0;
     report.objective_before = space.evaluate(p, nullptr, flips);
 
-    const auto run_phase = [&](bool untangle) {
+    const auto run_phase = [&](MapEnergy& en, Space& sp, bool untangle, int32_t iteration_cap) {
         PhaseLimits limits;
         limits.untangle = untangle;
         limits.plateau_exit = !untangle && options.area_bound > 0.0 &&
                               options.objective != Objective::area;
-        energy.set_barrier(!untangle && options.barrier_weight > 0.0);
-        limits.max_iterations = options.max_iterations - report.iterations;
+        en.set_barrier(!untangle && options.barrier_weight > 0.0);
+        limits.max_iterations = std::min(iteration_cap, options.max_iterations - report.iterations);
         limits.seconds = options.time_budget - elapsed();
         if (limits.max_iterations <= 0 || limits.seconds <= 0.0) return;
         const PhaseResult r =
             options.solver == Solver::lbfgs
-                ? lbfgs(space, p, options, limits, pre.get())
-                : ceres_lbfgs(space, p, options, limits, options.variables == Variables::tangent);
+                ? lbfgs(sp, p, options, limits, pre.get())
+                : ceres_lbfgs(sp, p, options, limits, options.variables == Variables::tangent);
         report.iterations += r.iterations;
         report.evaluations += r.evaluations;
-        if (untangle) report.untangle_iterations = r.iterations;
+        if (untangle) report.untangle_iterations += r.iterations;
         report.termination += std::string(report.termination.empty() ? "" : "; ") +
                               (untangle ? "untangle: " : "optimize: ") + r.message;
     };
-    if (flips > 0) {
-        run_phase(true);
+    // Untangling (README "The optimizer"): L-BFGS on the constraint-pulled objective, in rounds
+    // of at most `untangle_iterations`; after a round with flips left, the regions still tangled
+    // are re-embedded (`untangle_reembed`, stages/untangle.h) and the constraint weight μ of the
+    // next round is `untangle_weight_growth` times larger (continuation: the area term had
+    // balanced the pull); after `untangle_rounds` rounds the last one runs on the rest of the
+    // budget. The flip-free phase has the configured μ again.
+    const auto reembed_now = [&](Space& sp) {
+        std::vector<double> u(sp.positions(p).begin(), sp.positions(p).end());
+        const ReembedReport re = reembed_tangled_regions(vertices, triangles, u, options.reembed);
+        if (options.variables == Variables::tangent) {
+            p = u;
+        } else {
+            for (size_t i = 0; i < u.size() / 3; ++i) {
+                p[2 * i] = std::acos(std::clamp(u[3 * i + 2], -1.0, 1.0));
+                p[2 * i + 1] = std::atan2(u[3 * i + 1], u[3 * i]);
+            }
+        }
+        flips = energy.count_flips(sp.positions(p));
+        report.termination += "; re-embedded " + std::to_string(re.patches) + " of " +
+                              std::to_string(re.regions) + " tangled regions (" +
+                              std::to_string(re.moved_vertices) + " vertices): " +
+                              std::to_string(flips) + " flips left";
+    };
+    constexpr int32_t kAll = std::numeric_limits<int32_t>::max();
+    OptimizeOptions pull = options;
+    for (int32_t round = 0; flips > 0; ++round) {
+        const bool more = round < options.untangle_rounds;
+        MapEnergy pull_energy(vertices, triangles, pull);
+        Space pull_space(pull_energy, options.variables);
+        run_phase(pull_energy, pull_space, true, more ? options.untangle_iterations : kAll);
         flips = energy.count_flips(space.positions(p));
+        if (flips == 0 || !more || report.iterations >= options.max_iterations ||
+            elapsed() >= options.time_budget)
+            break;
+        if (options.untangle_reembed) reembed_now(pull_space);
+        pull.constraint_weight *= options.untangle_weight_growth;
     }
-    if (flips == 0) run_phase(false);
+    if (flips == 0) run_phase(energy, space, false, kAll);
     if (report.termination.empty()) report.termination = "no iteration budget";
     // A large object's L-BFGS vectors go back to the kernel before the metrics allocate theirs
     // (heap fragments of #V×3 doubles do not fit #E-sized arrays: the peak grew by 90 B per

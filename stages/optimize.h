@@ -37,6 +37,7 @@
 
 #include "engine/config.h"
 #include "engine/object_record.h"
+#include "stages/untangle.h"
 
 namespace voxsphere::stages {
 
@@ -71,6 +72,16 @@ struct OptimizeOptions {
     /// blow the direction up along nearly flat (area-preserving) deformations; the line search
     /// then cuts it to 1e-5 and the iterations crawl (README, "Restart").
     double restart_step_ratio = 0.1;
+    /// Untangle phase in rounds (README "The optimizer"): at most `untangle_iterations` L-BFGS
+    /// iterations each; after a round with flips left, the tangled regions are re-embedded
+    /// (`untangle_reembed`: convex-combination maps of disk patches, stages/untangle.h) and the
+    /// next round's μ is `untangle_weight_growth` times larger. After `untangle_rounds` rounds
+    /// the last one runs on the rest of the budget (0 rounds: the single untangle phase).
+    int32_t untangle_rounds = 0;
+    int32_t untangle_iterations = 100;
+    double untangle_weight_growth = 1.0;
+    bool untangle_reembed = false;
+    ReembedOptions reembed;
     int32_t max_iterations = 3000;  ///< over both phases
     /// Flip-free phase: stop when the last `decrease_window` iterations together lowered the
     /// objective by less than relative_decrease · f and D_A ≤ converged_area_distortion (0: any).

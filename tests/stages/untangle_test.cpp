@@ -1,0 +1,195 @@
+#include "stages/untangle.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+#include "stages/metrics.h"
+#include "stages/optimize.h"
+#include "tests/test_meshes.h"
+
+using namespace voxsphere;
+using stages::OptimizeOptions;
+using stages::ReembedOptions;
+using stages::ReembedWeights;
+
+namespace {
+
+/// The unit icosphere as the map of an ellipsoid surface (unequal target areas), with the half
+/// of a cap of angular radius `radius` around `centre` that lies on the positive side of the
+/// great circle through `centre` with normal `normal` folded over onto the other half (its
+/// vertices reflected across that great circle): every triangle of the folded half is flipped
+/// and lies on top of the other half.
+struct Folded {
+    test::TriMesh mesh;  ///< the surface (ellipsoid)
+    std::vector<double> map;
+};
+
+Folded folded(int level, double radius, const std::array<double, 3>& centre,
+              const std::array<double, 3>& normal) {
+    Folded f;
+    f.mesh = test::icosphere(level);
+    f.map = f.mesh.vertices;
+    for (size_t i = 0; i < f.map.size() / 3; ++i) {
+        double* u = &f.map[3 * i];
+        const double c = u[0] * centre[0] + u[1] * centre[1] + u[2] * centre[2];
+        const double s = u[0] * normal[0] + u[1] * normal[1] + u[2] * normal[2];
+        if (c > std::cos(radius) && s > 0.0)
+            for (int k = 0; k < 3; ++k) u[k] -= 2.0 * s * normal[k];
+    }
+    for (size_t i = 0; i < f.mesh.vertices.size() / 3; ++i) {
+        f.mesh.vertices[3 * i] *= 2.0;
+        f.mesh.vertices[3 * i + 1] *= 1.3;
+    }
+    return f;
+}
+
+int64_t flips_of(const Folded& f, const std::vector<double>& map) {
+    return stages::compute_map_metrics(f.mesh.vertices, f.mesh.triangles, map).flips;
+}
+
+const std::array<double, 3> kCentre{0.6, 0.0, 0.8};
+const std::array<double, 3> kNormal{0.0, 1.0, 0.0};
+
+}  // namespace
+
+TEST(UntangleTest, a_folded_disk_is_re_embedded_without_flips) {
+    for (const ReembedWeights weights : {ReembedWeights::uniform, ReembedWeights::mean_value}) {
+        Folded f = folded(4, 0.6, kCentre, kNormal);
+        const int64_t before = flips_of(f, f.map);
+        ASSERT_GT(before, 100);
+        std::vector<double> map = f.map;
+        ReembedOptions o;
+        o.weights = weights;
+        const auto r = stages::reembed_tangled_regions(f.mesh.vertices, f.mesh.triangles, map, o);
+        EXPECT_EQ(r.flips_before, before);
+        EXPECT_EQ(r.flips_after, 0) << stages::to_string(weights);
+        EXPECT_EQ(flips_of(f, map), 0);
+        EXPECT_GE(r.patches, 1);
+        EXPECT_EQ(r.given_up, 0);
+        const auto m = stages::compute_map_metrics(f.mesh.vertices, f.mesh.triangles, map);
+        EXPECT_NEAR(m.spherical_area_sum, 4 * std::numbers::pi, 1e-9);
+        // Only vertices near the fold moved: those outside the cap (with a margin of a few
+        // rings) are where they were.
+        int64_t moved_far = 0;
+        for (size_t i = 0; i < map.size() / 3; ++i) {
+            const double* u = &f.mesh.vertices[3 * i];
+            const double r3 = std::hypot(u[0] / 2.0, u[1] / 1.3, u[2]);
+            const double c = (u[0] / 2.0 * kCentre[0] + u[2] * kCentre[2]) / r3;
+            if (c < std::cos(1.2))
+                for (int k = 0; k < 3; ++k) moved_far += map[3 * i + k] != f.map[3 * i + k];
+        }
+        EXPECT_EQ(moved_far, 0);
+    }
+}
+
+TEST(UntangleTest, a_flip_free_map_is_left_alone_and_a_hemisphere_fold_is_given_up) {
+    Folded f = folded(3, 0.6, kCentre, kNormal);
+    std::vector<double> map = f.mesh.vertices;  // the unit icosphere, before the stretch
+    for (size_t i = 0; i < map.size() / 3; ++i) {
+        map[3 * i] /= 2.0;
+        map[3 * i + 1] /= 1.3;
+    }
+    const std::vector<double> same = map;
+    auto r = stages::reembed_tangled_regions(f.mesh.vertices, f.mesh.triangles, map, {});
+    EXPECT_EQ(r.flips_before, 0);
+    EXPECT_EQ(r.regions, 0);
+    EXPECT_EQ(map, same);
+    // Every vertex with x > 0 reflected across x = 0: the fold's region is a hemisphere, which
+    // no gnomonic patch holds; the map stays as it was (never more flips).
+    for (size_t i = 0; i < map.size() / 3; ++i)
+        if (map[3 * i] > 0.0) map[3 * i] = -map[3 * i];
+    const std::vector<double> tangled = map;
+    const int64_t before = flips_of(f, map);
+    ASSERT_GT(before, 0);
+    r = stages::reembed_tangled_regions(f.mesh.vertices, f.mesh.triangles, map, {});
+    EXPECT_EQ(r.flips_before, before);
+    EXPECT_EQ(r.flips_after, flips_of(f, map));
+    EXPECT_LE(r.flips_after, before);
+    EXPECT_GE(r.given_up, 1);
+    for (size_t i = 0; i < map.size(); ++i)
+        if (map[i] != tangled[i]) {
+            // Only re-embedded patches move, and they leave no flip among their triangles.
+            EXPECT_GT(r.patches, 0);
+            break;
+        }
+}
+
+TEST(UntangleTest, weights_names_round_trip) {
+    for (const ReembedWeights w : {ReembedWeights::uniform, ReembedWeights::mean_value}) {
+        ReembedWeights back = ReembedWeights::uniform;
+        ASSERT_TRUE(stages::reembed_weights_from_string(stages::to_string(w), back));
+        EXPECT_EQ(back, w);
+    }
+    ReembedWeights out = ReembedWeights::uniform;
+    EXPECT_FALSE(stages::reembed_weights_from_string("tutte", out));
+}
+
+TEST(UntangleTest, optimizer_untangles_a_fold_that_lbfgs_alone_leaves_tangled) {
+    // Level 5 (10,242 vertices), a fold of radius 0.9 rad (1,893 flipped triangles on top of the
+    // other half of the cap), and target areas 30 times the surface's share in the cap: the area
+    // term pushes the folded region outwards against the constraint's pull, as on the clustered
+    // maps of thin real objects (README). Measured: L-BFGS alone keeps 459 flips after 1,000
+    // iterations; rounds with μ growth and re-embedding: 0 after 100 untangle iterations.
+    const Folded f = folded(5, 0.9, kCentre, kNormal);
+    const int64_t before = flips_of(f, f.map);
+    ASSERT_GT(before, 1000);
+    std::vector<double> target(f.mesh.triangles.size() / 3);
+    for (size_t t = 0; t < target.size(); ++t) {
+        double c = 0.0;
+        for (int k = 0; k < 3; ++k) {
+            const double* u = &f.mesh.vertices[3 * static_cast<size_t>(f.mesh.triangles[3 * t + k])];
+            c += (u[0] / 2.0 * kCentre[0] + u[2] * kCentre[2]) / 3.0;
+        }
+        target[t] = c > std::cos(0.9) ? 30.0 : 1.0;
+    }
+    OptimizeOptions o;
+    o.objective = stages::Objective::combined;
+    o.max_iterations = 600;
+    o.stall_relative_decrease = 1e-6;
+    o.relative_decrease = 1e-3;
+    o.converged_area_distortion = 0.05;
+    o.area_bound = 0.05;
+    o.target_areas = target;
+
+    OptimizeOptions old = o;
+    old.untangle_rounds = 0;  // the single untangle phase
+    std::vector<double> plain = f.map;
+    const auto r_old = stages::optimize_map(f.mesh.vertices, f.mesh.triangles, plain, old);
+    EXPECT_GT(r_old.after.flips, 0) << r_old.termination;
+    EXPECT_EQ(r_old.termination, "untangle: maximum iterations");
+
+    o.untangle_rounds = 3;
+    o.untangle_iterations = 100;
+    o.untangle_weight_growth = 10.0;
+    o.untangle_reembed = true;
+    std::vector<double> map = f.map;
+    const auto r_new = stages::optimize_map(f.mesh.vertices, f.mesh.triangles, map, o);
+    EXPECT_EQ(r_new.after.flips, 0) << r_new.termination;
+    EXPECT_EQ(flips_of(f, map), 0);
+    EXPECT_NE(r_new.termination.find("re-embedded"), std::string::npos) << r_new.termination;
+    EXPECT_LE(r_new.untangle_iterations, 300);
+    EXPECT_NEAR(r_new.after.spherical_area_sum, 4 * std::numbers::pi, 1e-9);
+    // Deterministic: the same result again.
+    std::vector<double> again = f.map;
+    (void)stages::optimize_map(f.mesh.vertices, f.mesh.triangles, again, o);
+    EXPECT_EQ(again, map);
+}
+
+TEST(UntangleTest, without_rounds_the_untangle_phase_is_unchanged) {
+    // untangle_rounds = 0 is the single untangle phase: growth and re-embedding do nothing.
+    const Folded f = folded(4, 0.6, kCentre, kNormal);
+    OptimizeOptions a;
+    a.max_iterations = 200;
+    OptimizeOptions b = a;
+    b.untangle_weight_growth = 100.0;
+    b.untangle_reembed = true;
+    std::vector<double> ma = f.map, mb = f.map;
+    const auto ra = stages::optimize_map(f.mesh.vertices, f.mesh.triangles, ma, a);
+    const auto rb = stages::optimize_map(f.mesh.vertices, f.mesh.triangles, mb, b);
+    EXPECT_EQ(ma, mb);
+    EXPECT_EQ(ra.termination, rb.termination);
+    EXPECT_EQ(ra.termination.find("re-embedded"), std::string::npos);
+}
