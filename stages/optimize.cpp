@@ -1224,18 +1224,27 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
     };
     constexpr int32_t kAll = std::numeric_limits<int32_t>::max();
     OptimizeOptions pull = options;
+    std::unique_ptr<MapEnergy> pull_energy;  // only once μ has grown (a copy of the scratch)
+    std::unique_ptr<Space> pull_space;
     for (int32_t round = 0; flips > 0; ++round) {
         const bool more = round < options.untangle_rounds;
-        MapEnergy pull_energy(vertices, triangles, pull);
-        Space pull_space(pull_energy, options.variables);
-        run_phase(pull_energy, pull_space, true, more ? options.untangle_iterations : kAll);
+        if (pull.constraint_weight != options.constraint_weight) {
+            pull_space.reset();
+            pull_energy = std::make_unique<MapEnergy>(vertices, triangles, pull);
+            pull_space = std::make_unique<Space>(*pull_energy, options.variables);
+        }
+        MapEnergy& pull_en = pull_energy ? *pull_energy : energy;
+        Space& pull_sp = pull_space ? *pull_space : space;
+        run_phase(pull_en, pull_sp, true, more ? options.untangle_iterations : kAll);
         flips = energy.count_flips(space.positions(p));
         if (flips == 0 || !more || report.iterations >= options.max_iterations ||
             elapsed() >= options.time_budget)
             break;
-        if (options.untangle_reembed) reembed_now(pull_space);
+        if (options.untangle_reembed) reembed_now(pull_sp);
         pull.constraint_weight *= options.untangle_weight_growth;
     }
+    pull_space.reset();
+    pull_energy.reset();
     if (flips == 0) run_phase(energy, space, false, kAll);
     if (report.termination.empty()) report.termination = "no iteration budget";
     // A large object's L-BFGS vectors go back to the kernel before the metrics allocate theirs
