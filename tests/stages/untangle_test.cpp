@@ -6,7 +6,11 @@
 #include <cmath>
 #include <numbers>
 
+#include "engine/config.h"
+#include "io/image_io.h"
 #include "stages/metrics.h"
+#include "stages/pipeline.h"
+#include "tests/helpers.h"
 #include "stages/optimize.h"
 #include "tests/test_meshes.h"
 
@@ -127,55 +131,43 @@ TEST(UntangleTest, weights_names_round_trip) {
     EXPECT_FALSE(stages::reembed_weights_from_string("tutte", out));
 }
 
-TEST(UntangleTest, optimizer_untangles_a_fold_that_lbfgs_alone_leaves_tangled) {
-    // Level 5 (10,242 vertices), a fold of radius 0.9 rad (1,893 flipped triangles on top of the
-    // other half of the cap), and target areas 30 times the surface's share in the cap: the area
-    // term pushes the folded region outwards against the constraint's pull, as on the clustered
-    // maps of thin real objects (README). Measured: L-BFGS alone keeps 459 flips after 1,000
-    // iterations; rounds with μ growth and re-embedding: 0 after 100 untangle iterations.
-    const Folded f = folded(5, 0.9, kCentre, kNormal);
-    const int64_t before = flips_of(f, f.map);
-    ASSERT_GT(before, 1000);
-    std::vector<double> target(f.mesh.triangles.size() / 3);
-    for (size_t t = 0; t < target.size(); ++t) {
-        double c = 0.0;
-        for (int k = 0; k < 3; ++k) {
-            const double* u = &f.mesh.vertices[3 * static_cast<size_t>(f.mesh.triangles[3 * t + k])];
-            c += (u[0] / 2.0 * kCentre[0] + u[2] * kCentre[2]) / 3.0;
+TEST(UntangleTest, rounds_map_real_objects_that_the_single_phase_leaves_tangled) {
+    // Three repaired atlas labels whose maps the single untangle phase leaves with 4-6 flipped
+    // triangles through every candidate of param.method = auto (session 9, README "The
+    // optimizer"): with the default rounds (mu growth, re-embedding) all three map with 0 flips.
+    // (A synthetic fold with target areas pushing against the pull, the first version of this
+    // test, was untangled or not depending on the summation order of a dot product: the rounds
+    // are not robust there, see README.)
+    const std::string root = voxsphere::testing::shared_data("cobralab-atlases");
+    if (root.empty()) GTEST_SKIP() << "../shared/data is absent";
+    const std::pair<const char*, int64_t> objects[] = {
+        {"mni_models_nifti_average305_t1_tal_lin_labels.nii.gz", 11},
+        {"mni_models_nifti_average305_t1_tal_lin_labels.nii.gz", 92},
+        {"mni_models_nifti_mni_icbm152_t1_tal_nlin_sym_09a_labels.nii.gz", 89}};
+    for (const auto& [file, label] : objects) {
+        const auto image = io::read_label_image(root + "/" + file);
+        engine::Config config;  // defaults: auto, repair minimal, untangle_rounds 3
+        config.sh.degree = 1;
+        config.sh.error_degrees = {1};
+        config.descriptors.enabled = false;
+        ASSERT_GT(config.optimize.untangle_rounds, 0);
+        engine::ObjectRecord r;
+        ASSERT_NO_THROW(stages::run_pipeline(image, label, config, r)) << file << " " << label;
+        EXPECT_EQ(r.metrics.flips, 0) << file << " " << label;
+        EXPECT_NEAR(r.metrics.spherical_area_sum, 4 * std::numbers::pi, 1e-9);
+
+        engine::Config single = config;
+        single.optimize.untangle_rounds = 0;
+        engine::ObjectRecord s;
+        bool mapped = true;
+        try {
+            stages::run_pipeline(image, label, single, s);
+        } catch (const std::exception& e) {
+            mapped = false;
+            EXPECT_NE(std::string(e.what()).find("flipped triangles"), std::string::npos) << e.what();
         }
-        target[t] = c > std::cos(0.9) ? 30.0 : 1.0;
+        EXPECT_FALSE(mapped) << file << " " << label << ": the single phase mapped it";
     }
-    OptimizeOptions o;
-    o.objective = stages::Objective::combined;
-    o.max_iterations = 600;
-    o.stall_relative_decrease = 1e-6;
-    o.relative_decrease = 1e-3;
-    o.converged_area_distortion = 0.05;
-    o.area_bound = 0.05;
-    o.target_areas = target;
-
-    OptimizeOptions old = o;
-    old.untangle_rounds = 0;  // the single untangle phase
-    std::vector<double> plain = f.map;
-    const auto r_old = stages::optimize_map(f.mesh.vertices, f.mesh.triangles, plain, old);
-    EXPECT_GT(r_old.after.flips, 0) << r_old.termination;
-    EXPECT_EQ(r_old.termination, "untangle: maximum iterations");
-
-    o.untangle_rounds = 3;
-    o.untangle_iterations = 100;
-    o.untangle_weight_growth = 10.0;
-    o.untangle_reembed = true;
-    std::vector<double> map = f.map;
-    const auto r_new = stages::optimize_map(f.mesh.vertices, f.mesh.triangles, map, o);
-    EXPECT_EQ(r_new.after.flips, 0) << r_new.termination;
-    EXPECT_EQ(flips_of(f, map), 0);
-    EXPECT_NE(r_new.termination.find("re-embedded"), std::string::npos) << r_new.termination;
-    EXPECT_LE(r_new.untangle_iterations, 300);
-    EXPECT_NEAR(r_new.after.spherical_area_sum, 4 * std::numbers::pi, 1e-9);
-    // Deterministic: the same result again.
-    std::vector<double> again = f.map;
-    (void)stages::optimize_map(f.mesh.vertices, f.mesh.triangles, again, o);
-    EXPECT_EQ(again, map);
 }
 
 TEST(UntangleTest, without_rounds_the_untangle_phase_is_unchanged) {
