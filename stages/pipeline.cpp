@@ -402,8 +402,9 @@ struct MapSnapshot {
 /// param.method=auto (issue #5): Paper III weights when the pre-detection finds cluster
 /// regions, Paper II cluster resolving when the harmonic map has clusters anyway, the harmonic
 /// map otherwise; each optimized, and redone with the hierarchy when the result has flips or
-/// D_A above auto.area_bound (the better of the two is kept); after a convex start that still
-/// has flips, the harmonic map with cluster resolving (+ optimize) is tried last.
+/// D_A above auto.area_bound (the better of the two is kept); after a convex start whose result
+/// still has flips or D_A above the bound, the harmonic map with cluster resolving (+ optimize)
+/// is tried last.
 void auto_map(const engine::Adjacency& graph, const engine::Config& config,
               engine::ObjectRecord& record) {
     const auto& surface = record.surface;
@@ -471,12 +472,15 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
         reason += " (" + outcome + ": kept " + first_method + ")";
         std::move(first_map).restore(record);
     }
-    // Flips left after a convex start and the hierarchy: the harmonic map with Paper II's
-    // cluster resolving (+ optimize) is a third candidate, kept if it has fewer flips (measured
-    // on the 8 repaired atlas labels that failed so: it maps one of them without a flip, README
-    // "Topology repair"; the other seven fail with every method, in the optimizer's untangling).
+    // Flips or D_A above the bound left after a convex start and the hierarchy: the harmonic
+    // map with Paper II's cluster resolving (+ optimize) is a third candidate, kept if it has
+    // fewer flips or as many and a lower D_A. Measured: it maps one of the 8 repaired atlas
+    // labels that failed with flips without a flip (README "Topology repair"), and the CoBrALab
+    // hippocampus white matter brain2 label 33 with D_A 0.050 in 5 s (convex + optimize 0.55,
+    // hierarchy 1.93).
     if (const engine::MapMetrics kept = result_metrics(record);
-        kept.flips > 0 && first_method == "convex") {
+        (kept.flips > 0 || kept.area_distortion > config.automatic.area_bound) &&
+        first_method == "convex") {
         const std::string kept_method = record.method;
         MapSnapshot kept_map(record);
         bool third_better = false;
@@ -485,8 +489,11 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
             initial_map(graph, config, "cluster_resolve", record);
             optimize_stage(config, record);
             const engine::MapMetrics third = result_metrics(record);
-            third_better = third.flips < kept.flips;
-            outcome = std::to_string(third.flips) + " flips";
+            third_better = third.flips < kept.flips ||
+                           (third.flips == kept.flips &&
+                            third.area_distortion < kept.area_distortion);
+            outcome = third.flips > 0 ? std::to_string(third.flips) + " flips"
+                                      : "D_A " + short_number(third.area_distortion);
         } catch (const std::runtime_error& e) {
             outcome = std::string("failed: ") + e.what();
         }

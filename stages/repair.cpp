@@ -727,7 +727,13 @@ RepairResult repair_once(const engine::VoxelMask& mask, const RepairOptions& opt
     rep.cavities_before = before.cavities;
     rep.voxels_before = before.voxels;
     if (before.voxels == 0) throw engine::InvalidInput("repair: empty mask");
-    if (before.is_ball() || options.mode == RepairMode::off) {
+    // A ball is left as it is unless its voxel-face surface has a pinch (a background pocket
+    // that reaches the outside only through a corner under (6,26), object voxels meeting only
+    // at a corner under (26,6)): a ball without a manifold voxel-face surface, which the
+    // surface stage would refuse. Then only the pinches are removed (mode "pinch").
+    const bool pinched_ball =
+        before.is_ball() && options.mode != RepairMode::off && surface_pinches(mask, k) > 0;
+    if ((before.is_ball() && !pinched_ball) || options.mode == RepairMode::off) {
         rep.mode = before.is_ball() ? "none" : "off";
         rep.dice = 1.0;
         rep.changed_fraction = 0.0;
@@ -739,7 +745,11 @@ RepairResult repair_once(const engine::VoxelMask& mask, const RepairOptions& opt
                                    " components (repair needs one: extract.largest_component)");
 
     // Final object: kCurrent.
-    if (options.mode == RepairMode::cut) {
+    if (pinched_ball) {
+        for (auto& f : g.flags)
+            if ((f & kObject) != 0) f |= kCurrent;
+        rep.mode = "pinch";
+    } else if (options.mode == RepairMode::cut) {
         grow_object_ball(g, kObject, k, chamfer_distance(g, kObject));
         for (auto& f : g.flags)
             if ((f & kBall) != 0) f |= kCurrent;

@@ -31,7 +31,10 @@
 /// afterwards to remove surface pinches (surface_pinches; giving one back brings a pinch back). It is not a global minimum
 /// cut (that problem is NP-hard in general); on a handle or tunnel whose narrowest section is
 /// one voxel (or a straight cross-section), that section is what is changed (tests).
-/// A mask that is already a ball is returned unchanged, bit for bit.
+/// A mask that is already a ball is returned unchanged, bit for bit, unless its voxel-face
+/// surface has a pinch (surface_pinches > 0: a ball that the surface stage would refuse); then
+/// only the pinches are removed by simple points and the give-back runs (mode "pinch"; one
+/// voxel on each of the 8 such objects of ../shared/data).
 /// Simple points: Bertrand & Malandain's topological numbers in the 3×3×3 neighbourhood,
 /// T6(x,X) on N18 and T̄26 for (6,26), T26 and T̄6 on N18 for (26,6), by bitmask flooding.
 /// Written by hand: no Debian library offers digital-topology simple points (ITK has none).

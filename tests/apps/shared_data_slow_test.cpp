@@ -1,6 +1,8 @@
 // `voxsphere run` on every image of ../shared/data (label "slow": about 15 minutes on 2 cores):
 // every object of STATS.tsv gets a stored result or a failure record with a reason, every object
-// that STATS.tsv calls genus 0 under (6,26) is parameterized, and no other object is.
+// that STATS.tsv calls genus 0 under (6,26) is parameterized, and no other object is (strict:
+// repair.mode = off; the few genus-0 objects without a manifold voxel-face surface are then run
+// again with the default repair, which removes their pinch).
 #include <gtest/gtest.h>
 
 #include <array>
@@ -73,6 +75,7 @@ TEST(SharedDataSlowTest, every_object_has_a_result_or_a_reason) {
     std::ifstream stats(stats_path);
     std::getline(stats, line);
     std::map<std::string, std::vector<std::pair<std::string, bool>>> by_file;  // label, g0
+    std::map<std::string, std::string> path_of;  // stem → path relative to the data folder
     while (std::getline(stats, line)) {
         std::vector<std::string> cells;
         std::stringstream ss(line);
@@ -80,10 +83,12 @@ TEST(SharedDataSlowTest, every_object_has_a_result_or_a_reason) {
         while (std::getline(ss, cell, '\t')) cells.push_back(cell);
         ASSERT_GE(cells.size(), 22u);
         by_file[stem_of(cells[0])].push_back({cells[3], cells[18] == "1"});
+        path_of[stem_of(cells[0])] = cells[0];
     }
     int64_t checked = 0, genus0 = 0, pinched = 0, tangled = 0, clean = 0, clean_in_bounds = 0;
     int64_t over_bound = 0;  // issue #5: param.method=auto keeps D_A ≤ 0.1
     std::map<std::string, int64_t> methods;
+    std::vector<std::string> pinched_rows;  // manifest rows of the pinched genus-0 objects
     double clean_worst_da = 0.0;
     for (const auto& [stem, labels] : by_file) {
         // STATS.tsv binarizes this file (label 1 = all non-zero voxels), but it stores labels
@@ -107,7 +112,11 @@ TEST(SharedDataSlowTest, every_object_has_a_result_or_a_reason) {
                 // few elongated objects whose harmonic map is badly tangled stay tangled.
                 const bool flipped = reason.find("flipped triangles after optimization") !=
                                      std::string::npos;
-                if (g0 && corner) ++pinched;
+                if (g0 && corner) {
+                    ++pinched;
+                    pinched_rows.push_back((fs::path(data) / path_of[stem]).string() + "," +
+                                           label + "," + id);
+                }
                 else if (g0 && flipped) ++tangled;
                 else EXPECT_FALSE(g0) << "a genus-0 object was refused: " << reason;
             } else {
@@ -153,4 +162,38 @@ TEST(SharedDataSlowTest, every_object_has_a_result_or_a_reason) {
                 static_cast<long long>(pinched), static_cast<long long>(tangled),
                 static_cast<long long>(clean_in_bounds), static_cast<long long>(clean),
                 clean_worst_da);
+
+    // The default repair (repair.mode = minimal) removes the pinch of those genus-0 objects
+    // (mode "pinch": one voxel each, measured) and they are parameterized like the others.
+    ASSERT_FALSE(pinched_rows.empty());
+    const auto manifest = dir / "pinched.csv";
+    {
+        std::ofstream m(manifest);
+        m << "path,label,id\n";
+        for (const auto& row : pinched_rows) m << row << "\n";
+    }
+    const auto repaired_store = (dir / "pinched.h5").string();
+    std::string log2;
+    EXPECT_EQ(run("run --quiet " + manifest.string() + " --out " + repaired_store + " 2>&1", &log2),
+              0)
+        << log2.substr(0, 2000);
+    std::string json2;
+    ASSERT_EQ(run("inspect " + repaired_store + " --json", &json2), 0);
+    std::istringstream lines2(json2);
+    int64_t pinched_done = 0;
+    while (std::getline(lines2, line)) {
+        if (line.empty()) continue;
+        const auto j = nlohmann::json::parse(line);
+        SCOPED_TRACE(j["id"].get<std::string>());
+        EXPECT_EQ(j["status"], "done") << j.value("reason", std::string());
+        if (j["status"] != "done") continue;
+        ++pinched_done;
+        EXPECT_EQ(j["repair_mode"], "pinch");
+        EXPECT_EQ(j["flips"], 0);
+        EXPECT_LE(j["repair_voxels_added"].get<int64_t>() + j["repair_voxels_removed"].get<int64_t>(),
+                  4);  // measured 1 each
+        std::printf("[ shared   ] pinched %s: D_A %.3f (%s)\n", j["id"].get<std::string>().c_str(),
+                    j["area_distortion"].get<double>(), j["method"].get<std::string>().c_str());
+    }
+    EXPECT_EQ(pinched_done, static_cast<int64_t>(pinched_rows.size()));
 }

@@ -360,6 +360,89 @@ TEST(RepairTest, genus_zero_objects_are_bit_identical) {
         }
 }
 
+// A ball whose voxel-face surface would have a pinch: under (6,26) a one-voxel background
+// pocket that reaches the outside only through a corner (the cube [2, 8]³ without its corner
+// voxel (2,2,2) and without (3,3,3)); under (26,6) two cubes meeting at a corner. Both are
+// genus 0 (χ = 1, one component) and the surface stage refuses them; the repair removes the
+// pinch with the fewest changes (mode "pinch") and the object then parameterizes.
+bool pocket(int64_t x, int64_t y, int64_t z) {
+    const bool cube = x >= 2 && x <= 8 && y >= 2 && y <= 8 && z >= 2 && z <= 8;
+    return cube && !(x == 2 && y == 2 && z == 2) && !(x == 3 && y == 3 && z == 3);
+}
+bool corner_cubes(int64_t x, int64_t y, int64_t z) {
+    auto in = [](int64_t v, int64_t lo) { return v >= lo && v <= lo + 3; };
+    return (in(x, 2) && in(y, 2) && in(z, 2)) || (in(x, 6) && in(y, 6) && in(z, 6));
+}
+
+TEST(RepairTest, pinched_balls_lose_only_the_pinch) {
+    struct Case {
+        bool (*inside)(int64_t, int64_t, int64_t);
+        int32_t k;
+    };
+    for (const Case c : {Case{pocket, 6}, Case{corner_cubes, 26}}) {
+        SCOPED_TRACE(c.k);
+        const auto m = mask_from({11, 11, 11}, c.inside);
+        const auto before = stages::voxel_topology(m, c.k);
+        ASSERT_TRUE(before.is_ball());
+        ASSERT_EQ(stages::surface_pinches(m, c.k), 1);
+        // The surface refuses it as it is.
+        stages::SurfaceOptions so;
+        so.connectivity = c.k;
+        EXPECT_THROW((void)stages::build_surface(m, so), engine::TopologyError);
+        for (const auto mode : {RepairMode::fill, RepairMode::cut, RepairMode::minimal}) {
+            SCOPED_TRACE(stages::to_string(mode));
+            const auto r = repair(m, mode, c.k);
+            expect_ball(r.mask, c.k);
+            EXPECT_EQ(r.report.mode, "pinch");
+            if (c.k == 26 && mode == RepairMode::cut) {
+                // The corner is the cubes' only connection: no removal is a simple point.
+                EXPECT_FALSE(r.report.repaired);
+                EXPECT_EQ(r.report.pinches_left, 1);
+                EXPECT_EQ(r.mask.data, m.data);
+                continue;
+            }
+            EXPECT_EQ(stages::surface_pinches(r.mask, c.k), 0);
+            EXPECT_TRUE(r.report.repaired);
+            EXPECT_EQ(r.report.pinches_left, 0);
+            EXPECT_EQ(r.report.voxels_added + r.report.voxels_removed, 1);
+            if (mode == RepairMode::fill) {
+                EXPECT_EQ(r.report.voxels_removed, 0);
+            }
+            if (mode == RepairMode::cut) {
+                EXPECT_EQ(r.report.voxels_added, 0);
+            }
+            if (mode == RepairMode::minimal && c.k == 6) {
+                // the pocket voxel is the one change (one voxel restores the block)
+                ASSERT_EQ(r.changes.size(), 4u);
+                EXPECT_EQ(r.changes[0], 3);
+                EXPECT_EQ(r.changes[1], 3);
+                EXPECT_EQ(r.changes[2], 3);
+                EXPECT_EQ(r.changes[3], 1);
+            }
+        }
+        // Through the pipeline (default repair.mode = minimal): parameterized, 0 flips; with
+        // repair.mode = off the strict behaviour, the surface's corner reason.
+        engine::Config config;
+        config.param.method = "harmonic";
+        config.input.connectivity = c.k;
+        config.descriptors.enabled = false;
+        const auto image = engine::make_binary_image({11, 11, 11}, c.inside);
+        engine::ObjectRecord r;
+        ASSERT_NO_THROW(stages::run_pipeline(image, 0, config, r));
+        EXPECT_EQ(r.metrics.flips, 0);
+        EXPECT_EQ(r.repair.mode, "pinch");
+        config.repair.mode = "off";
+        engine::ObjectRecord strict;
+        try {
+            stages::run_pipeline(image, 0, config, strict);
+            ADD_FAILURE() << "no throw";
+        } catch (const engine::TopologyError& e) {
+            EXPECT_NE(std::string(e.what()).find("only at a corner"), std::string::npos)
+                << e.what();
+        }
+    }
+}
+
 TEST(RepairTest, bad_masks_are_refused) {
     auto m = mask_from({5, 5, 5}, [](auto x, auto, auto) { return x <= 2; });  // on the border
     EXPECT_THROW((void)repair(m, RepairMode::minimal, 6), engine::InvalidInput);
