@@ -62,6 +62,7 @@ std::vector<Field> fields(Config& c) {
         {"auto.cluster_ratio", &c.automatic.cluster_ratio},
         {"auto.area_bound", &c.automatic.area_bound},
         {"auto.starshaped", &c.automatic.starshaped},
+        {"auto.finish_iterations", &c.automatic.finish_iterations},
         {"optimize.enabled", &c.optimize.enabled},
         {"optimize.objective", &c.optimize.objective},
         {"optimize.area_weight", &c.optimize.area_weight},
@@ -274,6 +275,7 @@ void validate(const Config& c) {
     if (!(c.automatic.cluster_ratio >= 0.0 && c.automatic.cluster_ratio < 1.0))
         bad("auto.cluster_ratio", "must be in [0, 1)");
     if (!(c.automatic.area_bound > 0.0)) bad("auto.area_bound", "must be positive");
+    if (c.automatic.finish_iterations < 0) bad("auto.finish_iterations", "must be >= 0");
     const auto& cl = c.clusters;
     if (!(cl.probability > 0.0 && cl.probability < 1.0))
         bad("clusters.probability", "must be in (0, 1)");

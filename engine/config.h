@@ -77,6 +77,9 @@ struct Config {
         double cluster_ratio = 1e-6;
         double area_bound = 0.1;       ///< a result with D_A above this goes to the hierarchy
         bool starshaped = false;       ///< try the star-shaped path first (needs the kernel)
+        /// The best flip-free result still above area_bound after every candidate: the area
+        /// objective alone for up to this many more iterations (0: off; README "auto").
+        int32_t finish_iterations = 3000;
     } automatic;
     /// Optimization of the sphere map (stages/optimize.h; thesis §2.2.3, §3.2, §3.4).
     struct Optimize {

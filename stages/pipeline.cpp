@@ -399,6 +399,51 @@ struct MapSnapshot {
     }
 };
 
+/// The last step of param.method=auto: the best result, flip-free but still above
+/// auto.area_bound after every candidate, gets the area objective alone for up to
+/// auto.finish_iterations more iterations, until D_A ≤ optimize.area_bound (flip-free steps:
+/// the map stays an embedding); kept if its D_A is lower, the optimizer's report extended.
+/// Measured (session 10): the optimizer's area-bound finish (500 iterations) leaves CoBrALab
+/// cerebellum brain1 label 10 (34,775 vertices, a large block and a lobe behind a narrow
+/// part, compressed 2×) at D_A 0.21 after the hierarchy; 3,000 take it to 0.048.
+void area_finish(const engine::Config& config, engine::ObjectRecord& record, std::string& reason) {
+    const engine::MapMetrics kept = result_metrics(record);
+    if (!config.optimize.enabled || config.automatic.finish_iterations <= 0 || kept.flips > 0 ||
+        !(kept.area_distortion > config.automatic.area_bound))
+        return;
+    OptimizeOptions o = optimize_options(config.optimize);
+    o.objective = Objective::area;
+    o.max_iterations = config.automatic.finish_iterations;
+    o.area_bound = 0.0;
+    o.target_area_distortion =
+        config.optimize.area_bound > 0.0 ? config.optimize.area_bound : config.automatic.area_bound;
+    MapSnapshot before(record);
+    engine::OptimizeReport finish;
+    timed(record, "optimize", [&] {
+        finish = optimize_map(record.surface.vertices, record.surface.triangles, record.sphere, o);
+        spherical_from_cartesian(record);
+    });
+    reason += "; area finish: D_A " + short_number(finish.after.area_distortion) + " in " +
+              std::to_string(finish.iterations) + " iterations";
+    if (finish.after.flips > 0 || !(finish.after.area_distortion < kept.area_distortion)) {
+        reason += " (kept the map before)";
+        std::move(before).restore(record);
+        return;
+    }
+    auto& r = record.optimize;
+    if (!r.ran) {  // optimize.enabled: every candidate ran the optimizer; kept for safety
+        r = finish;
+        return;
+    }
+    r.termination += "; auto finish: " + finish.termination;
+    r.iterations += finish.iterations;
+    r.area_bound_iterations += finish.iterations;
+    r.evaluations += finish.evaluations;
+    r.objective_after = finish.objective_after;
+    r.after = finish.after;
+    r.seconds += finish.seconds;
+}
+
 /// param.method=auto (issue #5): Paper III weights when the pre-detection finds cluster
 /// regions, Paper II cluster resolving when the harmonic map has clusters anyway, the harmonic
 /// map otherwise; each optimized, and redone with the hierarchy when the result has flips or
@@ -503,6 +548,7 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
             std::move(kept_map).restore(record);
         }
     }
+    area_finish(config, record, reason);
     record.method_reason = reason;
 }
 

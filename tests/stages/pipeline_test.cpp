@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdio>
+
 #include <cmath>
 
 #include "engine/errors.h"
@@ -124,4 +126,33 @@ TEST(PipelineTest, auto_chooses_by_the_predictors_and_says_why) {
         << protrusions.method_reason;
     EXPECT_TRUE(protrusions.hierarchy.ran);
     EXPECT_EQ(protrusions.metrics.flips, 0);
+}
+
+// auto's last step: the best flip-free result still above auto.area_bound continues with the
+// area objective alone (auto.finish_iterations) towards optimize.area_bound, and keeps the
+// lower D_A with the optimizer's report extended.
+TEST(PipelineTest, auto_finishes_a_result_above_the_bound_with_the_area_objective) {
+    engine::Config config;
+    config.descriptors.enabled = false;
+    config.automatic.area_bound = 1e-6;  // no candidate meets it
+    config.optimize.area_bound = 0.01;   // the finish's target (the optimizer's own 500 area
+                                         // iterations leave the bar at 0.013, measured)
+    const auto image = engine::demo_phantom("bar").image;
+    engine::ObjectRecord plain, finished;
+    config.automatic.finish_iterations = 0;
+    stages::run_pipeline(image, 0, config, plain);
+    config.automatic.finish_iterations = 3000;
+    stages::run_pipeline(image, 0, config, finished);
+    EXPECT_EQ(plain.method_reason.find("area finish"), std::string::npos) << plain.method_reason;
+    EXPECT_NE(finished.method_reason.find("area finish: D_A"), std::string::npos)
+        << finished.method_reason;
+    EXPECT_EQ(finished.metrics.flips, 0);
+    EXPECT_LT(finished.metrics.area_distortion, plain.metrics.area_distortion);
+    EXPECT_LE(finished.metrics.area_distortion, 0.0101);
+    EXPECT_GT(finished.optimize.iterations, plain.optimize.iterations);
+    EXPECT_NE(finished.optimize.termination.find("auto finish: "), std::string::npos);
+    EXPECT_NEAR(finished.optimize.after.area_distortion, finished.metrics.area_distortion, 1e-12);
+    std::printf("bar: D_A %.4f -> %.4f with the finish (%d -> %d iterations)\n",
+                plain.metrics.area_distortion, finished.metrics.area_distortion,
+                plain.optimize.iterations, finished.optimize.iterations);
 }
