@@ -1,6 +1,7 @@
 #include "engine/graph_util.h"
 
 #include <algorithm>
+#include <limits>
 #include <string>
 
 #include "engine/errors.h"
@@ -63,6 +64,44 @@ Adjacency adjacency_from_triangles(std::span<const int32_t> triangles, int32_t v
         if (current != b)
             throw TopologyError("vertex " + std::to_string(v) + " fan does not close");
     }
+    return adj;
+}
+
+TriangleAdjacency triangle_adjacency(std::span<const int32_t> triangles, int32_t vertex_count) {
+    if (triangles.size() > static_cast<size_t>(std::numeric_limits<int32_t>::max()))
+        throw InvalidInput("triangle_adjacency: " + std::to_string(triangles.size() / 3) +
+                           " triangles do not fit in int32_t slots");
+    const auto nf = static_cast<int32_t>(triangles.size() / 3);
+    triangles = triangles.first(3 * static_cast<size_t>(nf));
+    TriangleAdjacency adj;
+    adj.start.assign(static_cast<size_t>(vertex_count) + 1, 0);
+    for (const int32_t v : triangles) {
+        if (v < 0 || v >= vertex_count)
+            throw InvalidInput("triangle_adjacency: vertex index " + std::to_string(v) +
+                               " out of range");
+        ++adj.start[static_cast<size_t>(v) + 1];
+    }
+    for (size_t v = 0; v < static_cast<size_t>(vertex_count); ++v)
+        adj.start[v + 1] += adj.start[v];
+    adj.fan.resize(static_cast<size_t>(adj.start.back()));
+    std::vector<int32_t> fill(adj.start.begin(), adj.start.end() - 1);
+    for (int32_t t = 0; t < nf; ++t)
+        for (int k = 0; k < 3; ++k) adj.fan[fill[triangles[3 * t + k]]++] = t;
+    // The twin b → a of the edge a → b is in one of b's triangles.
+    adj.across.assign(static_cast<size_t>(nf) * 3, -1);
+    for (int32_t t = 0; t < nf; ++t)
+        for (int k = 0; k < 3; ++k) {
+            const int32_t a = triangles[3 * t + k], b = triangles[3 * t + (k + 1) % 3];
+            int32_t& out = adj.across[3 * static_cast<size_t>(t) + k];
+            for (int32_t s = adj.start[b]; s < adj.start[b + 1] && out < 0; ++s) {
+                const int32_t o = adj.fan[s];
+                for (int j = 0; j < 3; ++j)
+                    if (triangles[3 * o + j] == b && triangles[3 * o + (j + 1) % 3] == a) {
+                        out = o;
+                        break;
+                    }
+            }
+        }
     return adj;
 }
 

@@ -31,27 +31,11 @@ int32_t lookup_cell(const double* u) {
 class Locator {
 public:
     Locator(std::span<const int32_t> triangles, std::span<const double> sphere)
-        : tri_(triangles), u_(sphere) {
-        const auto nv = static_cast<int32_t>(sphere.size() / 3);
+        : tri_(triangles),
+          u_(sphere),
+          across_(engine::triangle_adjacency(triangles, static_cast<int32_t>(sphere.size() / 3))
+                      .across) {
         const auto nf = static_cast<int32_t>(triangles.size() / 3);
-        // vertex → incident triangles (CSR), then the triangle across each edge
-        std::vector<int32_t> offsets(static_cast<size_t>(nv) + 1, 0), incident(triangles.size());
-        for (int32_t v : triangles) ++offsets[static_cast<size_t>(v) + 1];
-        for (int32_t v = 0; v < nv; ++v) offsets[v + 1] += offsets[v];
-        std::vector<int32_t> fill(offsets.begin(), offsets.end() - 1);
-        for (int32_t t = 0; t < nf; ++t)
-            for (int e = 0; e < 3; ++e) incident[fill[tri_[3 * t + e]]++] = t;
-        across_.assign(triangles.size(), -1);
-        for (int32_t t = 0; t < nf; ++t)
-            for (int e = 0; e < 3; ++e) {
-                const int32_t a = tri_[3 * t + e], b = tri_[3 * t + (e + 1) % 3];
-                for (int32_t p = offsets[b]; p < offsets[b + 1] && across_[3 * t + e] < 0; ++p) {
-                    const int32_t s = incident[p];
-                    for (int f = 0; f < 3; ++f)
-                        if (tri_[3 * s + f] == b && tri_[3 * s + (f + 1) % 3] == a)
-                            across_[3 * t + e] = s;
-                }
-            }
         cells_.assign(static_cast<size_t>(kLookup) * kLookup * kLookup, -1);
         for (int32_t t = 0; t < nf; ++t) {
             double m[3];

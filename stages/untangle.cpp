@@ -10,6 +10,7 @@
 #include <Eigen/SparseLU>
 
 #include "engine/errors.h"
+#include "engine/graph_util.h"
 
 namespace voxsphere::stages {
 
@@ -25,39 +26,6 @@ inline Vec3 cross(const Vec3& a, const Vec3& b) {
 inline Vec3 sub(const Vec3& a, const Vec3& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
 inline double norm(const Vec3& a) { return std::sqrt(dot(a, a)); }
 
-/// The mesh's adjacency: vertex → triangles (CSR) and, per directed edge (corner k → k+1 of
-/// triangle t, slot 3t + k), the triangle on the other side.
-struct Adjacency {
-    std::vector<int64_t> start;
-    std::vector<int64_t> fan;
-    std::vector<int64_t> across;
-
-    Adjacency(std::span<const int32_t> tri, int32_t nv) {
-        const auto nf = static_cast<int64_t>(tri.size() / 3);
-        start.assign(static_cast<size_t>(nv) + 1, 0);
-        for (const int32_t v : tri) ++start[static_cast<size_t>(v) + 1];
-        for (size_t v = 0; v < static_cast<size_t>(nv); ++v) start[v + 1] += start[v];
-        fan.resize(tri.size());
-        std::vector<int64_t> fill(start.begin(), start.end() - 1);
-        for (int64_t t = 0; t < nf; ++t)
-            for (int k = 0; k < 3; ++k) fan[fill[tri[3 * t + k]]++] = t;
-        // The twin b → a of the edge a → b is in one of b's triangles.
-        across.assign(tri.size(), -1);
-        for (int64_t t = 0; t < nf; ++t)
-            for (int k = 0; k < 3; ++k) {
-                const int32_t a = tri[3 * t + k], b = tri[3 * t + (k + 1) % 3];
-                for (int64_t s = start[b]; s < start[b + 1] && across[3 * t + k] < 0; ++s) {
-                    const int64_t o = fan[s];
-                    for (int j = 0; j < 3; ++j)
-                        if (tri[3 * o + j] == b && tri[3 * o + (j + 1) % 3] == a) {
-                            across[3 * t + k] = o;
-                            break;
-                        }
-                }
-            }
-    }
-};
-
 double signed_area(const Vec3& a, const Vec3& b, const Vec3& c) {
     return 2.0 * std::atan2(dot(a, cross(b, c)), 1.0 + dot(a, b) + dot(b, c) + dot(c, a));
 }
@@ -65,7 +33,7 @@ double signed_area(const Vec3& a, const Vec3& b, const Vec3& c) {
 /// One region's patch: its triangles, and scratch indexed by vertex (reset after each use).
 class Patch {
 public:
-    Patch(std::span<const int32_t> tri, const Adjacency& adj, int32_t nv)
+    Patch(std::span<const int32_t> tri, const engine::TriangleAdjacency& adj, int32_t nv)
         : tri_(tri), adj_(adj), in_(tri.size() / 3, 0), out_count_(nv, 0), next_(nv, -1),
           local_(nv, -1) {}
 
@@ -148,7 +116,7 @@ public:
 
 private:
     std::span<const int32_t> tri_;
-    const Adjacency& adj_;
+    const engine::TriangleAdjacency& adj_;
     std::vector<int8_t> in_;
     std::vector<int64_t> list_;
     std::vector<int32_t> out_count_, next_, local_;
@@ -359,7 +327,7 @@ ReembedReport reembed_tangled_regions(std::span<const double> vertices,
     report.flips_after = report.flips_before;
     if (report.flips_before == 0) return report;
 
-    const Adjacency adj(triangles, nv);
+    const engine::TriangleAdjacency adj = engine::triangle_adjacency(triangles, nv);
     Patch patch(triangles, adj, nv);
     std::vector<int8_t> seen(static_cast<size_t>(nf), 0);
     std::vector<int32_t> loop, reflex;
