@@ -30,12 +30,13 @@ double signed_area(const Vec3& a, const Vec3& b, const Vec3& c) {
     return 2.0 * std::atan2(dot(a, cross(b, c)), 1.0 + dot(a, b) + dot(b, c) + dot(c, a));
 }
 
-/// One region's patch: its triangles, and scratch indexed by vertex (reset after each use).
+/// One region's patch: its triangles, and scratch indexed by vertex or triangle (reset after
+/// each use).
 class Patch {
 public:
     Patch(std::span<const int32_t> tri, const engine::TriangleAdjacency& adj, int32_t nv)
         : tri_(tri), adj_(adj), in_(tri.size() / 3, 0), out_count_(nv, 0), next_(nv, -1),
-          local_(nv, -1) {}
+          local_(nv, -1), component_(tri.size() / 3, -1) {}
 
     void clear() {
         for (const int64_t t : list_) in_[t] = 0;
@@ -86,30 +87,100 @@ public:
     }
 
     /// Adds every triangle of the complement's components other than the largest (by triangle
-    /// count; the first found on ties): the patch's holes.
+    /// count; on ties the one holding the lowest triangle index, the first a scan of 0..#F
+    /// finds): the patch's holes. The mesh is one closed surface, so every component has a
+    /// triangle across the patch's boundary: a flood starts from each, floods that meet are
+    /// merged into one component, and the components take one triangle each in turn. Once all
+    /// but one are complete, the last is the largest as soon as it outgrows each of them and is
+    /// flooded no further: the cost follows the patch's boundary and its holes, not the mesh.
     void fill_holes() {
-        const size_t nf = in_.size();
-        std::vector<int32_t> component(nf, -1);
-        std::vector<int64_t> sizes, queue;
-        for (size_t seed = 0; seed < nf; ++seed) {
-            if (in_[seed] != 0 || component[seed] >= 0) continue;
-            const auto id = static_cast<int32_t>(sizes.size());
-            component[seed] = id;
-            queue.assign(1, static_cast<int64_t>(seed));
-            for (size_t q = 0; q < queue.size(); ++q)
-                for (int k = 0; k < 3; ++k) {
-                    const int64_t o = adj_.across[3 * queue[q] + k];
-                    if (o >= 0 && in_[o] == 0 && component[o] < 0) {
-                        component[o] = id;
-                        queue.push_back(o);
-                    }
+        size_t count = 0;
+        for (const int64_t t : list_)
+            for (int k = 0; k < 3; ++k) {
+                const int64_t o = adj_.across[3 * t + k];
+                if (o < 0 || in_[o] != 0 || component_[o] >= 0) continue;
+                if (floods_.size() == count) floods_.emplace_back();
+                const auto id = static_cast<int32_t>(count++);
+                Flood& f = floods_[id];
+                f.queue.assign(1, o);
+                f.head = 0;
+                f.root = f.current = f.last = id;
+                f.next = -1;
+                f.size = 1;
+                f.lowest = o;
+                component_[o] = id;
+            }
+        const auto root_of = [&](int32_t id) {
+            while (floods_[id].root != id) id = floods_[id].root = floods_[floods_[id].root].root;
+            return id;
+        };
+        // One triangle per component and turn, taken from its floods in the order they joined.
+        const auto step = [&](int32_t r) {
+            Flood& c = floods_[r];
+            Flood& f = floods_[c.current];
+            const int64_t t = f.queue[f.head++];
+            for (int k = 0; k < 3; ++k) {
+                const int64_t o = adj_.across[3 * t + k];
+                if (o < 0 || in_[o] != 0) continue;
+                if (component_[o] < 0) {
+                    component_[o] = c.current;
+                    f.queue.push_back(o);
+                    ++c.size;
+                    c.lowest = std::min(c.lowest, o);
+                } else if (const int32_t s = root_of(component_[o]); s != r) {
+                    Flood& m = floods_[s];  // another flood of the same component: merge it
+                    m.root = r;
+                    floods_[c.last].next = s;
+                    c.last = m.last;
+                    c.size += m.size;
+                    c.lowest = std::min(c.lowest, m.lowest);
                 }
-            sizes.push_back(static_cast<int64_t>(queue.size()));
+            }
+            while (c.current >= 0 && floods_[c.current].head == floods_[c.current].queue.size())
+                c.current = floods_[c.current].next;
+            return c.current >= 0;  // false: the component is complete
+        };
+        live_.resize(count);
+        for (size_t i = 0; i < count; ++i) live_[i] = static_cast<int32_t>(i);
+        int64_t complete_max = 0;  // the largest complete component's size
+        while (live_.size() > 1 || (live_.size() == 1 && floods_[live_[0]].size <= complete_max)) {
+            size_t kept = 0;
+            for (size_t i = 0; i < live_.size(); ++i) {
+                const int32_t r = live_[i];
+                if (floods_[r].root != r) continue;  // merged into another
+                if (step(r)) live_[kept++] = r;
+                else complete_max = std::max(complete_max, floods_[r].size);
+            }
+            live_.resize(kept);
+            // A component merged after its turn in this round left its entry behind.
+            live_.erase(std::remove_if(live_.begin(), live_.end(),
+                                       [&](int32_t r) { return floods_[r].root != r; }),
+                        live_.end());
         }
-        const auto keep = static_cast<int32_t>(std::max_element(sizes.begin(), sizes.end()) -
-                                               sizes.begin());
-        for (size_t t = 0; t < nf; ++t)
-            if (component[t] >= 0 && component[t] != keep) add(static_cast<int64_t>(t));
+        int32_t keep = -1;
+        if (!live_.empty()) {
+            keep = live_[0];
+        } else {
+            for (size_t i = 0; i < count; ++i) {
+                const auto r = static_cast<int32_t>(i);
+                if (floods_[r].root != r) continue;
+                if (keep < 0 || floods_[r].size > floods_[keep].size ||
+                    (floods_[r].size == floods_[keep].size &&
+                     floods_[r].lowest < floods_[keep].lowest))
+                    keep = r;
+            }
+        }
+        // Added in increasing index order, as a scan of all triangles would (the order of the
+        // patch's list decides its boundary loop's start and its interior's numbering).
+        holes_.clear();
+        for (size_t i = 0; i < count; ++i) {
+            const std::vector<int64_t>& queue = floods_[i].queue;
+            for (const int64_t t : queue) component_[t] = -1;
+            if (root_of(static_cast<int32_t>(i)) != keep)
+                holes_.insert(holes_.end(), queue.begin(), queue.end());
+        }
+        std::sort(holes_.begin(), holes_.end());
+        for (const int64_t t : holes_) add(t);
     }
 
     std::vector<int32_t>& local() { return local_; }
@@ -120,6 +191,19 @@ private:
     std::vector<int8_t> in_;
     std::vector<int64_t> list_;
     std::vector<int32_t> out_count_, next_, local_;
+    /// fill_holes: a flood of the complement from one triangle across the patch's boundary
+    /// (its queue and next to take); the floods of one component form a list (next, from the
+    /// root, which holds the list's last, the flood it takes from, size and lowest triangle).
+    struct Flood {
+        std::vector<int64_t> queue;
+        size_t head = 0;
+        int32_t root = 0, next = -1, last = 0, current = 0;
+        int64_t size = 0, lowest = 0;
+    };
+    std::vector<int32_t> component_;  ///< per triangle, its flood (−1: none; reset after use)
+    std::vector<Flood> floods_;
+    std::vector<int32_t> live_;
+    std::vector<int64_t> holes_;
 };
 
 /// convex: a strictly convex polygon (Tutte/Floater apply); reflex: reflex or flat corners but
