@@ -38,6 +38,12 @@ constexpr size_t kSumBlock = 4096;  // fixed summation blocks: the sum is thread
 /// entries of L per row AMD / METIS 32 / 27 at 9k vertices, 48 / 36 at 75k, 55 / 39 at 153k;
 /// factorization 29 / 45 ms, 560 / 530 ms, 1.94 / 1.31 s).
 constexpr int32_t kMetisVertices = 50'000;
+/// From this vertex count freed heap pages go back to the kernel (engine::release_free_memory,
+/// glibc malloc_trim) inside the preconditioner's setup and between the phases: a large object's
+/// freed arrays would otherwise add to the next allocation's peak (session 8 on the 101k
+/// ellipsoid: the ordering's workspace, ~440 B per vertex, and the L-BFGS vectors before the
+/// final metrics; README). Chosen equal to kMetisVertices, not measured on its own.
+constexpr int32_t kTrimVertices = 50'000;
 
 using Vec3 = std::array<double, 3>;
 
@@ -685,7 +691,7 @@ public:
         else
             factor<Eigen::AMDOrdering<int>>(m);
         m = {};
-        if (vertices >= kMetisVertices) engine::release_free_memory();
+        if (vertices >= kTrimVertices) engine::release_free_memory();
     }
     /// v ← M⁻¹ v per coordinate (v is #V×3, row-major). By hand on Eigen's factor: Eigen's
     /// solve runs the sparse triangular solves once per right-hand side column (3 passes over L
@@ -767,7 +773,7 @@ private:
             Ordering()(full, pinv);
             p_ = pinv.inverse();
         }
-        if (n_ >= kMetisVertices) engine::release_free_memory();
+        if (n_ >= kTrimVertices) engine::release_free_memory();
         Eigen::SparseMatrix<float> pm(m.rows(), m.cols());
         pm.selfadjointView<Eigen::Lower>() = m.selfadjointView<Eigen::Lower>().twistedBy(p_);
         ldlt_ = std::make_unique<Factor>();
@@ -1275,7 +1281,7 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
     // A large object's L-BFGS vectors go back to the kernel before the metrics allocate theirs
     // (heap fragments of #V×3 doubles do not fit #E-sized arrays: the peak grew by 90 B per
     // vertex at 101k).
-    const bool large = energy.vertex_count() >= kMetisVertices;
+    const bool large = energy.vertex_count() >= kTrimVertices;
     if (large) engine::release_free_memory();
 
     // Area-bound finish: the area objective alone, from the flip-free result, until D_A ≤ bound.
