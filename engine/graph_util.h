@@ -33,7 +33,8 @@ struct TriangleAdjacency {
 };
 
 /// The vertex → triangles CSR and the triangle across each directed edge (libigl's
-/// `triangle_triangle_adjacency`, per directed edge). Need not be closed or manifold.
+/// `triangle_triangle_adjacency` TT, edge k = corners k, k+1, but matched only to the opposite
+/// direction). The mesh need not be closed or manifold.
 /// \param triangles #F×3, \param vertex_count #V.
 /// \throws InvalidInput if a vertex index is out of range or #F×3 does not fit in int32_t.
 [[nodiscard]] TriangleAdjacency triangle_adjacency(std::span<const int32_t> triangles,

@@ -78,7 +78,9 @@ std::vector<int32_t> check(const std::vector<int32_t>& tri, int32_t vertex_count
             }
             const int32_t back = slot_of(tri, o, b, a);
             EXPECT_GE(back, 0) << "triangle " << o << " does not hold " << b << "→" << a;
-            if (back >= 0) EXPECT_EQ(adj.across[back], t) << "across is not an involution at slot " << 3 * t + k;
+            if (back >= 0) {
+                EXPECT_EQ(adj.across[back], t) << "not an involution at slot " << 3 * t + k;
+            }
         }
     return open;
 }
