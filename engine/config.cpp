@@ -30,6 +30,7 @@ std::vector<Field> fields(Config& c) {
         {"extract.fill_cavities", &c.extract.fill_cavities},
         {"repair.mode", &c.repair.mode},
         {"repair.max_changed_fraction", &c.repair.max_changed_fraction},
+        {"repair.single_voxel_moves", &c.repair.single_voxel_moves},
         {"surface.diagonal", &c.surface.diagonal},
         {"surface.max_vertices", &c.surface.max_vertices},
         {"param.method", &c.param.method},

@@ -21,6 +21,8 @@ struct Config {
     struct Repair {
         std::string mode = "minimal";        ///< off (strict) | fill | cut | minimal
         double max_changed_fraction = 0.05;  ///< objects whose repair changes more voxels fail
+        /// Over the budget, `minimal` after single-voxel moves is one of the alternatives.
+        bool single_voxel_moves = true;
     } repair;
     struct SurfaceCfg {
         /// "parallel" (one direction per plane) or "alternate" (through the even lattice corners)

@@ -145,7 +145,8 @@ struct KernelReport {
 struct RepairReport {
     bool ran = false;                ///< repair.mode was not off
     bool repaired = false;           ///< the mask was changed
-    std::string mode;                ///< fill | cut | minimal | minimal+cut; "none" if a ball; "pinch": a ball whose pinches were removed
+    std::string mode;                ///< fill | cut | minimal | minimal+cut | single-voxel+minimal[+cut];
+                                     ///< "none" if a ball; "pinch": a ball whose pinches were removed
     int64_t euler_before = 0;        ///< χ of the voxel object (1 for a ball)
     int64_t components_before = 0;
     int64_t handles_before = 0;      ///< first Betti number

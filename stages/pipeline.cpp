@@ -98,6 +98,7 @@ void repair_mask(engine::VoxelMask& mask, RepairMode mode, const engine::Config&
     o.mode = mode;
     o.connectivity = config.input.connectivity;
     o.alternatives_above = config.repair.max_changed_fraction;
+    o.single_voxel_moves = config.repair.single_voxel_moves;
     RepairResult result = repair_topology(mask, o);
     auto& rep = record.repair;
     rep = result.report;

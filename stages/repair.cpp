@@ -1,6 +1,7 @@
 #include "stages/repair.h"
 
 #include <algorithm>
+#include <cstdio>
 #include <bit>
 #include <cstdlib>
 #include <limits>
@@ -146,6 +147,11 @@ struct Grid {
         return x + size[0] * (y + size[1] * z);
     }
     [[nodiscard]] int64_t count() const { return static_cast<int64_t>(flags.size()); }
+    /// Distance of voxel v from the grid's outer layer (0: on it; 1: the mask's border).
+    [[nodiscard]] int64_t layer(int64_t v) const {
+        const int64_t x = v % size[0], y = (v / size[0]) % size[1], z = v / (size[0] * size[1]);
+        return std::min({x, y, z, size[0] - 1 - x, size[1] - 1 - y, size[2] - 1 - z});
+    }
     /// Bits of the 3×3×3 neighbourhood of v (not on the outer layer) carrying `flag`.
     [[nodiscard]] uint32_t neighbourhood(int64_t v, uint8_t flag) const {
         uint32_t bits = 0;
@@ -485,6 +491,102 @@ void minimal_round(Grid& g, int32_t k, const VoxelTopology& now) {
     }
 }
 
+/// After voxel v of the grid changed side: are the voxels of the side it left (kCurrent set if
+/// it was removed, clear if it was added) that were adjacent to it (under that side's
+/// connectivity) still one component? A breadth-first search from one of them until all are
+/// reached (the mask's border layer is background, so the grid's outer layer is not needed).
+bool neighbours_still_connected(Grid& g, int64_t v, int32_t k, std::vector<int64_t>& queue) {
+    const bool object_side = (g.flags[static_cast<size_t>(v)] & kCurrent) == 0;  // v removed
+    const uint8_t want = object_side ? kCurrent : 0;
+    const uint32_t adj = adjacency_bits(object_side ? k : (k == 6 ? 26 : 6));
+    int64_t targets = 0;
+    int64_t first = -1;
+    for (uint32_t a = adj; a != 0; a &= a - 1) {
+        const int64_t w = v + g.off[std::countr_zero(a)];
+        if ((g.flags[static_cast<size_t>(w)] & kCurrent) == want) {
+            g.flags[static_cast<size_t>(w)] |= kQueued;  // a target
+            ++targets;
+            if (first < 0) first = w;
+        }
+    }
+    if (targets <= 1) {
+        if (first >= 0) g.flags[static_cast<size_t>(first)] &= static_cast<uint8_t>(~kQueued);
+        return true;
+    }
+    queue.assign(1, first);
+    g.flags[static_cast<size_t>(first)] |= kSeen;
+    int64_t found = 1;
+    for (size_t q = 0; q < queue.size() && found < targets; ++q)
+        for (uint32_t a = adj; a != 0; a &= a - 1) {
+            const int64_t w = queue[q] + g.off[std::countr_zero(a)];
+            uint8_t& f = g.flags[static_cast<size_t>(w)];
+            if ((f & kSeen) != 0 || (f & kCurrent) != want || g.layer(w) == 0) continue;
+            f |= kSeen;
+            found += (f & kQueued) != 0 ? 1 : 0;
+            queue.push_back(w);
+        }
+    for (const int64_t w : queue) g.flags[static_cast<size_t>(w)] &= static_cast<uint8_t>(~kSeen);
+    for (uint32_t a = adj; a != 0; a &= a - 1)
+        g.flags[static_cast<size_t>(v + g.off[std::countr_zero(a)])] &=
+            static_cast<uint8_t>(~kQueued);
+    return found == targets;
+}
+
+/// Single-voxel moves (ours, session 10): a voxel whose change removes handles by itself — a
+/// junction of a lace-like object (removing it cuts its k arms: up to k − 1 loops), a voxel of
+/// a one-voxel-thick loop, or a background voxel where tunnels meet (adding it plugs them).
+/// The distance-ordered growths of `cut` and `fill` change about one voxel per handle and more
+/// on thin structures, where fronts meeting at a junction leave a whole arm out (a wire-frame
+/// cube: 19 voxels for 5 handles, the test); on the thin lace-like atlas labels that is more
+/// than the Dice bound allows (README "Topology repair"). Greedy: the voxels whose exact local
+/// Euler change says they remove at least `min_gain` handles (χ rises by that much), most
+/// first (additions before removals on ties: a higher Dice), each kept only if the voxels it
+/// touched on the side it left are still connected (no new component, no new cavity: then the
+/// handles fall by the Euler change); repeated until none is left. `min_gain` 2 first, then 1.
+/// Returns the handles removed; `now` is recomputed.
+int64_t single_voxel_moves(Grid& g, int32_t k, int32_t min_gain, VoxelTopology& now) {
+    auto inner = [&](int64_t v) { return g.layer(v) >= 2; };
+    constexpr uint32_t kCentreBit = 1u << kCentre;
+    const uint32_t others_all = ((1u << 27) - 1u) & ~kCentreBit;
+    const uint32_t side_adj = adjacency_bits(k);
+    // Handles removed by flipping v (0 if it would make a component or a cavity locally).
+    auto gain = [&](int64_t v) {
+        const uint32_t nb = g.neighbourhood(v, kCurrent);
+        const uint32_t others = nb & ~kCentreBit;
+        if (others == 0 || others == others_all) return 0;
+        const bool in = (nb & kCentreBit) != 0;
+        if (!in && (others & side_adj) == 0) return 0;  // an added voxel must touch the object
+        const int32_t delta = euler_change(others, k);  // χ change of adding v
+        return in ? -delta : delta;
+    };
+    const int64_t before = now.handles;
+    std::vector<std::tuple<int32_t, int, int64_t>> candidates;  // gain, removal?, voxel
+    std::vector<int64_t> queue;
+    for (bool again = now.handles > 0; again;) {
+        again = false;
+        candidates.clear();
+        for (int64_t v = 0; v < g.count(); ++v)
+            if (const int32_t h = inner(v) ? gain(v) : 0; h >= min_gain)
+                candidates.push_back({-h, (g.flags[static_cast<size_t>(v)] & kCurrent) != 0, v});
+        std::sort(candidates.begin(), candidates.end());
+        int64_t left = now.handles;
+        for (const auto& [negative_gain, removal, v] : candidates) {
+            const int32_t h = gain(v);  // earlier moves may have changed it
+            if (h < min_gain || h > left) continue;
+            g.flags[static_cast<size_t>(v)] ^= kCurrent;
+            if (neighbours_still_connected(g, v, k, queue)) {
+                left -= h;
+                again = true;
+            } else {
+                g.flags[static_cast<size_t>(v)] ^= kCurrent;
+            }
+        }
+        now = topology_of(g, kCurrent, k);
+        again = again && now.handles > 0;
+    }
+    return before - now.handles;
+}
+
 /// The current configuration (bit x + 2y + 4z set for object) of the 2×2×2 block whose lowest
 /// corner is `low`; its eight voxel indices in `corner`.
 uint32_t block_config(const Grid& g, int64_t low, int64_t (&corner)[8]) {
@@ -513,10 +615,7 @@ int64_t remove_pinches(Grid& g, int32_t k, bool add, bool remove) {
     const auto& s = g.size;
     auto pinched = [&](uint32_t config) { return is_pinch(config, k); };
     // Candidates inside the mask's border (grid layer ≥ 2): the border stays background.
-    auto inner = [&](int64_t v) {
-        const int64_t x = v % s[0], y = (v / s[0]) % s[1], z = v / (s[0] * s[1]);
-        return std::min({x, y, z, s[0] - 1 - x, s[1] - 1 - y, s[2] - 1 - z}) >= 2;
-    };
+    auto inner = [&](int64_t v) { return g.layer(v) >= 2; };
     int64_t left = 0;
     for (int pass = 0; pass < 8; ++pass) {
         left = 0;
@@ -763,18 +862,21 @@ RepairResult repair_once(const engine::VoxelMask& mask, const RepairOptions& opt
         for (auto& f : g.flags)
             if ((f & kObject) != 0) f |= kCurrent;
         VoxelTopology now = before;
+        if (options.single_voxel_moves) {
+            for (const int32_t min_gain : {2, 1}) single_voxel_moves(g, k, min_gain, now);
+        }
         for (int round = 0; round < kMinimalRounds && !now.is_ball(); ++round) {
             minimal_round(g, k, now);
             now = topology_of(g, kCurrent, k);
         }
-        rep.mode = "minimal";
+        rep.mode = options.single_voxel_moves ? "single-voxel+minimal" : "minimal";
         if (!now.is_ball()) {
             // The greedy rounds left a defect (pieces that were not one defect each): cut the
             // result, which always gives a ball.
             grow_object_ball(g, kCurrent, k, chamfer_distance(g, kCurrent));
             for (auto& f : g.flags)
                 f = (f & kBall) != 0 ? (f | kCurrent) : (f & static_cast<uint8_t>(~kCurrent));
-            rep.mode = "minimal+cut";
+            rep.mode += "+cut";
         }
     }
 
@@ -817,19 +919,27 @@ RepairResult repair_once(const engine::VoxelMask& mask, const RepairOptions& opt
 }  // namespace
 
 RepairResult repair_topology(const engine::VoxelMask& mask, const RepairOptions& options) {
-    RepairResult best = repair_once(mask, options);
+    RepairOptions first = options;
+    first.single_voxel_moves = false;  // the single-voxel moves are one of the alternatives
+    RepairResult best = repair_once(mask, first);
     if (options.mode != RepairMode::minimal || !best.report.repaired ||
         !(best.report.changed_fraction > options.alternatives_above))
         return best;
-    // Over the threshold: `fill` and `cut` alone (each with the give-back) too, and the one
-    // that changes the fewest voxels is kept (ties: the higher Dice, then minimal first).
+    // Over the threshold: `fill` and `cut` alone (each with the give-back) and `minimal` after
+    // the single-voxel moves too, and the one that changes the fewest voxels is kept (ties:
+    // the higher Dice, then the earlier).
     // Measured on the atlas labels whose minimal repair is over the 5 % budget (README): on 16
     // of 65 one of them changes fewer voxels or reaches a higher Dice (a fill where the greedy
     // rounds ended in the `cut` finish: 15 voxels instead of 88).
     auto cost = [](const engine::RepairReport& r) { return r.voxels_added + r.voxels_removed; };
-    for (const RepairMode mode : {RepairMode::fill, RepairMode::cut}) {
+    for (const RepairMode mode : {RepairMode::fill, RepairMode::cut, RepairMode::minimal}) {
         RepairOptions o = options;
         o.mode = mode;
+        if (mode == RepairMode::minimal) {
+            if (!options.single_voxel_moves) continue;
+        } else {
+            o.single_voxel_moves = false;
+        }
         RepairResult other = repair_once(mask, o);
         if (cost(other.report) < cost(best.report) ||
             (cost(other.report) == cost(best.report) && other.report.dice > best.report.dice))

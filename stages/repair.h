@@ -96,6 +96,10 @@ struct RepairOptions {
     /// and `cut` alone are computed too and the result with the fewest changed voxels is kept
     /// (its mode is then "fill" or "cut"). The pipeline passes repair.max_changed_fraction.
     double alternatives_above = 0.05;
+    /// Among those alternatives: `minimal` after single-voxel moves (voxels that remove handles
+    /// by themselves, two or more first: junctions; repair.cpp single_voxel_moves; mode
+    /// "single-voxel+minimal"). repair.single_voxel_moves.
+    bool single_voxel_moves = true;
 };
 
 struct RepairResult {

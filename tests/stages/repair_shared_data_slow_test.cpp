@@ -130,14 +130,14 @@ TEST(RepairSharedDataSlowTest, repair_figures_of_non_genus0_atlas_labels) {
                 static_cast<long long>(total), static_cast<long long>(other_set),
                 static_cast<long long>(good), static_cast<long long>(dice_good),
                 static_cast<long long>(changed), seconds, tsv.c_str());
-    // The issue asks 95 %. Measured (README): 562 of 626 (89.8 %) within the 5 % budget with
-    // Dice >= 0.97, 571 (91.2 %) with Dice >= 0.97 whatever the change; most of the others are
-    // thin lace-like labels whose Dice bound allows fewer changed voxels than they have
-    // handles (the repairs change 0.87 to 2 voxels per handle on them). What was measured is
-    // asserted, with one object of slack.
+    // The issue asks 95 %. Measured (README, session 10 with the single-voxel moves): 583 of
+    // 626 (93.1 %) within the 5 % budget with Dice >= 0.97, 604 (96.5 %) with Dice >= 0.97
+    // whatever the change (before them: 562 and 571); most of the others are thin lace-like
+    // labels with more handles than the Dice bound allows changed voxels. What was measured
+    // is asserted, with one object of slack.
     EXPECT_EQ(total, 626);
-    EXPECT_GE(good, 561);
-    EXPECT_GE(dice_good, 570);
+    EXPECT_GE(good, 582);
+    EXPECT_GE(dice_good, 603);
 }
 
 // The whole pipeline, default config (param.method = auto), on the fixed sample (file comment).

@@ -443,6 +443,52 @@ TEST(RepairTest, pinched_balls_lose_only_the_pinch) {
     }
 }
 
+// The edges of a cube, one voxel thick (a wire frame: 8 corners, 12 edges, 5 handles). The
+// growths remove 19 voxels: their fronts, equally deep everywhere, meet at three corners at
+// once, and the arms behind those corners are never reached (one corner and its three edges
+// go); a corner (three arms) removes two handles at once, so the single-voxel moves need 3:
+// two corners that keep the frame connected, then one voxel of the last loop.
+bool wire_cube(int64_t x, int64_t y, int64_t z) {
+    auto end = [](int64_t v) { return v == 2 || v == 8; };
+    auto in = [](int64_t v) { return v >= 2 && v <= 8; };
+    if (!in(x) || !in(y) || !in(z)) return false;
+    return (end(x) ? 1 : 0) + (end(y) ? 1 : 0) + (end(z) ? 1 : 0) >= 2;
+}
+
+TEST(RepairTest, junction_moves_remove_several_handles_per_voxel) {
+    const auto m = mask_from({11, 11, 11}, wire_cube);
+    const auto t = stages::voxel_topology(m, 6);
+    ASSERT_EQ(t.voxels, 68);
+    ASSERT_EQ(t.handles, 5);
+    stages::RepairOptions o;
+    o.connectivity = 6;
+    o.single_voxel_moves = false;
+    const auto plain = stages::repair_topology(m, o);
+    o.single_voxel_moves = true;
+    const auto junctions = stages::repair_topology(m, o);
+    expect_ball(plain.mask, 6);
+    expect_ball(junctions.mask, 6);
+    const auto changed = [](const stages::RepairResult& r) {
+        return r.report.voxels_added + r.report.voxels_removed;
+    };
+    EXPECT_EQ(changed(plain), 19);
+    EXPECT_EQ(junctions.report.mode, "single-voxel+minimal");
+    EXPECT_EQ(changed(junctions), 3);
+    EXPECT_EQ(junctions.report.voxels_added, 0);
+    // Two of the three removed voxels are corners of the frame.
+    int corners = 0;
+    for (size_t i = 0; i < junctions.changes.size(); i += 4) {
+        int ends = 0;
+        for (int a = 0; a < 3; ++a)
+            ends += junctions.changes[i + a] == 2 || junctions.changes[i + a] == 8 ? 1 : 0;
+        corners += ends == 3 ? 1 : 0;
+    }
+    EXPECT_EQ(corners, 2);
+    // Below the alternatives' threshold (19 of 68 voxels < 50 %) the first result is kept.
+    o.alternatives_above = 0.5;
+    EXPECT_EQ(changed(stages::repair_topology(m, o)), 19);
+}
+
 TEST(RepairTest, bad_masks_are_refused) {
     auto m = mask_from({5, 5, 5}, [](auto x, auto, auto) { return x <= 2; });  // on the border
     EXPECT_THROW((void)repair(m, RepairMode::minimal, 6), engine::InvalidInput);
