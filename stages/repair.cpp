@@ -1,7 +1,6 @@
 #include "stages/repair.h"
 
 #include <algorithm>
-#include <cstdio>
 #include <bit>
 #include <cstdlib>
 #include <limits>
