@@ -1,6 +1,7 @@
 // Paper IV hierarchy (issue #5): build + map of voxel ellipsoids (semi-axes a, 0.8a, 0.6a) of
-// about 25k, 50k and 100k surface vertices on one thread (target: 100k in ≤ 30 s, near-linear),
-// from the surface to the final map (final objective as configured: isometric by default).
+// about 25k, 50k, 100k and 200k surface vertices on one thread (target: 100k in <= 30 s,
+// near-linear), from the surface to the final map (final objective as configured: combined by
+// default).
 //   build/benchmarks/hierarchy_bench [--benchmark_filter=...]
 #include <benchmark/benchmark.h>
 #include <tbb/global_control.h>
@@ -72,7 +73,8 @@ void BM_Hierarchy(benchmark::State& state) {
         state.counters["final_s"] = r.optimize.seconds;
     }
 }
-BENCHMARK(BM_Hierarchy)->Arg(25'000)->Arg(50'000)->Arg(100'000)->Unit(benchmark::kSecond)
+BENCHMARK(BM_Hierarchy)->Arg(25'000)->Arg(50'000)->Arg(100'000)->Arg(200'000)
+    ->Unit(benchmark::kSecond)
     ->UseManualTime()->Iterations(1);
 
 }  // namespace
