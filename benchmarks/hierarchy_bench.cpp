@@ -7,6 +7,7 @@
 #include <tbb/global_control.h>
 
 #include <cmath>
+#include <cstdio>
 
 #include "benchmarks/bench_main.h"
 #include "engine/config.h"
@@ -71,6 +72,15 @@ void BM_Hierarchy(benchmark::State& state) {
         state.counters["D_L"] = r.metrics.length_distortion;
         state.counters["final_its"] = r.optimize.iterations;
         state.counters["final_s"] = r.optimize.seconds;
+        // Per level (vertices, iterations, seconds, D_A), to see where the time grows.
+        const auto& h = r.hierarchy;
+        std::fprintf(stderr, "levels of %d vertices:", r.surface.vertex_count());
+        for (size_t l = 0; l < h.vertices.size(); ++l)
+            std::fprintf(stderr, " [%d v, %d it, %.2f s, D_A %.3f]", h.vertices[l],
+                         l < h.iterations.size() ? h.iterations[l] : -1,
+                         l < h.seconds.size() ? h.seconds[l] : -1.0,
+                         l < h.area_distortion.size() ? h.area_distortion[l] : -1.0);
+        std::fprintf(stderr, "\n");
     }
 }
 BENCHMARK(BM_Hierarchy)->Arg(25'000)->Arg(50'000)->Arg(100'000)->Arg(200'000)
