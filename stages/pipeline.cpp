@@ -431,11 +431,7 @@ void area_finish(const engine::Config& config, engine::ObjectRecord& record, std
         std::move(before).restore(record);
         return;
     }
-    auto& r = record.optimize;
-    if (!r.ran) {  // optimize.enabled: every candidate ran the optimizer; kept for safety
-        r = finish;
-        return;
-    }
+    auto& r = record.optimize;  // ran: optimize.enabled, so every candidate ran the optimizer
     r.termination += "; auto finish: " + finish.termination;
     r.iterations += finish.iterations;
     r.area_bound_iterations += finish.iterations;

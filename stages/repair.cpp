@@ -210,7 +210,14 @@ void clear_flag(Grid& g, uint8_t flag) {
     for (auto& f : g.flags) f &= keep;
 }
 
-/// Betti numbers of the voxels carrying `flag` in the grid (outer layer background).
+/// A 2×2×2 block configuration (bit x + 2y + 4z) that the surface cannot make manifold.
+bool is_pinch(uint32_t config, int32_t k) {
+    const uint32_t pair = k == 6 ? (~config & 0xFFu) : config;
+    return pair == 0x81u || pair == 0x42u || pair == 0x24u || pair == 0x18u;
+}
+
+/// Betti numbers of the voxels carrying `flag` in the grid (outer layer background), and its
+/// surface pinches.
 VoxelTopology topology_of(Grid& g, uint8_t flag, int32_t connectivity) {
     VoxelTopology t;
     const int32_t other = connectivity == 6 ? 26 : 6;
@@ -235,7 +242,10 @@ VoxelTopology topology_of(Grid& g, uint8_t flag, int32_t connectivity) {
             for (int64_t x = 0; x + 1 < s[0]; ++x) {
                 const uint32_t right = column(x + 1);
                 const uint32_t config = left | (right << 1);
-                if (config != 0) euler8 += share[config];
+                if (config != 0) {
+                    euler8 += share[config];
+                    t.pinches += is_pinch(config, connectivity) ? 1 : 0;
+                }
                 left = right;
             }
         }
@@ -597,12 +607,6 @@ uint32_t block_config(const Grid& g, int64_t low, int64_t (&corner)[8]) {
     return config;
 }
 
-/// A 2×2×2 block configuration (bit x + 2y + 4z) that the surface cannot make manifold.
-bool is_pinch(uint32_t config, int32_t k) {
-    const uint32_t pair = k == 6 ? (~config & 0xFFu) : config;
-    return pair == 0x81u || pair == 0x42u || pair == 0x24u || pair == 0x18u;
-}
-
 /// The voxel-face surface (stages/surface.cpp) cannot be a manifold where, in a 2×2×2 block,
 /// the background of a 6-object (or a 26-object itself) is exactly two voxels at opposite
 /// corners: they are connected through the corner only. Such pinches of the repaired object are
@@ -830,7 +834,7 @@ RepairResult repair_once(const engine::VoxelMask& mask, const RepairOptions& opt
     // at a corner under (26,6)): a ball without a manifold voxel-face surface, which the
     // surface stage would refuse. Then only the pinches are removed (mode "pinch").
     const bool pinched_ball =
-        before.is_ball() && options.mode != RepairMode::off && surface_pinches(mask, k) > 0;
+        before.is_ball() && options.mode != RepairMode::off && before.pinches > 0;
     if ((before.is_ball() && !pinched_ball) || options.mode == RepairMode::off) {
         rep.mode = before.is_ball() ? "none" : "off";
         rep.dice = 1.0;

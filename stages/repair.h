@@ -61,6 +61,8 @@ struct VoxelTopology {
     int64_t components = 0;   ///< object components
     int64_t cavities = 0;     ///< background components not reaching the mask's border
     int64_t handles = 0;      ///< first Betti number (total genus of the boundary surfaces)
+    int64_t pinches = 0;      ///< 2×2×2 blocks the voxel-face surface cannot make manifold
+                              ///< (as surface_pinches counts them)
     [[nodiscard]] bool is_ball() const {
         return components == 1 && cavities == 0 && handles == 0;
     }

@@ -33,6 +33,21 @@ int run(const std::string& args, std::string* out = nullptr) {
     return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
+/// The rows of `voxsphere inspect STORE --json` by object id (empty if inspect fails).
+std::map<std::string, nlohmann::json> inspect_rows(const std::string& store) {
+    std::map<std::string, nlohmann::json> rows;
+    std::string json;
+    if (run("inspect " + store + " --json", &json) != 0) return rows;
+    std::istringstream lines(json);
+    std::string line;
+    while (std::getline(lines, line))
+        if (!line.empty()) {
+            auto j = nlohmann::json::parse(line);
+            rows[j["id"].get<std::string>()] = j;
+        }
+    return rows;
+}
+
 std::string stem_of(const std::string& path) {
     std::string name = fs::path(path).filename().string();
     for (const char* ext : {".nii.gz", ".nii", ".nrrd", ".mnc", ".mgz", ".tif"}) {
@@ -60,16 +75,9 @@ TEST(SharedDataSlowTest, every_object_has_a_result_or_a_reason) {
         run("run --quiet " + data + " --out " + store + " --set repair.mode=off 2>&1", &log);
     EXPECT_EQ(code, 3) << log.substr(0, 2000);  // completed, some objects failed
 
-    std::string json;
-    ASSERT_EQ(run("inspect " + store + " --json", &json), 0);
-    std::map<std::string, nlohmann::json> rows;
-    std::istringstream lines(json);
+    auto rows = inspect_rows(store);
+    ASSERT_FALSE(rows.empty()) << "inspect " << store << " failed";
     std::string line;
-    while (std::getline(lines, line))
-        if (!line.empty()) {
-            auto j = nlohmann::json::parse(line);
-            rows[j["id"].get<std::string>()] = j;
-        }
 
     // STATS.tsv: file, shape, spacing, label, …, chi6 (column 10), …, g0 (column 19).
     std::ifstream stats(stats_path);
@@ -177,14 +185,11 @@ TEST(SharedDataSlowTest, every_object_has_a_result_or_a_reason) {
     EXPECT_EQ(run("run --quiet " + manifest.string() + " --out " + repaired_store + " 2>&1", &log2),
               0)
         << log2.substr(0, 2000);
-    std::string json2;
-    ASSERT_EQ(run("inspect " + repaired_store + " --json", &json2), 0);
-    std::istringstream lines2(json2);
+    const auto repaired_rows = inspect_rows(repaired_store);
+    EXPECT_EQ(repaired_rows.size(), pinched_rows.size());
     int64_t pinched_done = 0;
-    while (std::getline(lines2, line)) {
-        if (line.empty()) continue;
-        const auto j = nlohmann::json::parse(line);
-        SCOPED_TRACE(j["id"].get<std::string>());
+    for (const auto& [id, j] : repaired_rows) {
+        SCOPED_TRACE(id);
         EXPECT_EQ(j["status"], "done") << j.value("reason", std::string());
         if (j["status"] != "done") continue;
         ++pinched_done;
@@ -192,7 +197,7 @@ TEST(SharedDataSlowTest, every_object_has_a_result_or_a_reason) {
         EXPECT_EQ(j["flips"], 0);
         EXPECT_LE(j["repair_voxels_added"].get<int64_t>() + j["repair_voxels_removed"].get<int64_t>(),
                   4);  // measured 1 each
-        std::printf("[ shared   ] pinched %s: D_A %.3f (%s)\n", j["id"].get<std::string>().c_str(),
+        std::printf("[ shared   ] pinched %s: D_A %.3f (%s)\n", id.c_str(),
                     j["area_distortion"].get<double>(), j["method"].get<std::string>().c_str());
     }
     EXPECT_EQ(pinched_done, static_cast<int64_t>(pinched_rows.size()));

@@ -114,6 +114,8 @@ TEST(RepairTest, euler_number_by_blocks_equals_sum_of_local_changes) {
             EXPECT_EQ(t.euler, euler) << "trial " << trial << " k " << k;
             EXPECT_EQ(t.handles, t.components + t.cavities - t.euler);
             EXPECT_GE(t.handles, 0);
+            // The pinches counted on the way equal the standalone count.
+            EXPECT_EQ(t.pinches, stages::surface_pinches(m, k)) << "trial " << trial;
         }
     }
 }
@@ -385,6 +387,7 @@ TEST(RepairTest, pinched_balls_lose_only_the_pinch) {
         const auto before = stages::voxel_topology(m, c.k);
         ASSERT_TRUE(before.is_ball());
         ASSERT_EQ(stages::surface_pinches(m, c.k), 1);
+        EXPECT_EQ(before.pinches, 1);
         // The surface refuses it as it is.
         stages::SurfaceOptions so;
         so.connectivity = c.k;
