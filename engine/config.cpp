@@ -29,7 +29,9 @@ std::vector<Field> fields(Config& c) {
         {"extract.largest_component", &c.extract.largest_component},
         {"extract.fill_cavities", &c.extract.fill_cavities},
         {"repair.mode", &c.repair.mode},
+        {"repair.min_dice", &c.repair.min_dice},
         {"repair.max_changed_fraction", &c.repair.max_changed_fraction},
+        {"repair.alternatives_above", &c.repair.alternatives_above},
         {"repair.single_voxel_moves", &c.repair.single_voxel_moves},
         {"surface.diagonal", &c.surface.diagonal},
         {"surface.max_vertices", &c.surface.max_vertices},
@@ -249,6 +251,10 @@ void validate(const Config& c) {
             bad("repair.mode", "must be off, fill, cut or minimal");
         if (!(c.repair.max_changed_fraction >= 0.0 && c.repair.max_changed_fraction <= 1.0))
             bad("repair.max_changed_fraction", "must be in [0, 1]");
+        if (!(c.repair.min_dice >= 0.0 && c.repair.min_dice <= 1.0))
+            bad("repair.min_dice", "must be in [0, 1]");
+        if (!(c.repair.alternatives_above >= 0.0 && c.repair.alternatives_above <= 1.0))
+            bad("repair.alternatives_above", "must be in [0, 1]");
     }
     if (c.surface.diagonal != "alternate" && c.surface.diagonal != "parallel")
         bad("surface.diagonal", "must be parallel or alternate");

@@ -20,8 +20,13 @@ struct Config {
     /// Topology repair of the voxel mask before the surface (stages/repair.h, issue #9).
     struct Repair {
         std::string mode = "minimal";        ///< off (strict) | fill | cut | minimal
-        double max_changed_fraction = 0.05;  ///< objects whose repair changes more voxels fail
-        /// Over the budget, `minimal` after single-voxel moves is one of the alternatives.
+        /// The budget: objects whose repaired mask has a lower Dice against the original fail.
+        double min_dice = 0.97;
+        /// A second budget, by the fraction of voxels changed (1: none but the Dice).
+        double max_changed_fraction = 1.0;
+        /// When `minimal` changes more than this fraction, `fill`, `cut` and (with
+        /// single_voxel_moves) `minimal` after single-voxel moves are tried too; fewest changes win.
+        double alternatives_above = 0.05;
         bool single_voxel_moves = true;
     } repair;
     struct SurfaceCfg {

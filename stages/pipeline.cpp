@@ -97,7 +97,7 @@ void repair_mask(engine::VoxelMask& mask, RepairMode mode, const engine::Config&
     RepairOptions o;
     o.mode = mode;
     o.connectivity = config.input.connectivity;
-    o.alternatives_above = config.repair.max_changed_fraction;
+    o.alternatives_above = config.repair.alternatives_above;
     o.single_voxel_moves = config.repair.single_voxel_moves;
     RepairResult result = repair_topology(mask, o);
     auto& rep = record.repair;
@@ -105,14 +105,21 @@ void repair_mask(engine::VoxelMask& mask, RepairMode mode, const engine::Config&
     rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (!rep.repaired) return;
     record.repair_changes = std::move(result.changes);
-    if (rep.changed_fraction > config.repair.max_changed_fraction) {
-        char figures[160];
-        std::snprintf(figures, sizeof figures, "%.2f%% of %lld voxels > %.2f%%; Dice %.4f",
-                      100.0 * rep.changed_fraction, static_cast<long long>(rep.voxels_before),
-                      100.0 * config.repair.max_changed_fraction, rep.dice);
+    const bool low_dice = rep.dice < config.repair.min_dice;
+    if (low_dice || rep.changed_fraction > config.repair.max_changed_fraction) {
+        char figures[200];
+        if (low_dice)
+            std::snprintf(figures, sizeof figures, "Dice %.4f < %.4f; %.2f%% of %lld voxels",
+                          rep.dice, config.repair.min_dice, 100.0 * rep.changed_fraction,
+                          static_cast<long long>(rep.voxels_before));
+        else
+            std::snprintf(figures, sizeof figures, "%.2f%% of %lld voxels > %.2f%%; Dice %.4f",
+                          100.0 * rep.changed_fraction, static_cast<long long>(rep.voxels_before),
+                          100.0 * config.repair.max_changed_fraction, rep.dice);
         throw engine::InvalidInput(
-            "topology repair over budget (repair.max_changed_fraction): " +
-            std::to_string(rep.handles_before) + " handles, " +
+            std::string("topology repair over budget (") +
+            (low_dice ? "repair.min_dice" : "repair.max_changed_fraction") +
+            "): " + std::to_string(rep.handles_before) + " handles, " +
             std::to_string(rep.cavities_before) + " cavities; " + rep.mode + " adds " +
             std::to_string(rep.voxels_added) + ", removes " + std::to_string(rep.voxels_removed) +
             " voxels (" + figures + ")");

@@ -96,7 +96,7 @@ struct RepairOptions {
     bool give_back = true;
     /// `minimal` only: when its result changes more than this fraction of the voxels, `fill`
     /// and `cut` alone are computed too and the result with the fewest changed voxels is kept
-    /// (its mode is then "fill" or "cut"). The pipeline passes repair.max_changed_fraction.
+    /// (its mode is then "fill" or "cut"). The pipeline passes repair.alternatives_above.
     double alternatives_above = 0.05;
     /// Among those alternatives: `minimal` after single-voxel moves (voxels that remove handles
     /// by themselves, two or more first: junctions; repair.cpp single_voxel_moves; mode
