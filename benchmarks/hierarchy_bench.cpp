@@ -72,11 +72,13 @@ void BM_Hierarchy(benchmark::State& state) {
         state.counters["D_L"] = r.metrics.length_distortion;
         state.counters["final_its"] = r.optimize.iterations;
         state.counters["final_s"] = r.optimize.seconds;
-        // Per level (vertices, iterations, seconds, D_A), to see where the time grows.
+        // Per level (vertices, flips after reinsertion, iterations, seconds, D_A), to see where the time grows.
         const auto& h = r.hierarchy;
         std::fprintf(stderr, "levels of %d vertices:", r.surface.vertex_count());
         for (size_t l = 0; l < h.vertices.size(); ++l)
-            std::fprintf(stderr, " [%d v, %d it, %.2f s, D_A %.3f]", h.vertices[l],
+            std::fprintf(stderr, " [%d v, %lld in, %d it, %.2f s, D_A %.3f]", h.vertices[l],
+                         static_cast<long long>(
+                             l < h.flips_inserted.size() ? h.flips_inserted[l] : -1),
                          l < h.iterations.size() ? h.iterations[l] : -1,
                          l < h.seconds.size() ? h.seconds[l] : -1.0,
                          l < h.area_distortion.size() ? h.area_distortion[l] : -1.0);

@@ -61,6 +61,7 @@ std::vector<Field> fields(Config& c) {
         {"hierarchy.level_iterations", &c.hierarchy.level_iterations},
         {"hierarchy.level_target_area_distortion", &c.hierarchy.level_target_area_distortion},
         {"hierarchy.time_budget", &c.hierarchy.time_budget},
+        {"hierarchy.reembed_inserted", &c.hierarchy.reembed_inserted},
         {"hierarchy.final_objective", &c.hierarchy.final_objective},
         {"auto.cluster_ratio", &c.automatic.cluster_ratio},
         {"auto.area_bound", &c.automatic.area_bound},

@@ -66,13 +66,15 @@ struct Config {
     struct HierarchyCfg {
         bool clusters = true;              ///< pre-detected cluster vertices are removed first
         int32_t base_vertices = 1000;      ///< other vertices are removed while a level is larger
-        double level_fraction = 0.2;       ///< at most this fraction removed per level
+        double level_fraction = 0.3;       ///< at most this fraction removed per step; a level closes once this fraction is removed
         int32_t max_degree = 12;           ///< vertices with larger crowns stay
         int32_t max_levels = 200;
         std::string level_objective = "area";     ///< objective of M0 … MN−1
         int32_t level_iterations = 300;           ///< optimizer iterations per level
         double level_target_area_distortion = 0.05;  ///< a level stops once D_A ≤ this (0 = off)
         double time_budget = 300.0;               ///< seconds for M0 … MN−1
+        /// flipped triangles after a reinsertion are re-embedded locally before the optimizer
+        bool reembed_inserted = true;
         /// objective on M (optimize.* otherwise); combined: measured 3–9× faster than isometric
         /// on the stress set with D_A 0.02–0.05 instead of 0.05–0.1 (README)
         std::string final_objective = "combined";

@@ -15,6 +15,7 @@
 #include "stages/longitude.h"
 #include "stages/metrics.h"
 #include "stages/topology.h"
+#include "stages/untangle.h"
 
 namespace voxsphere::stages {
 namespace {
@@ -475,12 +476,22 @@ void map_hierarchy(std::span<const double> vertices, std::span<const int32_t> tr
                 local_sphere[3 * i + k] = sphere[3 * static_cast<size_t>(c.vertices[i]) + k];
             }
         report.vertices.push_back(static_cast<int32_t>(m));
-        report.flips_inserted.push_back(count_flips(local_sphere, c.triangles));
+        int64_t flips = count_flips(local_sphere, c.triangles);
+        report.flips_inserted.push_back(flips);
+        // The fans that came back flipped, re-embedded locally first (convex-combination maps
+        // of disk patches; the vertices outside them stay). Measured on the ellipsoids of
+        // hierarchy_bench (session 11): a few inserted flips made the constraints stall (the
+        // 51k level of the 101k ellipsoid: 4 flips, 104 iterations instead of 20) until the
+        // optimizer's own re-embedding took them; on the stress set it is ±15 % (README).
+        if (flips > 0 && options.reembed_inserted)
+            flips = reembed_tangled_regions(local_vertices, c.triangles, local_sphere,
+                                            options.level.reembed)
+                        .flips_after;
         OptimizeOptions o = options.level;
         o.time_budget = std::min(o.time_budget, std::max(0.0, options.time_budget - elapsed()));
         int32_t iterations = 0;
         if (last) {
-            if (report.flips_inserted.back() > 0 && o.time_budget > 0.0) {
+            if (flips > 0 && o.time_budget > 0.0) {
                 iterations = optimize_map(local_vertices, c.triangles, local_sphere, o).iterations;
             }
             o = options.final;

@@ -37,7 +37,7 @@ struct HierarchyOptions {
     int32_t base_vertices = 1000;
     /// Going one level coarser removes at least this fraction of the level's vertices (one
     /// step removes at most this fraction).
-    double level_fraction = 0.2;
+    double level_fraction = 0.3;
     int32_t max_degree = 12;  ///< vertices with larger crowns are not removed
     int32_t max_levels = 200;
 };
@@ -108,6 +108,10 @@ struct HierarchyMapOptions {
     /// alone untangles poorly: measured on the bar phantom).
     OptimizeOptions final;
     double time_budget = 300.0;  ///< seconds for M0 … MN−1 together (M has final.time_budget)
+    /// Before a level is optimized, the triangles it has flipped (the reinsertion's, M0's
+    /// harmonic map's) are re-embedded locally (stages/untangle.h, `level.reembed`); the
+    /// optimizer's orientation constraints take what is left.
+    bool reembed_inserted = true;
 };
 
 /// The sphere map of M through the hierarchy (#V×3 unit vectors in `sphere`). `north`/`south`

@@ -363,6 +363,7 @@ void hierarchy_map(const engine::Adjacency& graph, const engine::Config& config,
         o.final = optimize_options(config.optimize);
         objective_from_string(hc.final_objective, o.final.objective);
         o.time_budget = hc.time_budget;
+        o.reembed_inserted = hc.reembed_inserted;
         const double build = record.hierarchy.build_seconds;
         map_hierarchy(surface.vertices, surface.triangles, hierarchy, record.north, record.south,
                       o, record.sphere, record.hierarchy, record.optimize);

@@ -134,8 +134,12 @@ TEST(PipelineTest, auto_finishes_a_result_above_the_bound_with_the_area_objectiv
     engine::Config config;
     config.descriptors.enabled = false;
     config.automatic.area_bound = 1e-6;  // no candidate meets it
-    config.optimize.area_bound = 0.01;   // the finish's target (the optimizer's own 500 area
-                                         // iterations leave the bar at 0.013, measured)
+    config.optimize.area_bound = 0.02;   // the finish's target
+    // Every candidate's optimizer cut short, so that each ends above the finish's target (with
+    // the defaults the bar's harmonic + optimize result ends at the area objective's own
+    // minimum from that start, D_A 0.0153, which the finish cannot lower: measured).
+    config.optimize.max_iterations = 15;
+    config.optimize.area_bound_iterations = 0;
     const auto image = engine::demo_phantom("bar").image;
     engine::ObjectRecord plain, finished;
     config.automatic.finish_iterations = 0;
@@ -147,7 +151,7 @@ TEST(PipelineTest, auto_finishes_a_result_above_the_bound_with_the_area_objectiv
         << finished.method_reason;
     EXPECT_EQ(finished.metrics.flips, 0);
     EXPECT_LT(finished.metrics.area_distortion, plain.metrics.area_distortion);
-    EXPECT_LE(finished.metrics.area_distortion, 0.0101);
+    EXPECT_LE(finished.metrics.area_distortion, 0.02);
     EXPECT_GT(finished.optimize.iterations, plain.optimize.iterations);
     EXPECT_NE(finished.optimize.termination.find("auto finish: "), std::string::npos);
     EXPECT_NEAR(finished.optimize.after.area_distortion, finished.metrics.area_distortion, 1e-12);

@@ -132,7 +132,7 @@ TEST(UntangleTest, weights_names_round_trip) {
 }
 
 TEST(UntangleTest, rounds_map_real_objects_that_the_single_phase_leaves_tangled) {
-    // Three repaired atlas labels whose maps the single untangle phase leaves with 4-6 flipped
+    // Three repaired atlas labels whose maps the single untangle phase left with 4-6 flipped
     // triangles through every candidate of param.method = auto (session 9, README "The
     // optimizer"): with the default rounds (mu growth, re-embedding) all three map with 0 flips.
     // (A synthetic fold with target areas pushing against the pull, the first version of this
@@ -158,6 +158,7 @@ TEST(UntangleTest, rounds_map_real_objects_that_the_single_phase_leaves_tangled)
 
         engine::Config single = config;
         single.optimize.untangle_rounds = 0;
+        single.hierarchy.reembed_inserted = false;  // no re-embedding anywhere
         engine::ObjectRecord s;
         bool mapped = true;
         try {
@@ -166,7 +167,11 @@ TEST(UntangleTest, rounds_map_real_objects_that_the_single_phase_leaves_tangled)
             mapped = false;
             EXPECT_NE(std::string(e.what()).find("flipped triangles"), std::string::npos) << e.what();
         }
-        EXPECT_FALSE(mapped) << file << " " << label << ": the single phase mapped it";
+        // Since session 11 (hierarchy levels that about halve) the single phase maps sym 09a
+        // label 89 through the hierarchy; the two average305 labels still need the rounds.
+        if (label != 89) {
+            EXPECT_FALSE(mapped) << file << " " << label << ": the single phase mapped it";
+        }
     }
 }
 
