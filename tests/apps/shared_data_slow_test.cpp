@@ -155,10 +155,12 @@ TEST(SharedDataSlowTest, every_object_has_a_result_or_a_reason) {
     }
     EXPECT_EQ(checked, 2787);
     EXPECT_LE(pinched, 8);
-    EXPECT_LE(tangled, 2);  // measured 0
+    // Issue #5's criterion: every genus-0 object mapped with 0 flips and D_A <= 0.1 by auto
+    // (measured in session 10's CI dry run and session 11: 0 tangled, 0 over 0.1, max 0.094).
+    EXPECT_EQ(tangled, 0);
     // measured 1,053 of 1,063 with the area-bound finish (888 without it)
     EXPECT_GE(static_cast<double>(clean_in_bounds), 0.95 * static_cast<double>(clean));
-    EXPECT_LE(over_bound, 10);  // measured: see README (Results on ../shared/data)
+    EXPECT_EQ(over_bound, 0);  // see README (Results on ../shared/data)
     for (const auto& [method, count] : methods)
         std::printf("[ shared   ] method %s: %lld objects\n", method.c_str(),
                     static_cast<long long>(count));
