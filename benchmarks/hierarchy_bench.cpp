@@ -72,7 +72,8 @@ void BM_Hierarchy(benchmark::State& state) {
         state.counters["D_L"] = r.metrics.length_distortion;
         state.counters["final_its"] = r.optimize.iterations;
         state.counters["final_s"] = r.optimize.seconds;
-        // Per level (vertices, flips after reinsertion, iterations, seconds, D_A), to see where the time grows.
+        // Per level (vertices, flips after reinsertion, iterations, seconds, D_A), to see where
+        // the time grows.
         const auto& h = r.hierarchy;
         std::fprintf(stderr, "levels of %d vertices:", r.surface.vertex_count());
         for (size_t l = 0; l < h.vertices.size(); ++l)

@@ -25,7 +25,8 @@ struct Config {
         /// A second budget, by the fraction of voxels changed (1: none but the Dice).
         double max_changed_fraction = 1.0;
         /// When `minimal` changes more than this fraction, `fill`, `cut` and (with
-        /// single_voxel_moves) `minimal` after single-voxel moves are tried too; fewest changes win.
+        /// single_voxel_moves) `minimal` after single-voxel moves are tried too; the fewest
+        /// changes win.
         double alternatives_above = 0.05;
         bool single_voxel_moves = true;
     } repair;
@@ -66,7 +67,8 @@ struct Config {
     struct HierarchyCfg {
         bool clusters = true;              ///< pre-detected cluster vertices are removed first
         int32_t base_vertices = 1000;      ///< other vertices are removed while a level is larger
-        double level_fraction = 0.3;       ///< at most this fraction removed per step; a level closes once this fraction is removed
+        /// a step removes at most this fraction of a level; a level closes once it is removed
+        double level_fraction = 0.3;
         int32_t max_degree = 12;           ///< vertices with larger crowns stay
         int32_t max_levels = 200;
         std::string level_objective = "area";     ///< objective of M0 … MN−1

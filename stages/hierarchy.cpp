@@ -482,7 +482,8 @@ void map_hierarchy(std::span<const double> vertices, std::span<const int32_t> tr
         // of disk patches; the vertices outside them stay). Measured on the ellipsoids of
         // hierarchy_bench (session 11): a few inserted flips made the constraints stall (the
         // 51k level of the 101k ellipsoid: 4 flips, 104 iterations instead of 20) until the
-        // optimizer's own re-embedding took them; on the stress set it is ±15 % (README).
+        // optimizer's own re-embedding took them; on the stress set and two torso labels the
+        // work changes by −11 % to +62 % (README "Hierarchy").
         if (flips > 0 && options.reembed_inserted)
             flips = reembed_tangled_regions(local_vertices, c.triangles, local_sphere,
                                             options.level.reembed)
