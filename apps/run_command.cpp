@@ -236,7 +236,8 @@ int run_command(const RunRequest& request) {
                 lock = std::make_unique<io::StoreLock>(store_path);
                 io::prepare_store(store_path, toml, hash, request.overwrite, durable);
             } catch (...) {
-                mpi.barrier_or_abort(false);
+                // The other ranks learn of the failure; this rank's own error is rethrown.
+                static_cast<void>(mpi.barrier_or_abort(false));
                 throw;
             }
         }

@@ -67,6 +67,8 @@ std::vector<Field> fields(Config& c) {
         {"auto.area_bound", &c.automatic.area_bound},
         {"auto.starshaped", &c.automatic.starshaped},
         {"auto.finish_iterations", &c.automatic.finish_iterations},
+        {"auto.retry_untangle_rounds", &c.automatic.retry_untangle_rounds},
+        {"auto.retry_max_iterations", &c.automatic.retry_max_iterations},
         {"optimize.enabled", &c.optimize.enabled},
         {"optimize.objective", &c.optimize.objective},
         {"optimize.area_weight", &c.optimize.area_weight},
@@ -284,6 +286,8 @@ void validate(const Config& c) {
         bad("auto.cluster_ratio", "must be in [0, 1)");
     if (!(c.automatic.area_bound > 0.0)) bad("auto.area_bound", "must be positive");
     if (c.automatic.finish_iterations < 0) bad("auto.finish_iterations", "must be >= 0");
+    if (c.automatic.retry_untangle_rounds < 0) bad("auto.retry_untangle_rounds", "must be >= 0");
+    if (c.automatic.retry_max_iterations < 0) bad("auto.retry_max_iterations", "must be >= 0");
     const auto& cl = c.clusters;
     if (!(cl.probability > 0.0 && cl.probability < 1.0))
         bad("clusters.probability", "must be in (0, 1)");

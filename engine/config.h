@@ -91,6 +91,10 @@ struct Config {
         /// The best flip-free result still above area_bound after every candidate: the area
         /// objective alone for up to this many more iterations (0: off; README "auto").
         int32_t finish_iterations = 3000;
+        /// Flips left after every candidate: auto once more with optimize.untangle_rounds and
+        /// max_iterations raised to these (0: off; README "auto"), the better result kept.
+        int32_t retry_untangle_rounds = 10;
+        int32_t retry_max_iterations = 3000;
     } automatic;
     /// Optimization of the sphere map (stages/optimize.h; thesis §2.2.3, §3.2, §3.4).
     struct Optimize {

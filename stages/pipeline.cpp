@@ -384,6 +384,18 @@ std::string short_number(double x) {
     return buffer;
 }
 
+/// "N flips" for a map with flips, else "D_A x" (method_reason's outcome of a candidate).
+std::string outcome_of(const engine::MapMetrics& m) {
+    return m.flips > 0 ? std::to_string(m.flips) + " flips"
+                       : "D_A " + short_number(m.area_distortion);
+}
+
+/// Whether `b` is a better result than `a`: fewer flips, or as many and a lower D_A.
+bool fewer_flips_or_lower_area_distortion(const engine::MapMetrics& b,
+                                          const engine::MapMetrics& a) {
+    return b.flips < a.flips || (b.flips == a.flips && b.area_distortion < a.area_distortion);
+}
+
 /// The map of a record and the reports that describe it, kept while auto_map tries another
 /// candidate and put back when that one does worse.
 struct MapSnapshot {
@@ -499,10 +511,7 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
         record.method_reason = reason;
         return;
     }
-    reason += " + optimize gave " +
-              (first.flips > 0 ? std::to_string(first.flips) + " flips"
-                               : "D_A " + short_number(first.area_distortion)) +
-              ": hierarchy";
+    reason += " + optimize gave " + outcome_of(first) + ": hierarchy";
     // Keep the first result in case the hierarchy does worse.
     const std::string first_method = record.method;
     MapSnapshot first_map(record);
@@ -539,11 +548,8 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
             initial_map(graph, config, "cluster_resolve", record);
             optimize_stage(config, record);
             const engine::MapMetrics third = result_metrics(record);
-            third_better = third.flips < kept.flips ||
-                           (third.flips == kept.flips &&
-                            third.area_distortion < kept.area_distortion);
-            outcome = third.flips > 0 ? std::to_string(third.flips) + " flips"
-                                      : "D_A " + short_number(third.area_distortion);
+            third_better = fewer_flips_or_lower_area_distortion(third, kept);
+            outcome = outcome_of(third);
         } catch (const std::runtime_error& e) {
             outcome = std::string("failed: ") + e.what();
         }
@@ -555,6 +561,49 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
     }
     area_finish(config, record, reason);
     record.method_reason = reason;
+}
+
+/// Flips left after every candidate of auto: auto once more with the optimizer's untangling
+/// allowed more rounds (optimize.untangle_rounds, each growing the constraint weight and
+/// re-embedding the tangled regions) and iterations; the result with fewer flips is kept.
+/// Measured (session 11) on the 7 repaired lace-like atlas labels (85–700 voxels) that kept
+/// 61–3,073 flips with the defaults: 5 map with 0 flips with 10 rounds and 3,000 iterations.
+void auto_retry(const engine::Adjacency& graph, const engine::Config& config,
+                engine::ObjectRecord& record) {
+    const auto& a = config.automatic;
+    if (!config.optimize.enabled || a.retry_untangle_rounds <= config.optimize.untangle_rounds)
+        return;
+    const engine::MapMetrics first = result_metrics(record);
+    if (first.flips == 0) return;
+    engine::Config stronger = config;
+    stronger.optimize.untangle_rounds = a.retry_untangle_rounds;
+    stronger.optimize.max_iterations =
+        std::max(config.optimize.max_iterations, a.retry_max_iterations);
+    const std::string reason = record.method_reason;
+    const engine::HierarchyReport hierarchy = record.hierarchy;
+    MapSnapshot kept(record);
+    bool better = false;
+    std::string outcome;
+    try {
+        auto_map(graph, stronger, record);
+        const engine::MapMetrics second = result_metrics(record);
+        better = fewer_flips_or_lower_area_distortion(second, first);
+        outcome = outcome_of(second);
+    } catch (const std::runtime_error& e) {
+        outcome = std::string("failed: ") + e.what();
+    }
+    const std::string again = reason + "; " + std::to_string(first.flips) +
+                              " flips left: auto again with optimize.untangle_rounds " +
+                              std::to_string(stronger.optimize.untangle_rounds) +
+                              ", max_iterations " +
+                              std::to_string(stronger.optimize.max_iterations) + ": ";
+    if (better) {
+        record.method_reason = again + record.method_reason;
+    } else {
+        std::move(kept).restore(record);
+        record.hierarchy = hierarchy;
+        record.method_reason = again + outcome + " (kept the first)";
+    }
 }
 
 }  // namespace
@@ -617,6 +666,7 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
         const std::string& method = config.param.method;
         if (method == "auto") {
             auto_map(graph, config, record);
+            auto_retry(graph, config, record);
         } else if (method == "hierarchy") {
             hierarchy_map(graph, config, record);
         } else {

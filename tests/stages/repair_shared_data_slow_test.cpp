@@ -249,5 +249,57 @@ TEST(RepairSharedDataSlowTest, non_genus0_atlas_labels_become_genus0_and_paramet
     EXPECT_GE(good, 93);
 }
 
+// auto's retry (auto.retry_untangle_rounds): the repaired lace-like atlas labels that kept
+// flipped triangles through every candidate with the defaults of session 10 (61-3,073 flips;
+// README "Topology repair"). Measured in session 11: 5 of the 7 then map with 0 flips; without
+// the retry PD25-T1MPRAGE-1mm label 92 keeps its flips.
+TEST(RepairSharedDataSlowTest, auto_retry_maps_lace_like_labels_left_tangled) {
+    std::string root;
+    if (targets(root).empty()) GTEST_SKIP() << "../shared/data absent";
+    const std::pair<const char*, int64_t> objects[] = {
+        {"colin27-subcortical_FSL_HistThal_HistThal-labels-2mm.nii.gz", 109},
+        {"colin27-subcortical_FSL_HistThal_HistThal-labels-2mm.nii.gz", 110},
+        {"mni_models_nifti_PD25-T1MPRAGE-template-1mm_labels.nii.gz", 96},
+        {"mni_models_nifti_PD25-T1MPRAGE-template-1mm_labels.nii.gz", 92},
+        {"mni_models_nifti_mni_icbm152_t1_tal_nlin_asym_09c_labels.nii.gz", 92},
+        {"mni_models_nifti_mni_icbm152_t1_tal_nlin_sym_09a_labels.nii.gz", 11},
+        {"mni_models_nifti_mni_icbm152_t1_tal_nlin_sym_09c_labels.nii.gz", 11}};
+    engine::Config config;
+    config.descriptors.enabled = false;
+    config.sh.degree = 1;
+    config.sh.error_degrees = {1};
+    ASSERT_GT(config.automatic.retry_untangle_rounds, config.optimize.untangle_rounds);
+    std::vector<engine::ObjectRecord> records(std::size(objects));
+    std::vector<std::string> errors(std::size(objects));
+    tbb::parallel_for(size_t{0}, std::size(objects), [&](size_t i) {
+        const auto image =
+            io::read_label_image(root + "cobralab-atlases/" + objects[i].first);
+        try {
+            stages::run_pipeline(image, objects[i].second, config, records[i]);
+        } catch (const std::exception& e) {
+            errors[i] = e.what();
+        }
+    });
+    int64_t mapped = 0;
+    for (size_t i = 0; i < std::size(objects); ++i) {
+        const auto& r = records[i];
+        std::printf("%s:%lld %s flips %lld D_A %.3f %s | %s\n", objects[i].first,
+                    static_cast<long long>(objects[i].second),
+                    errors[i].empty() ? "done" : "failed", static_cast<long long>(r.metrics.flips),
+                    r.metrics.area_distortion, r.method.c_str(), r.method_reason.c_str());
+        EXPECT_NE(r.method_reason.find("flips left: auto again"), std::string::npos)
+            << r.method_reason;
+        mapped += errors[i].empty() && r.metrics.flips == 0 ? 1 : 0;
+    }
+    EXPECT_GE(mapped, 5);
+
+    engine::Config once = config;
+    once.automatic.retry_untangle_rounds = 0;
+    const auto image = io::read_label_image(root + "cobralab-atlases/" + objects[3].first);
+    engine::ObjectRecord r;
+    EXPECT_THROW(stages::run_pipeline(image, objects[3].second, once, r), engine::NumericalError);
+    EXPECT_GT(r.metrics.flips, 0);
+}
+
 }  // namespace
 }  // namespace voxsphere

@@ -159,6 +159,7 @@ TEST(UntangleTest, rounds_map_real_objects_that_the_single_phase_leaves_tangled)
         engine::Config single = config;
         single.optimize.untangle_rounds = 0;
         single.hierarchy.reembed_inserted = false;  // no re-embedding anywhere
+        single.automatic.retry_untangle_rounds = 0;  // and no retry with rounds
         engine::ObjectRecord s;
         bool mapped = true;
         try {
