@@ -241,12 +241,12 @@ TEST(RepairSharedDataSlowTest, non_genus0_atlas_labels_become_genus0_and_paramet
                 static_cast<long long>(over_budget), static_cast<long long>(flipped));
     for (const auto& [m, n] : methods) std::printf(" %s %lld", m.c_str(), static_cast<long long>(n));
     std::printf("\n");
-    // Measured (README, session 11 with the Dice budget): 94 of the 102 genus 0 with Dice >= 0.97
-    // and 0 flips (6 over the budget, 2 with flips left by the optimizer; session 10 with the
-    // 5 % budget: 90, 11, 1); asserted with one object of slack. The 95 % is not met
-    // (README "Topology repair").
+    // Measured (README, session 11 with the Dice budget and auto's retry): 96 of the 102 genus 0
+    // with Dice >= 0.97 and 0 flips (6 over the budget, 0 with flips; without the retry 94 and 2
+    // with flips; session 10 with the 5 % budget: 90, 11, 1); asserted with one object of slack.
+    // The whole set is scripts/repair_shared_data.sh (README "Topology repair").
     EXPECT_EQ(all.size(), size_t{102});
-    EXPECT_GE(good, 93);
+    EXPECT_GE(good, 95);
 }
 
 // auto's retry (auto.retry_untangle_rounds): the repaired lace-like atlas labels that kept
