@@ -533,21 +533,27 @@ TEST(RepairTest, repaired_objects_parameterize_without_flips) {
         }
 }
 
+/// The torus through the pipeline: the engine::InvalidInput message it fails with (empty when
+/// it does not fail so).
+std::string torus_failure(const engine::Config& config, engine::ObjectRecord& r) {
+    try {
+        stages::run_pipeline(engine::make_binary_image({14, 14, 7}, torus), 0, config, r);
+    } catch (const engine::InvalidInput& e) {
+        return e.what();
+    }
+    return {};
+}
+
 TEST(RepairTest, over_budget_fails_with_the_figures) {
     engine::Config config;
     config.param.method = "harmonic";
     config.repair.max_changed_fraction = 0.01;  // the torus needs 9 of 252 voxels
     engine::ObjectRecord r;
-    try {
-        stages::run_pipeline(engine::make_binary_image({14, 14, 7}, torus), 0, config, r);
-        ADD_FAILURE() << "no throw";
-    } catch (const engine::InvalidInput& e) {
-        const std::string what = e.what();
-        EXPECT_NE(what.find("over budget (repair.max_changed_fraction)"), std::string::npos)
-            << what;
-        EXPECT_NE(what.find("1 handles"), std::string::npos) << what;
-        EXPECT_NE(what.find("removes 9 voxels"), std::string::npos) << what;
-    }
+    const std::string what = torus_failure(config, r);
+    EXPECT_FALSE(what.empty()) << "no throw";
+    EXPECT_NE(what.find("over budget (repair.max_changed_fraction)"), std::string::npos) << what;
+    EXPECT_NE(what.find("1 handles"), std::string::npos) << what;
+    EXPECT_NE(what.find("removes 9 voxels"), std::string::npos) << what;
     EXPECT_EQ(r.failed_stage, "repair");
     EXPECT_EQ(r.repair.voxels_removed, 9);
     EXPECT_EQ(r.repair_changes.size(), 36u);
@@ -561,18 +567,15 @@ TEST(RepairTest, dice_budget_fails_with_the_figures) {
     // The torus loses 9 of 252 voxels: Dice 2 * 243 / 495 = 0.9818.
     config.repair.min_dice = 0.99;
     engine::ObjectRecord r;
-    try {
-        stages::run_pipeline(engine::make_binary_image({14, 14, 7}, torus), 0, config, r);
-        ADD_FAILURE() << "no throw";
-    } catch (const engine::InvalidInput& e) {
-        const std::string what = e.what();
-        EXPECT_NE(what.find("over budget (repair.min_dice)"), std::string::npos) << what;
-        EXPECT_NE(what.find("Dice 0.9818 < 0.9900"), std::string::npos) << what;
-    }
+    const std::string what = torus_failure(config, r);
+    EXPECT_FALSE(what.empty()) << "no throw";
+    EXPECT_NE(what.find("over budget (repair.min_dice)"), std::string::npos) << what;
+    EXPECT_NE(what.find("Dice 0.9818 < 0.9900"), std::string::npos) << what;
     EXPECT_EQ(r.failed_stage, "repair");
     config.repair.min_dice = 0.98;  // within it
     engine::ObjectRecord ok;
-    stages::run_pipeline(engine::make_binary_image({14, 14, 7}, torus), 0, config, ok);
+    EXPECT_EQ(torus_failure(config, ok), "");
+    EXPECT_TRUE(ok.failed_stage.empty()) << ok.failed_stage;
     EXPECT_NEAR(ok.repair.dice, 2.0 * 243 / 495, 1e-12);
 }
 
