@@ -78,6 +78,7 @@ void BM_optimize(benchmark::State& state) {
     o.objective = stages::Objective::area;
     o.target_area_distortion = 0.05;
     o.target_check_interval = 1;  // the time to D_A ≤ 0.05, not to the next tenth iteration
+    o.equalize_latitude = engine::Config{}.optimize.equalize_latitude;  // the default start
     o.max_iterations = 100000;
     o.time_budget = 600.0;
     stages::OptimizeReport rep;

@@ -81,6 +81,7 @@ std::vector<Field> fields(Config& c) {
         {"optimize.lbfgs_rank", &c.optimize.lbfgs_rank},
         {"optimize.restart_step_ratio", &c.optimize.restart_step_ratio},
         {"optimize.untangle_reembed", &c.optimize.untangle_reembed},
+        {"optimize.equalize_latitude", &c.optimize.equalize_latitude},
         {"optimize.untangle_iterations", &c.optimize.untangle_iterations},
         {"optimize.untangle_rounds", &c.optimize.untangle_rounds},
         {"optimize.untangle_weight_growth", &c.optimize.untangle_weight_growth},

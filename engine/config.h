@@ -105,6 +105,10 @@ struct Config {
         std::string variables = "tangent";   ///< tangent (unit vectors) | spherical (θ, φ)
         std::string solver = "lbfgs";        ///< lbfgs (ours, flip-free steps) | ceres
         bool preconditioner = true;          ///< Laplacian-preconditioned L-BFGS
+        /// Before L-BFGS, a flip-free start's z remapped monotonically so that the surface area
+        /// above each vertex equals the sphere's (stages/optimize.h equalize_latitude); kept only
+        /// when it lowers D_A without a flip. README "The optimizer".
+        bool equalize_latitude = true;
         double flip_margin = 0.1;            ///< κ of the orientation constraint
         double constraint_weight = 10.0;     ///< μ of the orientation constraint
         int32_t lbfgs_rank = 8;

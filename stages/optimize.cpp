@@ -7,6 +7,8 @@
 #include <memory>
 #include <limits>
 #include <numbers>
+#include <numeric>
+#include <cstdio>
 
 #include <Eigen/SparseCholesky>
 #include <iostream>  // Eigen/MetisSupport uses std::cerr without including it
@@ -166,6 +168,7 @@ OptimizeOptions optimize_options(const engine::Config::Optimize& c) {
     o.area_bound_iterations = c.area_bound_iterations;
     o.restart_step_ratio = c.restart_step_ratio;
     o.untangle_reembed = c.untangle_reembed;
+    o.equalize_latitude = c.equalize_latitude;
     o.untangle_iterations = c.untangle_iterations;
     o.untangle_rounds = c.untangle_rounds;
     o.untangle_weight_growth = c.untangle_weight_growth;
@@ -1164,6 +1167,51 @@ Vec3 spherical_axis(std::span<const double> u, std::span<const int32_t> triangle
 
 }  // namespace
 
+void equalize_latitude(std::span<const int32_t> triangles, std::span<const double> target_areas,
+                       std::vector<double>& sphere) {
+    const size_t n = sphere.size() / 3, faces = triangles.size() / 3;
+    if (sphere.size() != 3 * n || triangles.size() != 3 * faces || target_areas.size() != faces)
+        throw engine::InvalidInput("equalize_latitude: " + std::to_string(sphere.size()) +
+                                   " map coordinates, " + std::to_string(triangles.size()) +
+                                   " triangle corners, " + std::to_string(target_areas.size()) +
+                                   " target areas");
+    std::vector<double> share(n, 0.0);
+    double total = 0.0;
+    for (size_t t = 0; t < faces; ++t) {
+        if (!(target_areas[t] > 0.0))
+            throw engine::InvalidInput("equalize_latitude: target area of triangle " +
+                                       std::to_string(t) + " is not positive");
+        for (size_t k = 0; k < 3; ++k) {
+            const auto v = static_cast<size_t>(triangles[3 * t + k]);
+            if (v >= n)
+                throw engine::InvalidInput("equalize_latitude: vertex " + std::to_string(v) +
+                                           " of triangle " + std::to_string(t) + " out of range");
+            share[v] += target_areas[t] / 3.0;
+        }
+        total += target_areas[t];
+    }
+    std::vector<int32_t> order(n);
+    std::iota(order.begin(), order.end(), 0);
+    std::sort(order.begin(), order.end(), [&](int32_t a, int32_t b) {
+        const double za = sphere[3 * static_cast<size_t>(a) + 2], zb = sphere[3 * static_cast<size_t>(b) + 2];
+        return za > zb || (za == zb && a < b);
+    });
+    double above = 0.0;  // target area of the vertices before this one
+    for (const int32_t v : order) {
+        double* u = &sphere[3 * static_cast<size_t>(v)];
+        const double mid = above + 0.5 * share[static_cast<size_t>(v)];
+        above += share[static_cast<size_t>(v)];
+        const double rho = std::hypot(u[0], u[1]);
+        if (!(rho > 0.0)) continue;  // on the axis (a pole): no azimuth to keep
+        // Cap {z' ≥ z} has area 2π(1 − z) of 4π: the fraction mid/total.
+        const double z = std::clamp(1.0 - 2.0 * mid / total, -1.0, 1.0);
+        const double scale = std::sqrt(std::max(0.0, 1.0 - z * z)) / rho;
+        u[0] *= scale;
+        u[1] *= scale;
+        u[2] = z;
+    }
+}
+
 OptimizeReport optimize_map(std::span<const double> vertices, std::span<const int32_t> triangles,
                             std::vector<double>& sphere, const OptimizeOptions& options) {
     if (sphere.size() != vertices.size())
@@ -1188,6 +1236,22 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
 
     MapEnergy energy(vertices, triangles, options);
     Space space(energy, options.variables);
+    // Equalized start (README "The optimizer"): from the harmonic map of a 200k-vertex voxel
+    // sphere, L-BFGS spent 21 iterations to D_A ≤ 0.05, from the 9th on with steps cut to 0.1–0.5
+    // by triangles of the pole caps (area ratios up to 2,000, moved 10–20 edge lengths); from the
+    // equalized map (D_A 1.32 → 0.48) it takes 4.
+    if (options.equalize_latitude && report.before.flips == 0) {
+        std::vector<double> u = sphere;
+        equalize_latitude(triangles, energy.target_areas(), u);
+        // D_A against the energy's targets (the hierarchy's coarse levels pass their own).
+        const double da0 = energy.area_distortion(sphere), da = energy.area_distortion(u);
+        if (da < da0 && energy.count_flips(u) == 0) {
+            sphere.swap(u);
+            char note[96];
+            std::snprintf(note, sizeof note, "equalized latitude: D_A %.4g -> %.4g", da0, da);
+            report.termination = note;
+        }
+    }
     // Factored once for both phases (unit vectors only: M acts on R³ coordinates).
     std::unique_ptr<LaplacianPreconditioner> pre;
     if (options.preconditioner && options.variables == Variables::tangent &&

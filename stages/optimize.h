@@ -62,6 +62,9 @@ struct OptimizeOptions {
     /// L-BFGS initial inverse Hessian γ·(L + εI)⁻¹ with the graph Laplacian L (ours, unit
     /// vectors): iterations stop growing with the vertex count (README figures).
     bool preconditioner = true;
+    /// Start with equalize_latitude() when the start is flip-free; the result is kept only if
+    /// it has no flip and a lower D_A (README "The optimizer", Equalized start).
+    bool equalize_latitude = false;
     double flip_margin = 0.1;       ///< κ
     double constraint_weight = 10.0;  ///< μ
     double barrier_margin = 0.01;     ///< κ_b
@@ -156,6 +159,8 @@ public:
     [[nodiscard]] double area_distortion(std::span<const double> x) const;
 
     [[nodiscard]] int32_t vertex_count() const { return vertex_count_; }
+    /// T_t per triangle (normalized to sum 4π).
+    [[nodiscard]] std::span<const double> target_areas() const { return target_area_; }
     [[nodiscard]] int64_t triangle_count() const {
         return static_cast<int64_t>(triangles_.size() / 3);
     }
@@ -178,6 +183,18 @@ private:
 };
 
 using engine::OptimizeReport;
+
+/// Area-equalizing latitude (ours; README "The optimizer", Equalized start): the z coordinates
+/// of the map (#V×3 unit vectors; north at +z for the harmonic family) replaced, in the order of
+/// z, by those of the spherical caps whose area fractions equal the target area above each
+/// vertex (each vertex carries a third of its triangles' `target_areas`, counted up to its
+/// middle); azimuths are kept, and a vertex on the axis stays there. The map z → z' is monotone,
+/// so every vertex keeps its place in the latitude order: a harmonic map's pole caps (its area
+/// ratio max ~2,000 on a 200k-vertex voxel sphere, from the single Dirichlet vertex at each pole)
+/// get their share of the sphere. It may flip large triangles: callers check.
+/// 	hrows InvalidInput for mismatched sizes or a non-positive target area.
+void equalize_latitude(std::span<const int32_t> triangles, std::span<const double> target_areas,
+                       std::vector<double>& sphere);
 
 /// Optimizes `sphere` (#V×3 unit vectors, a map of the closed genus-0 `triangles`) in place.
 /// Never throws for a map that stays tangled: the report says so (after.flips > 0).

@@ -197,6 +197,104 @@ TEST(OptimizeTest, compact_phantoms_meet_the_design_bounds) {
     }
 }
 
+namespace {
+
+/// Largest |spherical area − 4π·surface area / A| over the caps {centroid z > c}, c = −0.8 … 0.8,
+/// of the triangles' spherical areas (the map) and surface areas (the targets).
+double worst_cap_error(const engine::ObjectRecord& r, std::span<const double> map) {
+    const auto& tri = r.surface.triangles;
+    const auto sph = stages::spherical_areas(map, tri);
+    const auto surf = stages::surface_areas(r.surface.vertices, tri);
+    double total = 0.0;
+    for (const double a : surf) total += a;
+    double worst = 0.0;
+    for (double c = -0.8; c < 0.85; c += 0.2) {
+        double s = 0.0, t = 0.0;
+        for (size_t f = 0; f < surf.size(); ++f) {
+            double z = 0.0;
+            for (size_t k = 0; k < 3; ++k) z += map[3 * static_cast<size_t>(tri[3 * f + k]) + 2];
+            if (z / 3.0 > c) s += sph[f], t += 4.0 * M_PI * surf[f] / total;
+        }
+        worst = std::max(worst, std::abs(s - t));
+    }
+    return worst;
+}
+
+}  // namespace
+
+TEST(OptimizeTest, equalized_latitude_gives_every_cap_its_area) {
+    // The harmonic map's latitude puts the pole caps far off their share of the sphere; the
+    // equalized z gives every cap {z > c} the surface area of its triangles (up to the band of
+    // triangles the cap's rim crosses), keeps the latitude order and azimuths, and no flip.
+    engine::Config harmonic;
+    harmonic.optimize.enabled = false;
+    for (const char* id : {"ellipsoid", "cube_concavity", "bent_bar"}) {
+        SCOPED_TRACE(id);
+        engine::ObjectRecord r;
+        stages::run_pipeline(engine::demo_phantom(id).image, 0, harmonic, r);
+        ASSERT_TRUE(r.failed_stage.empty()) << r.reason;
+        std::vector<double> u = r.sphere;
+        stages::equalize_latitude(r.surface.triangles,
+                                  stages::surface_areas(r.surface.vertices, r.surface.triangles), u);
+        const size_t n = u.size() / 3;
+        std::vector<size_t> order(n);
+        for (size_t i = 0; i < n; ++i) order[i] = i;
+        std::stable_sort(order.begin(), order.end(),
+                         [&](size_t a, size_t b) { return r.sphere[3 * a + 2] > r.sphere[3 * b + 2]; });
+        for (size_t k = 1; k < n; ++k) ASSERT_GE(u[3 * order[k - 1] + 2], u[3 * order[k] + 2]) << k;
+        for (size_t i = 0; i < n; ++i) {
+            ASSERT_NEAR(std::hypot(u[3 * i], u[3 * i + 1], u[3 * i + 2]), 1.0, 1e-12);
+            const double before = std::atan2(r.sphere[3 * i + 1], r.sphere[3 * i]);
+            if (std::hypot(r.sphere[3 * i], r.sphere[3 * i + 1]) > 1e-9) {
+                ASSERT_NEAR(std::atan2(u[3 * i + 1], u[3 * i]), before, 1e-9) << i;
+            }
+        }
+        const double cap_before = worst_cap_error(r, r.sphere), cap_after = worst_cap_error(r, u);
+        RecordProperty(std::string(id) + "_cap_error", std::to_string(cap_before) + " -> " + std::to_string(cap_after));
+        EXPECT_LT(cap_after, 0.02) << cap_before;  // of 4π (measured 0.002–0.014, from 0.9–5.2)
+        EXPECT_LT(cap_after, 0.05 * cap_before);
+        const auto before = stages::compute_map_metrics(r.surface.vertices, r.surface.triangles, r.sphere);
+        const auto after = stages::compute_map_metrics(r.surface.vertices, r.surface.triangles, u);
+        EXPECT_EQ(after.flips, 0);
+        EXPECT_LT(after.area_distortion, before.area_distortion);
+        EXPECT_LT(after.area_ratio_max, before.area_ratio_max);
+    }
+    std::vector<double> u = {0, 0, 1, 1, 0, 0, 0, 1, 0};
+    const std::vector<int32_t> tri = {0, 1, 2};
+    EXPECT_THROW(stages::equalize_latitude(tri, std::vector<double>{0.0}, u), engine::InvalidInput);
+    EXPECT_THROW(stages::equalize_latitude(tri, std::vector<double>{1.0, 1.0}, u), engine::InvalidInput);
+}
+
+TEST(OptimizeTest, equalized_start_needs_fewer_iterations) {
+    // The voxel ellipsoid's harmonic map to D_A ≤ 0.05 with the area objective: the pole caps
+    // hold the steps back without the equalized start (README "The optimizer": 21 → 4 iterations
+    // at 200k vertices); here the ellipsoid phantom.
+    engine::Config harmonic;
+    harmonic.optimize.enabled = false;
+    engine::ObjectRecord r;
+    stages::run_pipeline(engine::demo_phantom("ellipsoid").image, 0, harmonic, r);
+    ASSERT_TRUE(r.failed_stage.empty()) << r.reason;
+    OptimizeOptions o;
+    o.target_area_distortion = 0.05;
+    o.target_check_interval = 1;
+    const auto run = [&](bool equalize) {
+        o.equalize_latitude = equalize;
+        std::vector<double> map = r.sphere;
+        return stages::optimize_map(r.surface.vertices, r.surface.triangles, map, o);
+    };
+    const auto plain = run(false), equalized = run(true);
+    EXPECT_EQ(plain.termination.find("equalized"), std::string::npos);
+    EXPECT_NE(equalized.termination.find("equalized latitude: D_A"), std::string::npos)
+        << equalized.termination;
+    EXPECT_EQ(plain.after.flips, 0);
+    EXPECT_EQ(equalized.after.flips, 0);
+    EXPECT_LE(equalized.after.area_distortion, 0.05);
+    // measured 6 against 11 (ellipsoid phantom, 2026-12-14)
+    EXPECT_LE(3 * equalized.iterations, 2 * plain.iterations)
+        << equalized.iterations << " vs " << plain.iterations;
+    EXPECT_NEAR(equalized.before.area_distortion, plain.before.area_distortion, 0.0);  // the input's
+}
+
 TEST(OptimizeTest, optimized_cube_reconstructs_three_times_better) {
     // Thesis Fig. 2.4 vs 2.6: the degree-20 fit of the optimized map is far closer to the surface.
     engine::Config harmonic;
