@@ -79,6 +79,7 @@ std::vector<Field> fields(Config& c) {
         {"optimize.flip_margin", &c.optimize.flip_margin},
         {"optimize.constraint_weight", &c.optimize.constraint_weight},
         {"optimize.lbfgs_rank", &c.optimize.lbfgs_rank},
+        {"optimize.multigrid_vertices", &c.optimize.multigrid_vertices},
         {"optimize.restart_step_ratio", &c.optimize.restart_step_ratio},
         {"optimize.untangle_reembed", &c.optimize.untangle_reembed},
         {"optimize.equalize_latitude", &c.optimize.equalize_latitude},
@@ -324,6 +325,7 @@ void validate(const Config& c) {
     if (!(o.flip_margin > 0.0 && o.flip_margin < 1.0)) bad("optimize.flip_margin", "must be in (0, 1)");
     if (!(o.constraint_weight > 0.0)) bad("optimize.constraint_weight", "must be positive");
     if (o.lbfgs_rank < 1 || o.lbfgs_rank > 100) bad("optimize.lbfgs_rank", "must be in [1, 100]");
+    if (o.multigrid_vertices < 1) bad("optimize.multigrid_vertices", "must be >= 1");
     if (!(o.restart_step_ratio >= 0.0 && o.restart_step_ratio < 1.0))
         bad("optimize.restart_step_ratio", "must be in [0, 1)");
     if (o.untangle_iterations < 1) bad("optimize.untangle_iterations", "must be >= 1");

@@ -105,6 +105,9 @@ struct Config {
         std::string variables = "tangent";   ///< tangent (unit vectors) | spherical (θ, φ)
         std::string solver = "lbfgs";        ///< lbfgs (ours, flip-free steps) | ceres
         bool preconditioner = true;          ///< Laplacian-preconditioned L-BFGS
+        /// From this many vertices the preconditioner is a smoothed-aggregation multigrid cycle
+        /// (stages/multigrid.h) instead of the exact sparse factor of L + εI (README).
+        int32_t multigrid_vertices = 50'000;
         /// Before L-BFGS, a flip-free start's z remapped monotonically so that the surface area
         /// above each vertex equals the sphere's (stages/optimize.h equalize_latitude); kept only
         /// when it lowers D_A without a flip. README "The optimizer".

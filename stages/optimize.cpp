@@ -26,6 +26,7 @@
 #include "engine/errors.h"
 #include "engine/fast_math.h"
 #include "engine/memory.h"
+#include "stages/multigrid.h"
 #include "stages/metrics.h"
 
 namespace voxsphere::stages {
@@ -156,6 +157,7 @@ OptimizeOptions optimize_options(const engine::Config::Optimize& c) {
     o.flip_margin = c.flip_margin;
     o.constraint_weight = c.constraint_weight;
     o.lbfgs_rank = c.lbfgs_rank;
+    o.multigrid_vertices = c.multigrid_vertices;
     o.max_iterations = c.max_iterations;
     o.relative_decrease = c.relative_decrease;
     o.decrease_window = c.decrease_window;
@@ -647,7 +649,8 @@ double max_abs(std::span<const double> v) {
 /// condition number with the vertex count that makes plain L-BFGS need O(V) iterations).
 class LaplacianPreconditioner {
 public:
-    LaplacianPreconditioner(std::span<const int32_t> triangles, int32_t vertices)
+    LaplacianPreconditioner(std::span<const int32_t> triangles, int32_t vertices,
+                            int32_t multigrid_vertices)
         : n_(vertices), eps_(4.0 * std::numbers::pi / vertices), triangles_(triangles) {
         // Each edge of the closed oriented surface once: as the directed edge with i < j.
         std::vector<int32_t> edges;
@@ -657,9 +660,13 @@ public:
                 const int32_t i = triangles[3 * f + k], j = triangles[3 * f + (k + 1) % 3];
                 if (i < j) edges.insert(edges.end(), {i, j});
             }
+        const auto n = static_cast<size_t>(vertices);
+        if (vertices >= multigrid_vertices) {
+            build_multigrid(edges);
+            return;
+        }
         // The lower triangle of M column by column, written in place (a triplet list and
         // setFromTriplets' transposed copy were 2.5× the matrix at the factorization's peak).
-        const auto n = static_cast<size_t>(vertices);
         std::vector<int32_t> degree(n, 0), below(n + 1, 0);
         for (size_t e = 0; e < edges.size(); e += 2) {
             ++degree[static_cast<size_t>(edges[e])];
@@ -700,6 +707,16 @@ public:
     /// solve runs the sparse triangular solves once per right-hand side column (3 passes over L
     /// each way, strided); this one sweeps L once each way for the three coordinates together.
     void solve(std::span<double> v) {
+        if (multigrid_) {
+            const auto n = static_cast<Eigen::Index>(n_);
+            b_.resize(n, 3);
+            for (Eigen::Index i = 0; i < n; ++i)
+                for (Eigen::Index k = 0; k < 3; ++k) b_(i, k) = v[static_cast<size_t>(3 * i + k)];
+            multigrid_->apply(b_, x_);
+            for (Eigen::Index i = 0; i < n; ++i)
+                for (Eigen::Index k = 0; k < 3; ++k) v[static_cast<size_t>(3 * i + k)] = x_(i, k);
+            return;
+        }
         const auto& l = ldlt_->matrixL().nestedExpression();  // strictly lower, unit diagonal
         const int* start = l.outerIndexPtr();
         const int* row = l.innerIndexPtr();
@@ -758,6 +775,40 @@ public:
     }
 
 private:
+    /// M with both triangles in double (`edges`: i < j pairs) and its multigrid cycle. Measured
+    /// (session 12, benchmark cases, one thread, the machine loaded alike): the 200k-vertex
+    /// sphere 6.4 s → 2.7 s wall, the 10k one unchanged (it stays on the factor); 5 instead of 4
+    /// iterations at 200k, 28 instead of 24 from the 101k ellipsoid's convex map; on 8 ~5k
+    /// phantoms (all sizes forced to the cycle) 527 against 519 iterations.
+    void build_multigrid(const std::vector<int32_t>& edges) {
+        const auto n = static_cast<size_t>(n_);
+        std::vector<int32_t> start(n + 2, 0);
+        for (const int32_t v : edges) ++start[static_cast<size_t>(v) + 2];
+        for (size_t k = 0; k < n; ++k) start[k + 2] += start[k + 1];
+        std::vector<int32_t> adjacent(edges.size());
+        for (size_t e = 0; e < edges.size(); e += 2) {
+            const auto i = static_cast<size_t>(edges[e]), j = static_cast<size_t>(edges[e + 1]);
+            adjacent[static_cast<size_t>(start[i + 1]++)] = edges[e + 1];
+            adjacent[static_cast<size_t>(start[j + 1]++)] = edges[e];
+        }
+        Eigen::SparseMatrix<double> m(n_, n_);
+        Eigen::VectorXi sizes(n_);
+        for (size_t k = 0; k < n; ++k)
+            sizes[static_cast<Eigen::Index>(k)] = 1 + start[k + 1] - start[k];
+        m.reserve(sizes);
+        std::vector<int32_t> column;
+        for (size_t k = 0; k < n; ++k) {
+            column.assign(adjacent.begin() + start[k], adjacent.begin() + start[k + 1]);
+            const auto degree = static_cast<double>(column.size());
+            column.push_back(static_cast<int32_t>(k));
+            std::sort(column.begin(), column.end());
+            for (const int32_t r : column)
+                m.insert(r, static_cast<int>(k)) = r == static_cast<int32_t>(k) ? degree + eps_ : -1.0;
+        }
+        m.makeCompressed();
+        multigrid_ = std::make_unique<SmoothedAggregationCycle>(m);
+    }
+
     /// Sparse LDLᵀ of M in single precision (a preconditioner needs no more digits; κ(M) ≈
     /// 3V/π, so ~1e-3 relative at 100k vertices; BM_optimize_small: 539 iterations, 963
     /// evaluations, as in double): 8 instead of 12 bytes per entry of L. For a large object
@@ -793,6 +844,8 @@ private:
     double eps_;                  ///< ε of M = L + εI
     std::span<const int32_t> triangles_;  ///< not owned (the caller's, outlives this)
     std::unique_ptr<Factor> ldlt_;  ///< of P·M·Pᵀ
+    std::unique_ptr<SmoothedAggregationCycle> multigrid_;  ///< instead, from multigrid_vertices
+    Eigen::MatrixXd b_, x_;       ///< the cycle's right-hand sides and result (#V×3, column-major)
     Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> p_;  ///< the ordering P
     std::vector<double> y_;       ///< solve's scratch (#V×3)
 };
@@ -1256,7 +1309,8 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
     std::unique_ptr<LaplacianPreconditioner> pre;
     if (options.preconditioner && options.variables == Variables::tangent &&
         options.solver == Solver::lbfgs)
-        pre = std::make_unique<LaplacianPreconditioner>(triangles, energy.vertex_count());
+        pre = std::make_unique<LaplacianPreconditioner>(triangles, energy.vertex_count(),
+                                                        options.multigrid_vertices);
 
     std::vector<double> p;
     Matrix3 rotation{};

@@ -62,6 +62,10 @@ struct OptimizeOptions {
     /// L-BFGS initial inverse Hessian γ·(L + εI)⁻¹ with the graph Laplacian L (ours, unit
     /// vectors): iterations stop growing with the vertex count (README figures).
     bool preconditioner = true;
+    /// From this many vertices M⁻¹ is applied as one smoothed-aggregation V-cycle
+    /// (stages/multigrid.h; O(V) setup and apply) instead of by the exact factor, whose cost
+    /// grows as V^1.46 (README "Benchmarks").
+    int32_t multigrid_vertices = 50'000;
     /// Start with equalize_latitude() when the start is flip-free; the result is kept only if
     /// it has no flip and a lower D_A (README "The optimizer", Equalized start).
     bool equalize_latitude = false;
