@@ -776,10 +776,10 @@ public:
 
 private:
     /// M with both triangles in double (`edges`: i < j pairs) and its multigrid cycle. Measured
-    /// (session 12, benchmark cases, one thread, the machine loaded alike): the 200k-vertex
-    /// sphere 6.4 s → 2.7 s wall, the 10k one unchanged (it stays on the factor); 5 instead of 4
-    /// iterations at 200k, 28 instead of 24 from the 101k ellipsoid's convex map; on 8 ~5k
-    /// phantoms (all sizes forced to the cycle) 527 against 519 iterations.
+    /// (session 12, optimizer benchmark, one thread, README "Benchmarks"): the 200k-vertex
+    /// sphere 4.31 s → 1.74 s for 5 instead of 4 iterations, the 101k ellipsoid from its convex
+    /// map 3.05 s → 1.51 s (23 instead of 24 iterations); on 8 ~5k phantoms (every size forced
+    /// to the cycle) 527 against 519 iterations, so the factor stays below multigrid_vertices.
     void build_multigrid(const std::vector<int32_t>& edges) {
         const auto n = static_cast<size_t>(n_);
         std::vector<int32_t> start(n + 2, 0);
