@@ -647,6 +647,8 @@ double max_abs(std::span<const double> v) {
 /// each coordinate (a Sobolev / quadratic-proxy preconditioner: the area and length energies
 /// are second-order in the vertex positions like L, so M⁻¹ removes the growth of their
 /// condition number with the vertex count that makes plain L-BFGS need O(V) iterations).
+/// M⁻¹ is applied by M's exact sparse factor below `multigrid_vertices` and by one
+/// smoothed-aggregation V-cycle (stages/multigrid.h, O(V)) from there.
 class LaplacianPreconditioner {
 public:
     LaplacianPreconditioner(std::span<const int32_t> triangles, int32_t vertices,
@@ -703,7 +705,8 @@ public:
         m = {};
         if (vertices >= kTrimVertices) engine::release_free_memory();
     }
-    /// v ← M⁻¹ v per coordinate (v is #V×3, row-major). By hand on Eigen's factor: Eigen's
+    /// v ← M⁻¹ v per coordinate (v is #V×3, row-major; the cycle's approximation of it from
+    /// multigrid_vertices). By hand on Eigen's factor: Eigen's
     /// solve runs the sparse triangular solves once per right-hand side column (3 passes over L
     /// each way, strided); this one sweeps L once each way for the three coordinates together.
     void solve(std::span<double> v) {
