@@ -75,7 +75,7 @@ SmoothedAggregationCycle::SmoothedAggregationCycle(const Matrix& a, int32_t smoo
     coarse_.compute(current);
     if (coarse_.info() != Eigen::Success)
         throw engine::NumericalError("multigrid: the coarse system's factorization failed (" +
-                             std::to_string(current.rows()) + " unknowns)");
+                                     std::to_string(current.rows()) + " unknowns)");
     coarse_rows_ = current.rows();
 }
 

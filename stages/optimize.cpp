@@ -1299,9 +1299,10 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
     if (options.equalize_latitude && report.before.flips == 0) {
         std::vector<double> u = sphere;
         equalize_latitude(triangles, energy.target_areas(), u);
-        // D_A against the energy's targets (the hierarchy's coarse levels pass their own).
+        // D_A against the energy's targets (the hierarchy's coarse levels pass their own); it is
+        // +∞ with any flipped triangle, so a lower value also means no flip.
         const double da0 = energy.area_distortion(sphere), da = energy.area_distortion(u);
-        if (da < da0 && energy.count_flips(u) == 0) {
+        if (da < da0) {
             sphere.swap(u);
             char note[96];
             std::snprintf(note, sizeof note, "equalized latitude: D_A %.4g -> %.4g", da0, da);

@@ -7,7 +7,6 @@
 #include <string>
 #include <vector>
 
-#include "stages/optimize.h"
 #include "tests/test_meshes.h"
 
 using namespace voxsphere;
@@ -105,37 +104,4 @@ TEST(MultigridTest, cg_iterations_do_not_grow_with_the_mesh) {
     RecordProperty("cg_iterations", list);
     for (const int c : counts) EXPECT_LE(c, 2 * counts.front()) << list;
     EXPECT_LE(counts.back(), 30);  // measured 14, 14, 19, 20
-}
-
-TEST(MultigridTest, optimizer_with_the_cycle_matches_the_factor) {
-    // The optimizer's preconditioner from a given size: the cycle instead of the exact factor
-    // gives a flip-free map within the same D_A bound in a comparable number of iterations.
-    const auto mesh = test::icosphere(5);
-    std::vector<double> start = mesh.vertices;
-    std::mt19937_64 rng(7);
-    std::uniform_real_distribution<double> d(-0.3, 0.3);
-    const double edge = 1.1 / 32;
-    for (double& v : start) v += edge * d(rng);
-    for (size_t i = 0; i < start.size() / 3; ++i) {
-        const double r = std::hypot(start[3 * i], start[3 * i + 1], start[3 * i + 2]);
-        for (size_t k = 0; k < 3; ++k) start[3 * i + k] /= r;
-    }
-    std::vector<double> surface = mesh.vertices;
-    for (size_t i = 0; i < surface.size() / 3; ++i) surface[3 * i] *= 2.5;  // unequal targets
-    stages::OptimizeOptions o;
-    o.target_area_distortion = 0.02;
-    o.target_check_interval = 1;
-    const auto run = [&](int32_t multigrid_vertices) {
-        o.multigrid_vertices = multigrid_vertices;
-        std::vector<double> map = start;
-        return stages::optimize_map(surface, mesh.triangles, map, o);
-    };
-    const auto factor = run(1 << 30), cycle = run(1);
-    EXPECT_EQ(factor.after.flips, 0);
-    EXPECT_EQ(cycle.after.flips, 0);
-    EXPECT_LE(factor.after.area_distortion, 0.02);
-    EXPECT_LE(cycle.after.area_distortion, 0.02);
-    RecordProperty("iterations", std::to_string(factor.iterations) + " factor, " +
-                                     std::to_string(cycle.iterations) + " cycle");
-    EXPECT_LE(cycle.iterations, 2 * factor.iterations + 5) << factor.iterations;
 }

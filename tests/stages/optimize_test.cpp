@@ -295,6 +295,28 @@ TEST(OptimizeTest, equalized_start_needs_fewer_iterations) {
     EXPECT_NEAR(equalized.before.area_distortion, plain.before.area_distortion, 0.0);  // the input's
 }
 
+TEST(OptimizeTest, multigrid_preconditioner_matches_the_factor) {
+    // From multigrid_vertices the preconditioner is the V-cycle (stages/multigrid.h) instead of
+    // the exact factor: a flip-free map within the same D_A bound in a comparable count.
+    const auto f = fixture(5, 0.3, 7);
+    OptimizeOptions o;
+    o.target_area_distortion = 0.02;
+    o.target_check_interval = 1;
+    const auto run = [&](int32_t multigrid_vertices) {
+        o.multigrid_vertices = multigrid_vertices;
+        std::vector<double> map = f.map;
+        return stages::optimize_map(f.mesh.vertices, f.mesh.triangles, map, o);
+    };
+    const auto factor = run(1 << 30), cycle = run(1);
+    EXPECT_EQ(factor.after.flips, 0);
+    EXPECT_EQ(cycle.after.flips, 0);
+    EXPECT_LE(factor.after.area_distortion, 0.02);
+    EXPECT_LE(cycle.after.area_distortion, 0.02);
+    RecordProperty("iterations", std::to_string(factor.iterations) + " factor, " +
+                                     std::to_string(cycle.iterations) + " cycle");
+    EXPECT_LE(cycle.iterations, 2 * factor.iterations + 5) << factor.iterations;
+}
+
 TEST(OptimizeTest, optimized_cube_reconstructs_three_times_better) {
     // Thesis Fig. 2.4 vs 2.6: the degree-20 fit of the optimized map is far closer to the surface.
     engine::Config harmonic;
