@@ -52,6 +52,11 @@ std::vector<Field> fields(Config& c) {
         {"convex.symmetry", &c.convex.symmetry},
         {"convex.min_decades", &c.convex.min_decades},
         {"convex.backoff_rounds", &c.convex.backoff_rounds},
+        {"convex.refine_rounds", &c.convex.refine_rounds},
+        {"convex.refine_trigger", &c.convex.refine_trigger},
+        {"convex.refine_vertices_below", &c.convex.refine_vertices_below},
+        {"convex.refine_exponent", &c.convex.refine_exponent},
+        {"convex.refine_cap", &c.convex.refine_cap},
         {"hierarchy.clusters", &c.hierarchy.clusters},
         {"hierarchy.base_vertices", &c.hierarchy.base_vertices},
         {"hierarchy.level_fraction", &c.hierarchy.level_fraction},
@@ -305,6 +310,15 @@ void validate(const Config& c) {
         bad("convex.tipward_weight", "must be in (0, 1]");
     if (!(c.convex.min_decades >= 0.0)) bad("convex.min_decades", "must be >= 0");
     if (c.convex.backoff_rounds < 0) bad("convex.backoff_rounds", "must be >= 0");
+    if (c.convex.refine_rounds < 0) bad("convex.refine_rounds", "must be >= 0");
+    if (!(c.convex.refine_trigger >= 0.0 && c.convex.refine_trigger <= 1.0))
+        bad("convex.refine_trigger", "must be in [0, 1]");
+    if (!(c.convex.refine_vertices_below > 0.0 && c.convex.refine_vertices_below <= 1.0))
+        bad("convex.refine_vertices_below", "must be in (0, 1]");
+    if (!(c.convex.refine_exponent > 0.0 && c.convex.refine_exponent <= 2.0))
+        bad("convex.refine_exponent", "must be in (0, 2]");
+    if (!(c.convex.refine_cap > 1.0 && c.convex.refine_cap <= 1e6))
+        bad("convex.refine_cap", "must be in (1, 1e6]");
     if (c.param.graph != "triangles" && c.param.graph != "quads")
         bad("param.graph", "must be triangles or quads");
     if (c.param.solver != "auto" && c.param.solver != "cholesky" && c.param.solver != "cholmod" &&

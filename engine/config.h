@@ -62,6 +62,12 @@ struct Config {
         bool symmetry = true;          ///< the rotational-symmetry search (Fig. 3.6)
         double min_decades = 1.0;      ///< branches predicted to shrink less (decades) are no regions
         int32_t backoff_rounds = 0;    ///< softening rounds of regions on flips (0: off)
+        /// area-driven refinement of the weights (stages::RefineOptions; 0 rounds: off)
+        int32_t refine_rounds = 60;
+        double refine_trigger = 1e-4;   ///< maps with a larger min area ratio are left alone
+        double refine_vertices_below = 0.3;  ///< rows of vertices with ρ_v below this change
+        double refine_exponent = 0.5;
+        double refine_cap = 16.0;
     } convex;
     /// Coarse-to-fine hierarchy of Paper IV (stages/hierarchy.h; thesis §3.4).
     struct HierarchyCfg {

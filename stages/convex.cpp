@@ -7,6 +7,8 @@
 
 #include "engine/errors.h"
 #include "engine/graph_util.h"
+#include "stages/latitude.h"
+#include "stages/longitude.h"
 #include "stages/metrics.h"
 
 namespace voxsphere::stages {
@@ -261,6 +263,121 @@ void soften_region(const engine::Adjacency& graph, ConvexWeights& weights, int32
         for (int32_t k = graph.offsets[v]; k < graph.offsets[v + 1]; ++k)
             weights.weights[k] = 1.0 + t * (weights.weights[k] - 1.0);
     }
+}
+
+constexpr double kMinWeight = 1e-12;
+
+int32_t reweight_by_area(const engine::Adjacency& graph, std::span<const double> vertices,
+                         std::span<const int32_t> triangles, std::span<const double> sphere,
+                         int32_t north, int32_t south, const RefineOptions& options,
+                         std::vector<double>& weights) {
+    const int32_t n = graph.vertex_count();
+    if (weights.size() != graph.neighbors.size() || sphere.size() != 3 * static_cast<size_t>(n) ||
+        vertices.size() != sphere.size())
+        throw engine::InvalidInput("reweight_by_area: sizes do not match the graph");
+    const size_t nf = triangles.size() / 3;
+    const std::vector<double> area = surface_areas(vertices, triangles);
+    double total = 0.0;
+    for (const double x : area) total += x;
+    const auto spherical = spherical_areas(sphere, triangles);
+    // log ρ_v: the mean of log r_t over v's triangles (r_t floored: a degenerate triangle is the
+    // most compressed, not undefined).
+    std::vector<double> log_rho(static_cast<size_t>(n), 0.0);
+    std::vector<int32_t> count(static_cast<size_t>(n), 0);
+    for (size_t t = 0; t < nf; ++t) {
+        const double r =
+            area[t] > 0.0 ? (spherical[t] / (4.0 * std::numbers::pi)) / (area[t] / total) : 1.0;
+        const double lr = std::log(std::max(r, 1e-300));
+        for (int k = 0; k < 3; ++k) {
+            const auto v = static_cast<size_t>(triangles[3 * t + k]);
+            log_rho[v] += lr;
+            ++count[v];
+        }
+    }
+    for (int32_t v = 0; v < n; ++v)
+        if (count[v] > 0) log_rho[v] /= count[v];
+    const double below = std::log(options.vertices_below);
+    const double cap = std::log(options.cap);
+    int32_t changed = 0;
+    for (int32_t v = 0; v < n; ++v) {
+        if (count[v] == 0 || !(log_rho[v] < below) || v == north || v == south) continue;
+        ++changed;
+        double top = 0.0;
+        for (int32_t k = graph.offsets[v]; k < graph.offsets[v + 1]; ++k) {
+            const double d = std::clamp(log_rho[graph.neighbors[k]] - log_rho[v], -cap, cap);
+            weights[k] *= std::exp(options.exponent * d);
+            top = std::max(top, weights[k]);
+        }
+        // Only a row's ratios matter (λ_vu = w_vu/Σ w): the largest is kept at 1 and none below
+        // kMinWeight of it, so repeated rounds neither overflow nor reach a zero weight.
+        for (int32_t k = graph.offsets[v]; k < graph.offsets[v + 1]; ++k)
+            weights[k] = std::max(weights[k] / top, kMinWeight);
+    }
+    return changed;
+}
+
+RefinedMap refine_convex_map(const engine::Adjacency& graph, std::span<const double> vertices,
+                             std::span<const int32_t> triangles, int32_t north, int32_t south,
+                             const HarmonicOptions& solve, std::vector<double> weights,
+                             std::vector<double> theta, std::vector<double> phi,
+                             const RefineOptions& options) {
+    RefinedMap out;
+    out.weights = std::move(weights);
+    out.theta = std::move(theta);
+    out.phi = std::move(phi);
+    out.sphere = spherical_to_cartesian(out.theta, out.phi);
+    auto m = compute_map_metrics(vertices, triangles, out.sphere);
+    out.flips = m.flips;
+    out.area_ratio_min = m.area_ratio_min;
+    if (options.rounds <= 0 || !(out.area_ratio_min < options.trigger)) return out;
+    RefineOptions step = options;
+    int32_t retries = 0;
+    for (int32_t round = 0; round < options.rounds && retries <= options.retries; ++round) {
+        auto trial = out.weights;
+        if (reweight_by_area(graph, vertices, triangles, out.sphere, north, south, step,
+                             trial) == 0)
+            break;  // no vertex below the bound
+        auto reject = [&] {
+            ++out.rejected;
+            ++retries;
+            step.exponent *= 0.5;
+        };
+        LatitudeResult lat;
+        LongitudeResult lon;
+        try {
+            lat = solve_latitude(graph, north, south, solve, trial);
+            if (lat.report.converged)
+                lon = solve_longitude(graph, lat.theta, north, south, solve, trial);
+        } catch (const engine::NumericalError&) {
+            // Weights spread over many decades can leave a vertex at a pole's latitude (no
+            // θ-increasing date line): the round is dropped like one that flips.
+            reject();
+            continue;
+        }
+        if (!lat.report.converged || !lon.report.converged) {
+            reject();
+            continue;
+        }
+        auto sphere = spherical_to_cartesian(lat.theta, lon.phi);
+        m = compute_map_metrics(vertices, triangles, sphere);
+        if (m.flips > out.flips ||
+            (m.flips == out.flips && !(m.area_ratio_min > out.area_ratio_min))) {
+            reject();
+            continue;
+        }
+        ++out.accepted;
+        retries = 0;
+        step.exponent = std::min(2.0 * step.exponent, options.exponent);
+        out.weights = std::move(trial);
+        out.theta = std::move(lat.theta);
+        out.phi = std::move(lon.phi);
+        out.sphere = std::move(sphere);
+        out.latitude_report = lat.report;
+        out.longitude_report = lon.report;
+        out.flips = m.flips;
+        out.area_ratio_min = m.area_ratio_min;
+    }
+    return out;
 }
 
 }  // namespace voxsphere::stages

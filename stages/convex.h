@@ -10,6 +10,8 @@
 #include <vector>
 
 #include "engine/mesh.h"
+#include "engine/object_record.h"
+#include "stages/harmonic.h"
 
 namespace voxsphere::stages {
 
@@ -63,6 +65,53 @@ struct ConvexWeights {
 /// region is harmonic again). Rows stay convex combinations (positive weights).
 void soften_region(const engine::Adjacency& graph, ConvexWeights& weights, int32_t region,
                    double t);
+
+/// The area-driven refinement of the convex-combination weights (ours; the thesis chooses the
+/// weights from distance functions alone, §3.3, Fig. 3.7). A round gives every vertex v whose
+/// area ratio ρ_v (geometric mean of r_t = (E_t/4π)/(A_t/A) over its triangles) is below
+/// `vertices_below` new weights w_vu ← w_vu·(ρ_u/ρ_v)^exponent, the factor clamped to
+/// [1/cap, cap]: a vertex is pulled towards neighbours whose triangles are less compressed, so
+/// a cluster opens from its rim inwards (a fixed point has ρ locally uniform). The weights stay
+/// positive, so each row is a convex combination and the maximum principle holds. The latitude
+/// and longitude systems are solved again with them; a round is kept if the map has no more
+/// flips and a larger min area ratio, else the exponent is halved and the round retried (up to
+/// `retries` times in a row; a kept round restores it step by step).
+struct RefineOptions {
+    int32_t rounds = 60;          ///< 0: off
+    double trigger = 1e-4;        ///< maps whose min area ratio is at least this are left alone
+    double vertices_below = 0.3;  ///< rows of vertices with ρ_v below this are reweighted
+    double exponent = 0.5;
+    double cap = 16.0;
+    int32_t retries = 3;
+};
+
+struct RefinedMap {
+    std::vector<double> weights;  ///< aligned with graph.neighbors
+    std::vector<double> theta, phi, sphere;
+    engine::SolveReport latitude_report, longitude_report;
+    int64_t flips = 0;
+    double area_ratio_min = 0.0;
+    int32_t accepted = 0;  ///< rounds kept
+    int32_t rejected = 0;  ///< trial rounds dropped (more flips, no gain, or a failed solve)
+};
+
+/// Rows of vertices with ρ_v < `vertices_below` reweighted once (RefineOptions; poles and
+/// vertices without a triangle are left).
+/// \returns the number of rows changed.
+int32_t reweight_by_area(const engine::Adjacency& graph, std::span<const double> vertices,
+                         std::span<const int32_t> triangles, std::span<const double> sphere,
+                         int32_t north, int32_t south, const RefineOptions& options,
+                         std::vector<double>& weights);
+
+/// Refinement rounds from the map (θ, φ) that `weights` gave (RefineOptions); the result is the
+/// last kept map (the start itself if no round was kept).
+[[nodiscard]] RefinedMap refine_convex_map(const engine::Adjacency& graph,
+                                           std::span<const double> vertices,
+                                           std::span<const int32_t> triangles, int32_t north,
+                                           int32_t south, const HarmonicOptions& solve,
+                                           std::vector<double> weights, std::vector<double> theta,
+                                           std::vector<double> phi,
+                                           const RefineOptions& options = {});
 
 /// Pre-detection (thesis §3.3): graph distance to the south pole; the connected components of
 /// each distance layer; a component whose layers upward never reach the north pole is a dead

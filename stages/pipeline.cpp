@@ -176,6 +176,16 @@ bool try_starshaped(const engine::VoxelMask& mask, const engine::Config& config,
 
 namespace {
 
+RefineOptions refine_options(const engine::Config& config) {
+    RefineOptions o;
+    o.rounds = config.convex.refine_rounds;
+    o.trigger = config.convex.refine_trigger;
+    o.vertices_below = config.convex.refine_vertices_below;
+    o.exponent = config.convex.refine_exponent;
+    o.cap = config.convex.refine_cap;
+    return o;
+}
+
 ConvexOptions convex_options(const engine::Config& config, bool symmetry) {
     ConvexOptions o;
     o.min_depth = config.convex.min_depth;
@@ -228,6 +238,8 @@ void initial_map(const engine::Adjacency& graph, const engine::Config& config,
     const auto& surface = record.surface;
     record.method = method;
     const HarmonicOptions solve = harmonic_options(config, surface.vertex_count());
+    std::vector<double> harmonic_theta, harmonic_phi;
+    engine::SolveReport harmonic_latitude, harmonic_longitude;
     if (record.method == "convex") {
         timed(record, "clusters", [&] {
             if (convex.weights.empty())
@@ -238,11 +250,16 @@ void initial_map(const engine::Adjacency& graph, const engine::Config& config,
             c.method = "convex";
             c.clusters = static_cast<int32_t>(convex.sizes.size());
             c.sizes = convex.sizes;
-            // "before": the harmonic map the weights replace (for the comparison).
-            const auto lat = solve_latitude(graph, record.north, record.south, solve);
-            const auto lon = solve_longitude(graph, lat.theta, record.north, record.south, solve);
+            // "before": the harmonic map the weights replace (for the comparison, and the
+            // refinement's second start).
+            auto lat = solve_latitude(graph, record.north, record.south, solve);
+            auto lon = solve_longitude(graph, lat.theta, record.north, record.south, solve);
             const auto m = compute_map_metrics(surface.vertices, surface.triangles,
                                                spherical_to_cartesian(lat.theta, lon.phi));
+            harmonic_theta = std::move(lat.theta);
+            harmonic_phi = std::move(lon.phi);
+            harmonic_latitude = lat.report;
+            harmonic_longitude = lon.report;
             c.flips_before = m.flips;
             c.area_ratio_min_before = m.area_ratio_min;
             c.area_ratio_max_before = m.area_ratio_max;
@@ -308,6 +325,41 @@ void initial_map(const engine::Adjacency& graph, const engine::Config& config,
                 record.latitude_report = lat.report;
                 record.longitude_report = lon.report;
                 record.sphere = std::move(sphere);
+            }
+            // The area-driven refinement (stages::refine_convex_map) of a map still clustered:
+            // from the Paper III map and from the harmonic map (where the regions' weights made
+            // it worse, e.g. torsoLabel label 2, the harmonic start wins), the better kept.
+            if (config.convex.refine_rounds > 0 && ratio < config.convex.refine_trigger) {
+                const RefineOptions o = refine_options(config);
+                auto best = refine_convex_map(graph, surface.vertices, surface.triangles,
+                                              record.north, record.south, solve, convex.weights,
+                                              record.theta, record.phi, o);
+                int32_t rejected = best.rejected;
+                if (!convex.sizes.empty()) {  // else the weights are uniform: the same start
+                    auto h = refine_convex_map(
+                        graph, surface.vertices, surface.triangles, record.north, record.south,
+                        solve, std::vector<double>(graph.neighbors.size(), 1.0),
+                        std::move(harmonic_theta), std::move(harmonic_phi), o);
+                    rejected += h.rejected;
+                    if (h.flips < best.flips ||
+                        (h.flips == best.flips && h.area_ratio_min > best.area_ratio_min)) {
+                        if (h.accepted == 0) {  // the harmonic map itself: its solves' reports
+                            h.latitude_report = harmonic_latitude;
+                            h.longitude_report = harmonic_longitude;
+                        }
+                        best = std::move(h);
+                    }
+                }
+                record.clusters.transforms = best.accepted;
+                record.clusters.rejected = rejected;
+                if (!best.latitude_report.solver.empty()) {
+                    record.latitude_report = best.latitude_report;
+                    record.longitude_report = best.longitude_report;
+                }
+                convex.weights = std::move(best.weights);
+                record.theta = std::move(best.theta);
+                record.phi = std::move(best.phi);
+                record.sphere = std::move(best.sphere);
             }
             // The figures of the map the weights gave (the harmonic map is not computed).
             const auto m = compute_map_metrics(surface.vertices, surface.triangles, record.sphere);

@@ -14,6 +14,7 @@
 #include "stages/harmonic.h"
 #include "stages/latitude.h"
 #include "stages/longitude.h"
+#include "stages/metrics.h"
 #include "stages/pipeline.h"
 #include "tests/helpers.h"
 #include "tests/test_meshes.h"
@@ -216,4 +217,128 @@ TEST(ConvexTest, softening_a_region_moves_its_weights_to_uniform) {
     }
     EXPECT_EQ(stages::regions_on_flips(w0, r.surface.triangles, sphere),
               std::vector<int32_t>{1});
+}
+
+TEST(ConvexTest, area_refinement_opens_the_protrusions_clusters_with_convex_combinations) {
+    // From the harmonic map of the protrusions (min ratio ~6e-15 in the two clusters), the
+    // area-driven rounds lift the min ratio by far more than 10⁴ without a flip, and what they
+    // solve stays a convex combination: positive weights, every free θ_v the λ-average of its
+    // neighbours and within their range (the maximum principle).
+    const auto h = voxsphere::testing::map_record("protrusions", "harmonic", false);
+    ASSERT_TRUE(h.failed_stage.empty()) << h.reason;
+    const auto n = h.surface.vertex_count();
+    const auto g = engine::adjacency_from_triangles(h.surface.triangles, n);
+    const std::vector<double> ones(g.neighbors.size(), 1.0);
+    const stages::RefineOptions options;
+    const auto r = stages::refine_convex_map(g, h.surface.vertices, h.surface.triangles, h.north,
+                                             h.south, krylov(), ones, h.theta, h.phi, options);
+    EXPECT_GT(r.accepted, 0);
+    EXPECT_EQ(r.flips, 0);
+    ASSERT_LT(h.metrics.area_ratio_min, 1e-12);
+    EXPECT_GE(r.area_ratio_min, 1e4 * h.metrics.area_ratio_min)
+        << h.metrics.area_ratio_min << " -> " << r.area_ratio_min;
+    const auto m = stages::compute_map_metrics(h.surface.vertices, h.surface.triangles, r.sphere);
+    EXPECT_EQ(m.flips, 0);
+    EXPECT_DOUBLE_EQ(m.area_ratio_min, r.area_ratio_min);
+    EXPECT_NEAR(m.spherical_area_sum, 4 * M_PI, 1e-9);
+    ASSERT_EQ(r.weights.size(), g.neighbors.size());
+    int32_t changed_rows = 0;
+    for (int32_t v = 0; v < n; ++v) {
+        double lo = 1e300, hi = -1e300, sum = 0.0, wsum = 0.0, top = 0.0;
+        bool changed = false;
+        for (int32_t k = g.offsets[v]; k < g.offsets[v + 1]; ++k) {
+            ASSERT_GT(r.weights[k], 0.0);
+            lo = std::min(lo, r.theta[g.neighbors[k]]);
+            hi = std::max(hi, r.theta[g.neighbors[k]]);
+            sum += r.weights[k] * r.theta[g.neighbors[k]];
+            wsum += r.weights[k];
+            top = std::max(top, r.weights[k]);
+            changed = changed || r.weights[k] != 1.0;
+        }
+        if (v == h.north || v == h.south) continue;
+        if (changed) {
+            ++changed_rows;
+            EXPECT_DOUBLE_EQ(top, 1.0) << v;  // rows are scaled to a largest weight of 1
+        }
+        EXPECT_GE(r.theta[v], lo - 1e-10) << v;
+        EXPECT_LE(r.theta[v], hi + 1e-10) << v;
+        EXPECT_NEAR(r.theta[v], sum / wsum, 1e-9) << v;
+    }
+    EXPECT_GT(changed_rows, 0);
+    EXPECT_EQ(r.theta[h.north], 0.0);
+    EXPECT_EQ(r.theta[h.south], std::numbers::pi);
+
+    // Off (0 rounds), or a map already above the trigger: the start comes back unchanged.
+    stages::RefineOptions off = options;
+    off.rounds = 0;
+    const auto a = stages::refine_convex_map(g, h.surface.vertices, h.surface.triangles, h.north,
+                                             h.south, krylov(), ones, h.theta, h.phi, off);
+    stages::RefineOptions above = options;
+    above.trigger = h.metrics.area_ratio_min;
+    const auto b = stages::refine_convex_map(g, h.surface.vertices, h.surface.triangles, h.north,
+                                             h.south, krylov(), ones, h.theta, h.phi, above);
+    for (const auto* x : {&a, &b}) {
+        EXPECT_EQ(x->accepted, 0);
+        EXPECT_EQ(x->rejected, 0);
+        EXPECT_EQ(x->theta, h.theta);
+        EXPECT_EQ(x->phi, h.phi);
+        EXPECT_EQ(x->weights, ones);
+        EXPECT_DOUBLE_EQ(x->area_ratio_min, h.metrics.area_ratio_min);
+    }
+}
+
+TEST(ConvexTest, reweighting_follows_the_neighbours_area_ratios) {
+    // One round on the protrusions' harmonic map: rows of vertices whose area ratio ρ_v is at
+    // or above the bound keep their weights; in a changed row the weights' ratios are the
+    // neighbours' ρ ratios to the exponent (clamped to the cap), so the weight towards a less
+    // compressed neighbour is the larger.
+    const auto h = voxsphere::testing::map_record("protrusions", "harmonic", false);
+    ASSERT_TRUE(h.failed_stage.empty()) << h.reason;
+    const auto n = h.surface.vertex_count();
+    const auto g = engine::adjacency_from_triangles(h.surface.triangles, n);
+    stages::RefineOptions o;
+    o.vertices_below = 1e-3;
+    o.exponent = 0.5;
+    o.cap = 16.0;
+    std::vector<double> w(g.neighbors.size(), 1.0);
+    const int32_t changed = stages::reweight_by_area(g, h.surface.vertices, h.surface.triangles,
+                                                     h.sphere, h.north, h.south, o, w);
+    EXPECT_GT(changed, 0);
+    // ρ_v as the function defines it (geometric mean of r_t over v's triangles).
+    const auto area = stages::surface_areas(h.surface.vertices, h.surface.triangles);
+    double total = 0.0;
+    for (const double x : area) total += x;
+    const auto sph = stages::spherical_areas(h.sphere, h.surface.triangles);
+    std::vector<double> log_rho(static_cast<size_t>(n), 0.0);
+    std::vector<int32_t> count(static_cast<size_t>(n), 0);
+    for (size_t t = 0; t < area.size(); ++t)
+        for (int k = 0; k < 3; ++k) {
+            const auto v = static_cast<size_t>(h.surface.triangles[3 * t + k]);
+            log_rho[v] += std::log(std::max((sph[t] / (4 * M_PI)) / (area[t] / total), 1e-300));
+            ++count[v];
+        }
+    int32_t rows = 0;
+    for (int32_t v = 0; v < n; ++v) {
+        const double lr = log_rho[v] / count[v];
+        const bool below = lr < std::log(o.vertices_below) && v != h.north && v != h.south;
+        rows += below;
+        for (int32_t k = g.offsets[v]; k < g.offsets[v + 1]; ++k) {
+            if (!below) {
+                EXPECT_EQ(w[k], 1.0) << v;
+                continue;
+            }
+            const int32_t u0 = g.neighbors[g.offsets[v]], u = g.neighbors[k];
+            auto factor = [&](int32_t x) {
+                return std::exp(o.exponent * std::clamp(log_rho[x] / count[x] - lr,
+                                                        -std::log(o.cap), std::log(o.cap)));
+            };
+            EXPECT_NEAR(w[k] / w[g.offsets[v]], factor(u) / factor(u0),
+                        1e-9 * factor(u) / factor(u0)) << v;
+        }
+    }
+    EXPECT_EQ(rows, changed);
+    std::vector<double> short_w(3, 1.0);
+    EXPECT_THROW((void)stages::reweight_by_area(g, h.surface.vertices, h.surface.triangles,
+                                                h.sphere, h.north, h.south, o, short_w),
+                 engine::InvalidInput);
 }

@@ -65,14 +65,20 @@ TEST(PipelineTest, harmonic_map_of_compact_phantoms_is_bijective) {
 }
 
 TEST(PipelineTest, elongated_phantom_clusters_and_says_so) {
-    // Paper II: the harmonic map packs the protrusions into clusters; the metrics must show it,
-    // and the optimizer (with its barrier) must open the clusters without a flip.
+    // Paper II: the harmonic map packs the protrusions into clusters; the report must show it
+    // (auto takes the convex path, whose "before" is the harmonic map), the convex weights and
+    // their area-driven refinement must open them (measured 5.6e-15 -> 4.0e-2 before the
+    // optimizer), and the optimizer must end without a flip.
     engine::ObjectRecord r;
     stages::run_pipeline(engine::demo_phantom("protrusions").image, 0, engine::Config{}, r);
-    EXPECT_LT(r.optimize.before.area_ratio_min, 1e-8);
-    EXPECT_GT(r.optimize.before.area_distortion, 2.0);
+    EXPECT_EQ(r.method, "convex");
+    EXPECT_LT(r.clusters.area_ratio_min_before, 1e-8);
+    EXPECT_GT(r.clusters.transforms, 0);  // refinement rounds kept
+    EXPECT_GE(r.optimize.before.area_ratio_min, 1e4 * r.clusters.area_ratio_min_before);
+    EXPECT_EQ(r.optimize.before.flips, 0);
     EXPECT_EQ(r.metrics.flips, 0);
-    // measured (default config): D_A 4.77 → 0.13, min r 5.6e-15 → 0.59
+    // the final map (measured D_A 0.041 after 164 optimizer iterations; 682 from the unrefined
+    // convex map)
     EXPECT_LT(r.metrics.area_distortion, 0.5);
     EXPECT_GT(r.metrics.area_ratio_min, 0.1);
 }
