@@ -4,7 +4,8 @@
 /// the thesis is silent: a cheap test that keeps dead ends which a harmonic map does not shrink
 /// out of the regions (ConvexOptions::min_decades), and helpers with which the pipeline softens
 /// the weights of regions that leave flips or a smaller min area ratio than the harmonic map
-/// (regions_on_flips, regions_below, soften_region; config convex.backoff_rounds).
+/// (regions_on_flips, regions_below, soften_region; config convex.backoff_rounds), and the
+/// area-driven refinement of the weights that follows them (refine_convex_map; convex.refine_*).
 #include <cstdint>
 #include <span>
 #include <vector>
@@ -73,9 +74,9 @@ void soften_region(const engine::Adjacency& graph, ConvexWeights& weights, int32
 /// [1/cap, cap]: a vertex is pulled towards neighbours whose triangles are less compressed, so
 /// a cluster opens from its rim inwards (a fixed point has ρ locally uniform). The weights stay
 /// positive, so each row is a convex combination and the maximum principle holds. The latitude
-/// and longitude systems are solved again with them; a round is kept if the map has no more
-/// flips and a larger min area ratio, else the exponent is halved and the round retried (up to
-/// `retries` times in a row; a kept round restores it step by step).
+/// and longitude systems are solved again with them; a round is kept if the map has fewer flips,
+/// or as many and a larger min area ratio, else the exponent is halved and the round retried (up
+/// to `retries` times in a row; a kept round doubles it back, up to `exponent`).
 struct RefineOptions {
     int32_t rounds = 60;          ///< 0: off
     double trigger = 1e-4;        ///< maps whose min area ratio is at least this are left alone
@@ -96,8 +97,8 @@ struct RefinedMap {
 };
 
 /// Rows of vertices with ρ_v < `vertices_below` reweighted once (RefineOptions; poles and
-/// vertices without a triangle are left).
-/// \returns the number of rows changed.
+/// vertices without a triangle are left). \returns the number of rows changed.
+/// \throws engine::InvalidInput if `weights`, `sphere` or `vertices` do not match the graph.
 int32_t reweight_by_area(const engine::Adjacency& graph, std::span<const double> vertices,
                          std::span<const int32_t> triangles, std::span<const double> sphere,
                          int32_t north, int32_t south, const RefineOptions& options,
