@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <string>
 
@@ -33,6 +34,20 @@ std::vector<int32_t> layer_components(const engine::Adjacency& graph,
         ++count;
     }
     return comp;
+}
+
+// Per triangle r_t = (E_t/4π)/(A_t/A) of the map `sphere` (DESIGN §6); NaN where A_t is 0.
+std::vector<double> area_ratios(std::span<const double> vertices,
+                                std::span<const int32_t> triangles,
+                                std::span<const double> sphere) {
+    std::vector<double> r = surface_areas(vertices, triangles);
+    double total = 0.0;
+    for (const double x : r) total += x;
+    const auto spherical = spherical_areas(sphere, triangles);
+    for (size_t t = 0; t < r.size(); ++t)
+        r[t] = r[t] > 0.0 ? (spherical[t] / (4.0 * std::numbers::pi)) / (r[t] / total)
+                          : std::numeric_limits<double>::quiet_NaN();
+    return r;
 }
 
 }  // namespace
@@ -232,16 +247,10 @@ std::vector<int32_t> regions_on_flips(const ConvexWeights& weights,
 std::vector<int32_t> regions_below(const ConvexWeights& weights, std::span<const double> vertices,
                                    std::span<const int32_t> triangles,
                                    std::span<const double> sphere, double ratio) {
-    const size_t nf = triangles.size() / 3;
-    const std::vector<double> area = surface_areas(vertices, triangles);
-    double total = 0.0;
-    for (const double x : area) total += x;
-    const auto spherical = spherical_areas(sphere, triangles);
+    const auto r = area_ratios(vertices, triangles, sphere);
     std::vector<uint8_t> hit(weights.sizes.size(), 0);
-    for (size_t t = 0; t < nf; ++t) {
-        if (!(area[t] > 0.0)) continue;
-        const double r = (spherical[t] / (4.0 * std::numbers::pi)) / (area[t] / total);
-        if (!(r < ratio)) continue;
+    for (size_t t = 0; t < r.size(); ++t) {
+        if (!(r[t] < ratio)) continue;  // also a triangle without surface area (NaN)
         for (int k = 0; k < 3; ++k) {
             const int32_t g = weights.region[static_cast<size_t>(triangles[3 * t + k])];
             if (g >= 0) hit[static_cast<size_t>(g)] = 1;
@@ -275,19 +284,13 @@ int32_t reweight_by_area(const engine::Adjacency& graph, std::span<const double>
     if (weights.size() != graph.neighbors.size() || sphere.size() != 3 * static_cast<size_t>(n) ||
         vertices.size() != sphere.size())
         throw engine::InvalidInput("reweight_by_area: sizes do not match the graph");
-    const size_t nf = triangles.size() / 3;
-    const std::vector<double> area = surface_areas(vertices, triangles);
-    double total = 0.0;
-    for (const double x : area) total += x;
-    const auto spherical = spherical_areas(sphere, triangles);
+    const auto r = area_ratios(vertices, triangles, sphere);
     // log ρ_v: the mean of log r_t over v's triangles (r_t floored: a degenerate triangle is the
-    // most compressed, not undefined).
+    // most compressed, not undefined; one without surface area counts as r_t = 1).
     std::vector<double> log_rho(static_cast<size_t>(n), 0.0);
     std::vector<int32_t> count(static_cast<size_t>(n), 0);
-    for (size_t t = 0; t < nf; ++t) {
-        const double r =
-            area[t] > 0.0 ? (spherical[t] / (4.0 * std::numbers::pi)) / (area[t] / total) : 1.0;
-        const double lr = std::log(std::max(r, 1e-300));
+    for (size_t t = 0; t < r.size(); ++t) {
+        const double lr = std::isnan(r[t]) ? 0.0 : std::log(std::max(r[t], 1e-300));
         for (int k = 0; k < 3; ++k) {
             const auto v = static_cast<size_t>(triangles[3 * t + k]);
             log_rho[v] += lr;
