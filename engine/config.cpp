@@ -57,6 +57,7 @@ std::vector<Field> fields(Config& c) {
         {"convex.refine_vertices_below", &c.convex.refine_vertices_below},
         {"convex.refine_exponent", &c.convex.refine_exponent},
         {"convex.refine_cap", &c.convex.refine_cap},
+        {"convex.reembed", &c.convex.reembed},
         {"hierarchy.clusters", &c.hierarchy.clusters},
         {"hierarchy.base_vertices", &c.hierarchy.base_vertices},
         {"hierarchy.level_fraction", &c.hierarchy.level_fraction},

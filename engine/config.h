@@ -68,6 +68,8 @@ struct Config {
         double refine_vertices_below = 0.3;  ///< rows of vertices with ρ_v below this change
         double refine_exponent = 0.5;
         double refine_cap = 16.0;
+        /// flips left in the final map: its tangled regions re-embedded (stages/untangle.h)
+        bool reembed = true;
     } convex;
     /// Coarse-to-fine hierarchy of Paper IV (stages/hierarchy.h; thesis §3.4).
     struct HierarchyCfg {

@@ -100,6 +100,7 @@ struct ClusterReport {
     int32_t rounds = 0;                 ///< detect → resolve rounds
     int32_t transforms = 0;             ///< T_v applied
     int32_t rejected = 0;               ///< T_v rejected because it created flips
+    int64_t reembedded = 0;             ///< Paper III: triangles of re-embedded flipped regions
     int64_t flips_before = 0;
     int64_t flips_after = 0;
     double area_ratio_min_before = kNaN;

@@ -11,6 +11,7 @@
 #include "stages/latitude.h"
 #include "stages/longitude.h"
 #include "stages/metrics.h"
+#include "stages/untangle.h"
 
 namespace voxsphere::stages {
 namespace {
@@ -319,17 +320,35 @@ int32_t reweight_by_area(const engine::Adjacency& graph, std::span<const double>
     return changed;
 }
 
-RefinedMap refine_convex_map(const engine::Adjacency& graph, std::span<const double> vertices,
-                             std::span<const int32_t> triangles, int32_t north, int32_t south,
-                             const HarmonicOptions& solve, std::vector<double> weights,
-                             std::vector<double> theta, std::vector<double> phi,
-                             const RefineOptions& options) {
+int64_t reembed_flips(std::span<const double> vertices, std::span<const int32_t> triangles,
+                      std::vector<double>& sphere) {
+    ReembedOptions o;
+    o.weights = ReembedWeights::layout;
+    return reembed_tangled_regions(vertices, triangles, sphere, o).patch_triangles;
+}
+
+namespace {
+
+/// The refinement rounds of refine_convex_map; with `each_round`, every map (the start too) is
+/// re-embedded where it has flips before it is scored and reweighted.
+RefinedMap refine_pass(const engine::Adjacency& graph, std::span<const double> vertices,
+                       std::span<const int32_t> triangles, int32_t north, int32_t south,
+                       const HarmonicOptions& solve, std::vector<double> weights,
+                       std::vector<double> theta, std::vector<double> phi,
+                       const RefineOptions& options, bool each_round) {
     RefinedMap out;
     out.weights = std::move(weights);
     out.theta = std::move(theta);
     out.phi = std::move(phi);
     out.sphere = spherical_to_cartesian(out.theta, out.phi);
     auto m = compute_map_metrics(vertices, triangles, out.sphere);
+    const auto untangle = [&](std::vector<double>& sphere, int64_t& reembedded) {
+        reembedded = 0;
+        if (!each_round || m.flips == 0) return;
+        reembedded = reembed_flips(vertices, triangles, sphere);
+        m = compute_map_metrics(vertices, triangles, sphere);
+    };
+    untangle(out.sphere, out.reembedded);
     out.flips = m.flips;
     out.area_ratio_min = m.area_ratio_min;
     if (options.rounds <= 0 || !(out.area_ratio_min < options.trigger)) return out;
@@ -363,6 +382,8 @@ RefinedMap refine_convex_map(const engine::Adjacency& graph, std::span<const dou
         }
         auto sphere = spherical_to_cartesian(lat.theta, lon.phi);
         m = compute_map_metrics(vertices, triangles, sphere);
+        int64_t reembedded = 0;
+        untangle(sphere, reembedded);
         if (m.flips > out.flips ||
             (m.flips == out.flips && !(m.area_ratio_min > out.area_ratio_min))) {
             reject();
@@ -379,7 +400,41 @@ RefinedMap refine_convex_map(const engine::Adjacency& graph, std::span<const dou
         out.longitude_report = lon.report;
         out.flips = m.flips;
         out.area_ratio_min = m.area_ratio_min;
+        out.reembedded = reembedded;
     }
+    return out;
+}
+
+}  // namespace
+
+RefinedMap refine_convex_map(const engine::Adjacency& graph, std::span<const double> vertices,
+                             std::span<const int32_t> triangles, int32_t north, int32_t south,
+                             const HarmonicOptions& solve, std::vector<double> weights,
+                             std::vector<double> theta, std::vector<double> phi,
+                             const RefineOptions& options) {
+    if (!options.reembed)
+        return refine_pass(graph, vertices, triangles, north, south, solve, std::move(weights),
+                           std::move(theta), std::move(phi), options, false);
+    // Two passes where flips are left (measured on the 10 clustered ../shared/data objects whose
+    // harmonic map has flips, neither pass is better on all): rounds scored on the raw maps and
+    // the last one re-embedded, and rounds scored after each map is re-embedded.
+    RefinedMap raw = refine_pass(graph, vertices, triangles, north, south, solve, weights, theta,
+                                 phi, options, false);
+    if (raw.flips == 0) return raw;
+    raw.reembedded = reembed_flips(vertices, triangles, raw.sphere);
+    const auto m = compute_map_metrics(vertices, triangles, raw.sphere);
+    raw.flips = m.flips;
+    raw.area_ratio_min = m.area_ratio_min;
+    RefinedMap each = refine_pass(graph, vertices, triangles, north, south, solve,
+                                  std::move(weights), std::move(theta), std::move(phi), options,
+                                  true);
+    const int32_t accepted = raw.accepted + each.accepted;
+    const int32_t rejected = raw.rejected + each.rejected;
+    RefinedMap out = each.flips < raw.flips || (each.flips == raw.flips &&
+                                                each.area_ratio_min > raw.area_ratio_min)
+                         ? std::move(each)
+                         : std::move(raw);
+    out.rejected = rejected + (accepted - out.accepted);  // the other pass's kept rounds too
     return out;
 }
 

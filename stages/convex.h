@@ -79,12 +79,24 @@ void soften_region(const engine::Adjacency& graph, ConvexWeights& weights, int32
 /// to `retries` times in a row; a kept round doubles it back, up to `exponent`).
 struct RefineOptions {
     int32_t rounds = 60;          ///< 0: off
+    bool reembed = true;          ///< maps with flips re-embedded (reembed_flips) before scoring
     double trigger = 1e-4;        ///< maps whose min area ratio is at least this are left alone
     double vertices_below = 0.3;  ///< rows of vertices with ρ_v below this are reweighted
     double exponent = 0.5;
     double cap = 16.0;
     int32_t retries = 3;
 };
+
+/// The flips a weighted (θ, φ) map leaves: triangles positively oriented in the (θ, φ) plane
+/// whose geodesic triangle on the sphere is not (slivers wide in φ: the great-circle arc between
+/// two corners leaves their band of latitude). Measured on the 10 of the 37 clustered objects of
+/// ../shared/data whose harmonic map has flips: all 222 flipped triangles were of this kind.
+/// Their regions are re-embedded (stages/untangle.h: a patch with a strictly convex gnomonic
+/// boundary, the interior a convex combination with the map's own mean-value coordinates, so
+/// the patch keeps its area distribution): flip-free on the sphere by Floater's theorem.
+/// \returns the triangles of the re-embedded patches.
+int64_t reembed_flips(std::span<const double> vertices, std::span<const int32_t> triangles,
+                      std::vector<double>& sphere);
 
 struct RefinedMap {
     std::vector<double> weights;  ///< aligned with graph.neighbors
@@ -94,6 +106,7 @@ struct RefinedMap {
     double area_ratio_min = 0.0;
     int32_t accepted = 0;  ///< rounds kept
     int32_t rejected = 0;  ///< trial rounds dropped (more flips, no gain, or a failed solve)
+    int64_t reembedded = 0;  ///< triangles of the kept map's re-embedded patches (reembed)
 };
 
 /// Rows of vertices with ρ_v < `vertices_below` reweighted once (RefineOptions; poles and

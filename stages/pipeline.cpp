@@ -183,6 +183,7 @@ RefineOptions refine_options(const engine::Config& config) {
     o.vertices_below = config.convex.refine_vertices_below;
     o.exponent = config.convex.refine_exponent;
     o.cap = config.convex.refine_cap;
+    o.reembed = config.convex.reembed;
     return o;
 }
 
@@ -329,6 +330,9 @@ void initial_map(const engine::Adjacency& graph, const engine::Config& config,
             // The area-driven refinement (stages::refine_convex_map) of a map still clustered:
             // from the Paper III map and from the harmonic map (where the regions' weights made
             // it worse, e.g. torsoLabel label 2, the harmonic start wins), the better kept.
+            // Flips left are re-embedded (convex.reembed; stages::reembed_flips): inside the
+            // refinement each round's map before it is scored, else the final map.
+            int64_t reembedded = 0;
             if (config.convex.refine_rounds > 0 && ratio < config.convex.refine_trigger) {
                 const RefineOptions o = refine_options(config);
                 auto best = refine_convex_map(graph, surface.vertices, surface.triangles,
@@ -360,7 +364,12 @@ void initial_map(const engine::Adjacency& graph, const engine::Config& config,
                 record.theta = std::move(best.theta);
                 record.phi = std::move(best.phi);
                 record.sphere = std::move(best.sphere);
+                reembedded = best.reembedded;
+            } else if (flips > 0 && config.convex.reembed) {
+                reembedded = reembed_flips(surface.vertices, surface.triangles, record.sphere);
             }
+            if (reembedded > 0) spherical_from_cartesian(record);  // θ, φ of the sphere map
+            record.clusters.reembedded = reembedded;
             // The figures of the map the weights gave (the harmonic map is not computed).
             const auto m = compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
             record.clusters.flips_after = m.flips;

@@ -297,28 +297,91 @@ bool embed(std::span<const double> vertices, std::span<const int32_t> tri, Patch
         return false;
     }
     const auto n = static_cast<Eigen::Index>(interior.size());
-    std::vector<Eigen::Triplet<double>> entries;
-    Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, 2);
+    const auto& [e1, e2, c] = frame;
+    // layout: the planar (gnomonic) positions of the map itself.
+    const auto planar = [&](int32_t v, std::array<double, 2>& out) {
+        const Vec3 x = load(&u[3 * static_cast<size_t>(v)]);
+        const double h = dot(x, c);
+        if (!(h > 0.0)) return false;
+        out = {dot(x, e1) / h, dot(x, e2) / h};
+        return true;
+    };
+    // Corner contributions (row, neighbour, weight), summed per edge below.
+    struct Contribution {
+        int32_t row, other;
+        double w;
+    };
+    std::vector<Contribution> parts;
+    parts.reserve(6 * patch.triangles().size());
+    // layout: rows whose vertex lies outside its ring's kernel in the map (a corner with angle
+    // ≤ 0 or no gnomonic position: the tangle itself) take the surface's mean-value weights.
+    std::vector<char> tangled;
+    if (weights == ReembedWeights::layout) {
+        tangled.assign(interior.size(), 0);
+        for (const int64_t t : patch.triangles())
+            for (int k = 0; k < 3; ++k) {
+                const int32_t i = tri[3 * t + k], j = tri[3 * t + (k + 1) % 3],
+                              l = tri[3 * t + (k + 2) % 3];
+                if (local[i] < 0) continue;
+                std::array<double, 2> pi{}, pj{}, pl{};
+                const bool ok = planar(i, pi) && planar(j, pj) && planar(l, pl) &&
+                                (pj[0] - pi[0]) * (pl[1] - pi[1]) -
+                                        (pj[1] - pi[1]) * (pl[0] - pi[0]) > 0.0;
+                if (!ok) tangled[local[i]] = 1;
+            }
+    }
     for (const int64_t t : patch.triangles())
         for (int k = 0; k < 3; ++k) {
             const int32_t i = tri[3 * t + k], j = tri[3 * t + (k + 1) % 3],
                           l = tri[3 * t + (k + 2) % 3];
             const int32_t row = local[i];
             if (row < 0) continue;
-            const auto w = corner_weights(vertices, i, j, l, weights);
-            const std::array<int32_t, 2> others{j, l};
-            for (int e = 0; e < 2; ++e) {
-                entries.emplace_back(row, row, w[e]);
-                const int32_t col = local[others[e]];
-                if (col >= 0) {
-                    entries.emplace_back(row, col, -w[e]);
-                } else {
-                    const auto& p = q[static_cast<size_t>(-2 - col)];
-                    rhs(row, 0) += w[e] * p[0];
-                    rhs(row, 1) += w[e] * p[1];
-                }
+            std::array<double, 2> w{};
+            std::array<double, 2> pi{}, pj{}, pl{};
+            if (weights == ReembedWeights::layout && !tangled[row] && planar(i, pi) &&
+                planar(j, pj) && planar(l, pl)) {
+                // Floater's mean-value coordinates of the map's own position: tan(α/2)/|ij|
+                // with α the corner angle (all positive in this row).
+                const double ax = pj[0] - pi[0], ay = pj[1] - pi[1];
+                const double bx = pl[0] - pi[0], by = pl[1] - pi[1];
+                const double la = std::hypot(ax, ay), lb = std::hypot(bx, by);
+                const double half_tan =
+                    (ax * by - ay * bx) / (la * lb + ax * bx + ay * by);  // tan(α/2)
+                if (la > 0.0 && lb > 0.0 && std::isfinite(half_tan) && half_tan > 0.0)
+                    w = {half_tan / la, half_tan / lb};
+                else
+                    w = corner_weights(vertices, i, j, l, ReembedWeights::mean_value);
+            } else {
+                w = corner_weights(vertices, i, j, l,
+                                   weights == ReembedWeights::layout ? ReembedWeights::mean_value
+                                                                     : weights);
             }
+            parts.push_back({row, j, w[0]});
+            parts.push_back({row, l, w[1]});
         }
+    std::sort(parts.begin(), parts.end(), [](const Contribution& a, const Contribution& b) {
+        return a.row != b.row ? a.row < b.row : a.other < b.other;
+    });
+    std::vector<Contribution> edges;  // one per (row, neighbour)
+    for (const Contribution& p : parts) {
+        if (!edges.empty() && edges.back().row == p.row && edges.back().other == p.other)
+            edges.back().w += p.w;
+        else
+            edges.push_back(p);
+    }
+    std::vector<Eigen::Triplet<double>> entries;
+    Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, 2);
+    for (const Contribution& p : edges) {
+        entries.emplace_back(p.row, p.row, p.w);
+        const int32_t col = local[p.other];
+        if (col >= 0) {
+            entries.emplace_back(p.row, col, -p.w);
+        } else {
+            const auto& b = q[static_cast<size_t>(-2 - col)];
+            rhs(p.row, 0) += p.w * b[0];
+            rhs(p.row, 1) += p.w * b[1];
+        }
+    }
     Eigen::SparseMatrix<double> a(n, n);
     a.setFromTriplets(entries.begin(), entries.end());
     Eigen::SparseLU<Eigen::SparseMatrix<double>, Eigen::COLAMDOrdering<int>> lu;
@@ -343,7 +406,6 @@ bool embed(std::span<const double> vertices, std::span<const int32_t> tri, Patch
     };
     const double area_before = area_of(u);
     std::vector<double> old(3 * interior.size());
-    const auto& [e1, e2, c] = frame;
     for (size_t r = 0; r < interior.size(); ++r) {
         double* p = &u[3 * static_cast<size_t>(interior[r])];
         std::memcpy(&old[3 * r], p, 3 * sizeof(double));
@@ -383,12 +445,14 @@ bool flipped(std::span<const int32_t> tri, const std::vector<double>& u, int64_t
 }  // namespace
 
 const char* to_string(ReembedWeights weights) {
+    if (weights == ReembedWeights::layout) return "layout";
     return weights == ReembedWeights::uniform ? "uniform" : "mean_value";
 }
 
 bool reembed_weights_from_string(const char* name, ReembedWeights& out) {
     if (std::strcmp(name, "uniform") == 0) return out = ReembedWeights::uniform, true;
     if (std::strcmp(name, "mean_value") == 0) return out = ReembedWeights::mean_value, true;
+    if (std::strcmp(name, "layout") == 0) return out = ReembedWeights::layout, true;
     return false;
 }
 

@@ -22,9 +22,14 @@
 
 namespace voxsphere::stages {
 
-/// Weights of the convex combination: uniform (Tutte) or Floater's mean-value weights of the
-/// surface (the triangles' angles on `vertices`), both positive.
-enum class ReembedWeights { uniform, mean_value };
+/// Weights of the convex combination: uniform (Tutte), Floater's mean-value weights of the
+/// surface (the triangles' angles on `vertices`), both positive, or layout: the mean-value
+/// coordinates of each interior vertex's own (gnomonic) position in the map among its
+/// neighbours' (positive where the vertex lies inside its ring's kernel; vertices that do not,
+/// the tangle itself, take the surface's mean-value weights). Layout reproduces the map where it
+/// is an embedding (linear precision of Floater's coordinates), so a patch keeps the area
+/// distribution it had apart from the tangle (the initial maps' resolved clusters stay so).
+enum class ReembedWeights { uniform, mean_value, layout };
 
 [[nodiscard]] const char* to_string(ReembedWeights weights);
 /// Name ↔ enum; false for an unknown name.

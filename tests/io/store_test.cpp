@@ -121,6 +121,7 @@ ObjectRecord done_record(const std::string& id, int32_t nv, int32_t degree, uint
     r.clusters.rounds = 3;
     r.clusters.transforms = 5;
     r.clusters.rejected = 1;
+    r.clusters.reembedded = 7;
     r.clusters.flips_before = 0;
     r.clusters.flips_after = 0;
     r.clusters.area_ratio_min_before = 5.6e-15;
@@ -263,6 +264,7 @@ void expect_same(const ObjectRecord& a, const ObjectRecord& b) {
     EXPECT_EQ(a.clusters.rounds, b.clusters.rounds) << w;
     EXPECT_EQ(a.clusters.transforms, b.clusters.transforms) << w;
     EXPECT_EQ(a.clusters.rejected, b.clusters.rejected) << w;
+    EXPECT_EQ(a.clusters.reembedded, b.clusters.reembedded) << w;
     EXPECT_EQ(a.clusters.flips_before, b.clusters.flips_before) << w;
     EXPECT_EQ(a.clusters.flips_after, b.clusters.flips_after) << w;
     expect_bits(a.clusters.uniform_edge_length, b.clusters.uniform_edge_length, w + "uniform_edge_length");

@@ -60,7 +60,8 @@ const std::array<double, 3> kNormal{0.0, 1.0, 0.0};
 }  // namespace
 
 TEST(UntangleTest, a_folded_disk_is_re_embedded_without_flips) {
-    for (const ReembedWeights weights : {ReembedWeights::uniform, ReembedWeights::mean_value}) {
+    for (const ReembedWeights weights :
+         {ReembedWeights::uniform, ReembedWeights::mean_value, ReembedWeights::layout}) {
         Folded f = folded(4, 0.6, kCentre, kNormal);
         const int64_t before = flips_of(f, f.map);
         ASSERT_GT(before, 100);
@@ -121,8 +122,73 @@ TEST(UntangleTest, a_flip_free_map_is_left_alone_and_a_hemisphere_fold_is_given_
         }
 }
 
+TEST(UntangleTest, layout_weights_keep_a_map_of_geodesic_slivers_where_it_is_embedded) {
+    // The flips of clustered (θ, φ) maps (README "Clusters"): triangles valid in the (θ, φ)
+    // plane whose geodesic triangle is inverted, slivers wide in φ. Synthetic: the icosphere
+    // with the band 1.0 < θ < 1.3 squeezed 500-fold in θ (rows of slivers whose great-circle
+    // edges bulge poleward past their neighbours). The patches grow along the band past the
+    // tangle: mean-value weights of the surface (the icosphere) pull the band's untangled
+    // vertices back towards their icosphere places, layout weights only as far as the tangled
+    // vertices among them (surface weights) drag them; both flip-free. Measured: 280 flips, a
+    // patch of 956 vertices; largest move of an untangled vertex 0.135 and 0.093. (On the real
+    // maps the difference is larger, README "Clusters": layout keeps a larger min ratio on 8 of
+    // the 10 objects.)
+    const test::TriMesh mesh = test::icosphere(4);
+    std::vector<double> map = mesh.vertices;
+    for (size_t i = 0; i < map.size() / 3; ++i) {
+        double* u = &map[3 * i];
+        const double theta = std::acos(std::clamp(u[2], -1.0, 1.0)), phi = std::atan2(u[1], u[0]);
+        const double squeezed =
+            theta < 1.0   ? theta
+            : theta < 1.3 ? 1.0 + 0.002 * (theta - 1.0)
+                          : 1.0006 + (theta - 1.3) * (std::numbers::pi - 1.0006) /
+                                         (std::numbers::pi - 1.3);
+        u[0] = std::sin(squeezed) * std::cos(phi);
+        u[1] = std::sin(squeezed) * std::sin(phi);
+        u[2] = std::cos(squeezed);
+    }
+    const auto flipped_at = [&](const std::vector<double>& m) {
+        std::vector<char> at(m.size() / 3, 0);  // vertices of flipped triangles
+        for (size_t t = 0; t < mesh.triangles.size() / 3; ++t) {
+            const int32_t* c = &mesh.triangles[3 * t];
+            const double* a = &m[3 * c[0]];
+            const double* b = &m[3 * c[1]];
+            const double* d = &m[3 * c[2]];
+            const double det = a[0] * (b[1] * d[2] - b[2] * d[1]) -
+                               a[1] * (b[0] * d[2] - b[2] * d[0]) +
+                               a[2] * (b[0] * d[1] - b[1] * d[0]);
+            if (!(det > 0.0))
+                for (int k = 0; k < 3; ++k) at[c[k]] = 1;
+        }
+        return at;
+    };
+    const auto tangled = flipped_at(map);
+    const int64_t before =
+        stages::compute_map_metrics(mesh.vertices, mesh.triangles, map).flips;
+    ASSERT_GT(before, 0);
+    double moved[2] = {0.0, 0.0};  // largest move of a vertex of no flipped triangle
+    int64_t patch[2] = {0, 0};
+    for (int w = 0; w < 2; ++w) {
+        std::vector<double> out = map;
+        ReembedOptions o;
+        o.weights = w == 0 ? ReembedWeights::mean_value : ReembedWeights::layout;
+        const auto r = stages::reembed_tangled_regions(mesh.vertices, mesh.triangles, out, o);
+        EXPECT_EQ(r.flips_after, 0) << stages::to_string(o.weights);
+        EXPECT_EQ(stages::compute_map_metrics(mesh.vertices, mesh.triangles, out).flips, 0);
+        patch[w] = r.moved_vertices;
+        for (size_t i = 0; i < out.size() / 3; ++i)
+            if (!tangled[i])
+                moved[w] = std::max(moved[w], std::hypot(out[3 * i] - map[3 * i],
+                                                         out[3 * i + 1] - map[3 * i + 1],
+                                                         out[3 * i + 2] - map[3 * i + 2]));
+    }
+    EXPECT_GT(patch[1], before / 3);  // past the tangle's vertices
+    EXPECT_LT(moved[1], moved[0]) << "layout " << moved[1] << ", mean value " << moved[0];
+}
+
 TEST(UntangleTest, weights_names_round_trip) {
-    for (const ReembedWeights w : {ReembedWeights::uniform, ReembedWeights::mean_value}) {
+    for (const ReembedWeights w :
+         {ReembedWeights::uniform, ReembedWeights::mean_value, ReembedWeights::layout}) {
         ReembedWeights back = ReembedWeights::uniform;
         ASSERT_TRUE(stages::reembed_weights_from_string(stages::to_string(w), back));
         EXPECT_EQ(back, w);
