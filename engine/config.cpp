@@ -1,5 +1,6 @@
 #include "engine/config.h"
 
+#include <cmath>
 #include <functional>
 #include <sstream>
 #include <toml++/toml.h>
@@ -58,6 +59,7 @@ std::vector<Field> fields(Config& c) {
         {"convex.refine_exponent", &c.convex.refine_exponent},
         {"convex.refine_cap", &c.convex.refine_cap},
         {"convex.reembed", &c.convex.reembed},
+        {"convex.refine_time_budget", &c.convex.refine_time_budget},
         {"hierarchy.clusters", &c.hierarchy.clusters},
         {"hierarchy.base_vertices", &c.hierarchy.base_vertices},
         {"hierarchy.level_fraction", &c.hierarchy.level_fraction},
@@ -318,6 +320,8 @@ void validate(const Config& c) {
         bad("convex.refine_vertices_below", "must be in (0, 1]");
     if (!(c.convex.refine_exponent > 0.0 && c.convex.refine_exponent <= 2.0))
         bad("convex.refine_exponent", "must be in (0, 2]");
+    if (!(c.convex.refine_time_budget >= 0.0 && std::isfinite(c.convex.refine_time_budget)))
+        bad("convex.refine_time_budget", "must be >= 0 and finite");
     if (!(c.convex.refine_cap > 1.0 && c.convex.refine_cap <= 1e6))
         bad("convex.refine_cap", "must be in (1, 1e6]");
     if (c.param.graph != "triangles" && c.param.graph != "quads")

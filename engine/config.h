@@ -70,6 +70,7 @@ struct Config {
         double refine_cap = 16.0;
         /// flips left in the final map: its tangled regions re-embedded (stages/untangle.h)
         bool reembed = true;
+        double refine_time_budget = 60.0;  ///< seconds per refinement start (0: none)
     } convex;
     /// Coarse-to-fine hierarchy of Paper IV (stages/hierarchy.h; thesis §3.4).
     struct HierarchyCfg {

@@ -1,6 +1,7 @@
 #include "stages/convex.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -335,7 +336,8 @@ RefinedMap refine_pass(const engine::Adjacency& graph, std::span<const double> v
                        std::span<const int32_t> triangles, int32_t north, int32_t south,
                        const HarmonicOptions& solve, std::vector<double> weights,
                        std::vector<double> theta, std::vector<double> phi,
-                       const RefineOptions& options, bool each_round) {
+                       const RefineOptions& options, bool each_round,
+                       std::chrono::steady_clock::time_point deadline) {
     RefinedMap out;
     out.weights = std::move(weights);
     out.theta = std::move(theta);
@@ -355,6 +357,7 @@ RefinedMap refine_pass(const engine::Adjacency& graph, std::span<const double> v
     RefineOptions step = options;
     int32_t retries = 0;
     for (int32_t round = 0; round < options.rounds && retries <= options.retries; ++round) {
+        if (options.time_budget > 0.0 && std::chrono::steady_clock::now() >= deadline) break;
         auto trial = out.weights;
         if (reweight_by_area(graph, vertices, triangles, out.sphere, north, south, step,
                              trial) == 0)
@@ -412,22 +415,27 @@ RefinedMap refine_convex_map(const engine::Adjacency& graph, std::span<const dou
                              const HarmonicOptions& solve, std::vector<double> weights,
                              std::vector<double> theta, std::vector<double> phi,
                              const RefineOptions& options) {
+    const auto deadline =
+        std::chrono::steady_clock::now() +
+        std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+            std::chrono::duration<double>(std::max(0.0, options.time_budget)));
     if (!options.reembed)
         return refine_pass(graph, vertices, triangles, north, south, solve, std::move(weights),
-                           std::move(theta), std::move(phi), options, false);
+                           std::move(theta), std::move(phi), options, false, deadline);
     // Two passes where flips are left (measured on the 10 clustered ../shared/data objects whose
     // harmonic map has flips, neither pass is better on all): rounds scored on the raw maps and
     // the last one re-embedded, and rounds scored after each map is re-embedded.
     RefinedMap raw = refine_pass(graph, vertices, triangles, north, south, solve, weights, theta,
-                                 phi, options, false);
+                                 phi, options, false, deadline);
     if (raw.flips == 0) return raw;
     raw.reembedded = reembed_flips(vertices, triangles, raw.sphere);
     const auto m = compute_map_metrics(vertices, triangles, raw.sphere);
     raw.flips = m.flips;
     raw.area_ratio_min = m.area_ratio_min;
+    if (options.time_budget > 0.0 && std::chrono::steady_clock::now() >= deadline) return raw;
     RefinedMap each = refine_pass(graph, vertices, triangles, north, south, solve,
                                   std::move(weights), std::move(theta), std::move(phi), options,
-                                  true);
+                                  true, deadline);
     const int32_t accepted = raw.accepted + each.accepted;
     const int32_t rejected = raw.rejected + each.rejected;
     RefinedMap out = each.flips < raw.flips || (each.flips == raw.flips &&

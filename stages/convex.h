@@ -85,6 +85,10 @@ struct RefineOptions {
     double exponent = 0.5;
     double cap = 16.0;
     int32_t retries = 3;
+    /// Seconds for all rounds of one refine_convex_map call (both passes; 0: none): no round
+    /// starts after it. Measured (session 14): a repaired 43k-vertex label with 394 flips in its
+    /// harmonic map spent 630 s in the refinement of its two starts.
+    double time_budget = 60.0;
 };
 
 /// The flips a weighted (θ, φ) map leaves: triangles positively oriented in the (θ, φ) plane

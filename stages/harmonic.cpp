@@ -347,7 +347,13 @@ std::vector<double> solve_convex_system(const engine::Adjacency& graph,
     bicg.preconditioner().setDroptol(1e-4);
     bicg.preconditioner().setFillfactor(10);
     bicg.setTolerance(options.tolerance);
-    bicg.setMaxIterations(options.max_iterations);
+    // Converging solves take 1-33 iterations (the final solves of the 37 clustered objects and
+    // of 278 repaired atlas labels, session 14); one that has not converged by
+    // kBicgstabIterations stagnates (rows whose weights span many decades) and goes to the
+    // sparse LU below at once. Before, it ran param.max_iterations (20,000, meant for CG):
+    // measured, the refinement of the repaired CoBrALab HistThal-1mm label 2 sat in such solves.
+    constexpr int32_t kBicgstabIterations = 300;
+    bicg.setMaxIterations(std::min(options.max_iterations, kBicgstabIterations));
     bicg.compute(a);
     if (bicg.info() == Eigen::Success) {
         x = bicg.solve(b);

@@ -184,6 +184,7 @@ RefineOptions refine_options(const engine::Config& config) {
     o.exponent = config.convex.refine_exponent;
     o.cap = config.convex.refine_cap;
     o.reembed = config.convex.reembed;
+    o.time_budget = config.convex.refine_time_budget;
     return o;
 }
 
