@@ -331,8 +331,8 @@ void initial_map(const engine::Adjacency& graph, const engine::Config& config,
             // The area-driven refinement (stages::refine_convex_map) of a map still clustered:
             // from the Paper III map and from the harmonic map (where the regions' weights made
             // it worse, e.g. torsoLabel label 2, the harmonic start wins), the better kept.
-            // Flips left are re-embedded (convex.reembed; stages::reembed_flips): inside the
-            // refinement each round's map before it is scored, else the final map.
+            // Flips left are re-embedded (convex.reembed; stages::reembed_flips): by the
+            // refinement (its last map, or each round's map in its second pass), else here.
             int64_t reembedded = 0;
             if (config.convex.refine_rounds > 0 && ratio < config.convex.refine_trigger) {
                 const RefineOptions o = refine_options(config);

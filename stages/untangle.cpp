@@ -306,13 +306,6 @@ bool embed(std::span<const double> vertices, std::span<const int32_t> tri, Patch
         out = {dot(x, e1) / h, dot(x, e2) / h};
         return true;
     };
-    // Corner contributions (row, neighbour, weight), summed per edge below.
-    struct Contribution {
-        int32_t row, other;
-        double w;
-    };
-    std::vector<Contribution> parts;
-    parts.reserve(6 * patch.triangles().size());
     // layout: rows whose vertex lies outside its ring's kernel in the map (a corner with angle
     // ≤ 0 or no gnomonic position: the tangle itself) take the surface's mean-value weights.
     std::vector<char> tangled;
@@ -330,6 +323,8 @@ bool embed(std::span<const double> vertices, std::span<const int32_t> tri, Patch
                 if (!ok) tangled[local[i]] = 1;
             }
     }
+    std::vector<Eigen::Triplet<double>> entries;
+    Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, 2);
     for (const int64_t t : patch.triangles())
         for (int k = 0; k < 3; ++k) {
             const int32_t i = tri[3 * t + k], j = tri[3 * t + (k + 1) % 3],
@@ -356,32 +351,19 @@ bool embed(std::span<const double> vertices, std::span<const int32_t> tri, Patch
                                    weights == ReembedWeights::layout ? ReembedWeights::mean_value
                                                                      : weights);
             }
-            parts.push_back({row, j, w[0]});
-            parts.push_back({row, l, w[1]});
+            const std::array<int32_t, 2> others{j, l};
+            for (int e = 0; e < 2; ++e) {
+                entries.emplace_back(row, row, w[e]);
+                const int32_t col = local[others[e]];
+                if (col >= 0) {
+                    entries.emplace_back(row, col, -w[e]);
+                } else {
+                    const auto& p = q[static_cast<size_t>(-2 - col)];
+                    rhs(row, 0) += w[e] * p[0];
+                    rhs(row, 1) += w[e] * p[1];
+                }
+            }
         }
-    std::sort(parts.begin(), parts.end(), [](const Contribution& a, const Contribution& b) {
-        return a.row != b.row ? a.row < b.row : a.other < b.other;
-    });
-    std::vector<Contribution> edges;  // one per (row, neighbour)
-    for (const Contribution& p : parts) {
-        if (!edges.empty() && edges.back().row == p.row && edges.back().other == p.other)
-            edges.back().w += p.w;
-        else
-            edges.push_back(p);
-    }
-    std::vector<Eigen::Triplet<double>> entries;
-    Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, 2);
-    for (const Contribution& p : edges) {
-        entries.emplace_back(p.row, p.row, p.w);
-        const int32_t col = local[p.other];
-        if (col >= 0) {
-            entries.emplace_back(p.row, col, -p.w);
-        } else {
-            const auto& b = q[static_cast<size_t>(-2 - col)];
-            rhs(p.row, 0) += p.w * b[0];
-            rhs(p.row, 1) += p.w * b[1];
-        }
-    }
     Eigen::SparseMatrix<double> a(n, n);
     a.setFromTriplets(entries.begin(), entries.end());
     Eigen::SparseLU<Eigen::SparseMatrix<double>, Eigen::COLAMDOrdering<int>> lu;
