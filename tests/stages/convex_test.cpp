@@ -287,6 +287,43 @@ TEST(ConvexTest, area_refinement_opens_the_protrusions_clusters_with_convex_comb
     }
 }
 
+TEST(ConvexTest, flips_left_in_the_convex_map_are_re_embedded) {
+    // The stress set's eight_arms (eight thin arms in one plane): its convex initial map keeps
+    // the harmonic map's 30 flipped triangles through the refinement (convex.reembed off); with
+    // the re-embedding (stages::reembed_flips, layout weights) it is flip-free and its min area
+    // ratio far above the harmonic map's (measured: 3.8e-14 -> 9.4e-4; 5.8e-6 without).
+    engine::Phantom arms;
+    for (auto& p : engine::stress_phantoms())
+        if (p.id == "eight_arms") arms = std::move(p);
+    ASSERT_EQ(arms.id, "eight_arms");
+    engine::Config config;
+    config.param.method = "convex";
+    config.optimize.enabled = false;
+    config.sh.degree = 1;
+    config.sh.error_degrees = {1};
+    ASSERT_TRUE(config.convex.reembed);  // the default
+    engine::ObjectRecord on;
+    ASSERT_NO_THROW(stages::run_pipeline(arms.image, 0, config, on));
+    const auto& c = on.clusters;
+    EXPECT_GT(c.flips_before, 0);  // the harmonic map
+    EXPECT_EQ(c.flips_after, 0);
+    EXPECT_EQ(on.metrics.flips, 0);
+    EXPECT_GT(c.reembedded, 0);
+    EXPECT_GE(c.area_ratio_min_after, 1e4 * c.area_ratio_min_before)
+        << c.area_ratio_min_before << " -> " << c.area_ratio_min_after;
+    EXPECT_NEAR(on.metrics.spherical_area_sum, 4 * M_PI, 1e-9);
+    // θ, φ follow the re-embedded sphere map.
+    const auto again = stages::spherical_to_cartesian(on.theta, on.phi);
+    ASSERT_EQ(again.size(), on.sphere.size());
+    for (size_t i = 0; i < again.size(); ++i) EXPECT_NEAR(again[i], on.sphere[i], 1e-12) << i;
+
+    config.convex.reembed = false;
+    engine::ObjectRecord off;
+    EXPECT_THROW(stages::run_pipeline(arms.image, 0, config, off), std::exception);  // flips
+    EXPECT_GT(off.clusters.flips_after, 0);
+    EXPECT_EQ(off.clusters.reembedded, 0);
+}
+
 TEST(ConvexTest, reweighting_follows_the_neighbours_area_ratios) {
     // One round on the protrusions' harmonic map: rows of vertices whose area ratio ρ_v is at
     // or above the bound keep their weights; in a changed row the weights' ratios are the
