@@ -320,8 +320,8 @@ void validate(const Config& c) {
         bad("convex.refine_vertices_below", "must be in (0, 1]");
     if (!(c.convex.refine_exponent > 0.0 && c.convex.refine_exponent <= 2.0))
         bad("convex.refine_exponent", "must be in (0, 2]");
-    if (!(c.convex.refine_time_budget >= 0.0 && std::isfinite(c.convex.refine_time_budget)))
-        bad("convex.refine_time_budget", "must be >= 0 and finite");
+    if (!(c.convex.refine_time_budget >= 0.0 && c.convex.refine_time_budget <= 1e9))
+        bad("convex.refine_time_budget", "must be in [0, 1e9] seconds");
     if (!(c.convex.refine_cap > 1.0 && c.convex.refine_cap <= 1e6))
         bad("convex.refine_cap", "must be in (1, 1e6]");
     if (c.param.graph != "triangles" && c.param.graph != "quads")
