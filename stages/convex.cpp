@@ -330,6 +330,15 @@ int64_t reembed_flips(std::span<const double> vertices, std::span<const int32_t>
 
 namespace {
 
+/// reembed_flips on a map with flips (`m` its metrics, updated); \returns its triangles.
+int64_t reembed_scored(std::span<const double> vertices, std::span<const int32_t> triangles,
+                       std::vector<double>& sphere, engine::MapMetrics& m) {
+    if (m.flips == 0) return 0;
+    const int64_t reembedded = reembed_flips(vertices, triangles, sphere);
+    m = compute_map_metrics(vertices, triangles, sphere);
+    return reembedded;
+}
+
 /// The refinement rounds of refine_convex_map; with `each_round`, every map (the start too) is
 /// re-embedded where it has flips before it is scored and reweighted.
 RefinedMap refine_pass(const engine::Adjacency& graph, std::span<const double> vertices,
@@ -344,13 +353,10 @@ RefinedMap refine_pass(const engine::Adjacency& graph, std::span<const double> v
     out.phi = std::move(phi);
     out.sphere = spherical_to_cartesian(out.theta, out.phi);
     auto m = compute_map_metrics(vertices, triangles, out.sphere);
-    const auto untangle = [&](std::vector<double>& sphere, int64_t& reembedded) {
-        reembedded = 0;
-        if (!each_round || m.flips == 0) return;
-        reembedded = reembed_flips(vertices, triangles, sphere);
-        m = compute_map_metrics(vertices, triangles, sphere);
+    const auto untangle = [&](std::vector<double>& sphere) {
+        return each_round ? reembed_scored(vertices, triangles, sphere, m) : int64_t{0};
     };
-    untangle(out.sphere, out.reembedded);
+    out.reembedded = untangle(out.sphere);
     out.flips = m.flips;
     out.area_ratio_min = m.area_ratio_min;
     if (options.rounds <= 0 || !(out.area_ratio_min < options.trigger)) return out;
@@ -385,8 +391,7 @@ RefinedMap refine_pass(const engine::Adjacency& graph, std::span<const double> v
         }
         auto sphere = spherical_to_cartesian(lat.theta, lon.phi);
         m = compute_map_metrics(vertices, triangles, sphere);
-        int64_t reembedded = 0;
-        untangle(sphere, reembedded);
+        const int64_t reembedded = untangle(sphere);
         if (m.flips > out.flips ||
             (m.flips == out.flips && !(m.area_ratio_min > out.area_ratio_min))) {
             reject();
@@ -428,8 +433,9 @@ RefinedMap refine_convex_map(const engine::Adjacency& graph, std::span<const dou
     RefinedMap raw = refine_pass(graph, vertices, triangles, north, south, solve, weights, theta,
                                  phi, options, false, deadline);
     if (raw.flips == 0) return raw;
-    raw.reembedded = reembed_flips(vertices, triangles, raw.sphere);
-    const auto m = compute_map_metrics(vertices, triangles, raw.sphere);
+    engine::MapMetrics m;  // reembed_scored recomputes it after the re-embedding
+    m.flips = raw.flips;
+    raw.reembedded = reembed_scored(vertices, triangles, raw.sphere, m);
     raw.flips = m.flips;
     raw.area_ratio_min = m.area_ratio_min;
     if (options.time_budget > 0.0 && std::chrono::steady_clock::now() >= deadline) return raw;

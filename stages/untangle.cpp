@@ -298,28 +298,39 @@ bool embed(std::span<const double> vertices, std::span<const int32_t> tri, Patch
     }
     const auto n = static_cast<Eigen::Index>(interior.size());
     const auto& [e1, e2, c] = frame;
-    // layout: the planar (gnomonic) positions of the map itself.
-    const auto planar = [&](int32_t v, std::array<double, 2>& out) {
-        const Vec3 x = load(&u[3 * static_cast<size_t>(v)]);
-        const double h = dot(x, c);
-        if (!(h > 0.0)) return false;
-        out = {dot(x, e1) / h, dot(x, e2) / h};
-        return true;
+    // layout: the map's own planar (gnomonic) positions, q for the boundary loop, computed once
+    // here for the interior; rows whose vertex lies outside its ring's kernel in the map (a
+    // corner with angle ≤ 0, or a corner without a gnomonic position: the tangle itself) take
+    // the surface's mean-value weights.
+    std::vector<std::array<double, 2>> at;
+    std::vector<char> placed, tangled;
+    const auto position = [&](int32_t v) -> const std::array<double, 2>& {
+        const int32_t s = local[v];
+        return s >= 0 ? at[static_cast<size_t>(s)] : q[static_cast<size_t>(-2 - s)];
     };
-    // layout: rows whose vertex lies outside its ring's kernel in the map (a corner with angle
-    // ≤ 0 or no gnomonic position: the tangle itself) take the surface's mean-value weights.
-    std::vector<char> tangled;
+    const auto is_placed = [&](int32_t v) { return local[v] < 0 || placed[local[v]]; };
     if (weights == ReembedWeights::layout) {
+        at.resize(interior.size());
+        placed.assign(interior.size(), 0);
         tangled.assign(interior.size(), 0);
+        for (size_t r = 0; r < interior.size(); ++r) {
+            const Vec3 x = load(&u[3 * static_cast<size_t>(interior[r])]);
+            const double h = dot(x, c);
+            if (!(h > 0.0)) continue;
+            at[r] = {dot(x, e1) / h, dot(x, e2) / h};
+            placed[r] = 1;
+        }
         for (const int64_t t : patch.triangles())
             for (int k = 0; k < 3; ++k) {
                 const int32_t i = tri[3 * t + k], j = tri[3 * t + (k + 1) % 3],
                               l = tri[3 * t + (k + 2) % 3];
                 if (local[i] < 0) continue;
-                std::array<double, 2> pi{}, pj{}, pl{};
-                const bool ok = planar(i, pi) && planar(j, pj) && planar(l, pl) &&
-                                (pj[0] - pi[0]) * (pl[1] - pi[1]) -
-                                        (pj[1] - pi[1]) * (pl[0] - pi[0]) > 0.0;
+                bool ok = is_placed(i) && is_placed(j) && is_placed(l);
+                if (ok) {
+                    const auto &pi = position(i), &pj = position(j), &pl = position(l);
+                    ok = (pj[0] - pi[0]) * (pl[1] - pi[1]) - (pj[1] - pi[1]) * (pl[0] - pi[0]) >
+                         0.0;
+                }
                 if (!ok) tangled[local[i]] = 1;
             }
     }
@@ -332,11 +343,10 @@ bool embed(std::span<const double> vertices, std::span<const int32_t> tri, Patch
             const int32_t row = local[i];
             if (row < 0) continue;
             std::array<double, 2> w{};
-            std::array<double, 2> pi{}, pj{}, pl{};
-            if (weights == ReembedWeights::layout && !tangled[row] && planar(i, pi) &&
-                planar(j, pj) && planar(l, pl)) {
+            if (weights == ReembedWeights::layout && !tangled[row]) {
                 // Floater's mean-value coordinates of the map's own position: tan(α/2)/|ij|
                 // with α the corner angle (all positive in this row).
+                const auto &pi = position(i), &pj = position(j), &pl = position(l);
                 const double ax = pj[0] - pi[0], ay = pj[1] - pi[1];
                 const double bx = pl[0] - pi[0], by = pl[1] - pi[1];
                 const double la = std::hypot(ax, ay), lb = std::hypot(bx, by);
