@@ -148,7 +148,9 @@ nlohmann::json row_json(const io::IndexRow& r,
         j["mesh_volume_rel_error_L" + d] = number(rec.mesh_volume_rel_error);
     }
     nlohmann::json stage_seconds = nlohmann::json::object();
-    for (const auto& t : timings) stage_seconds[t.stage] = t.seconds;
+    // A stage that ran more than once (auto's candidates, its retry) counts with its sum.
+    for (const auto& t : timings)
+        stage_seconds[t.stage] = stage_seconds.value(t.stage, 0.0) + t.seconds;
     j["stage_seconds"] = stage_seconds;
     j["peak_rss_bytes"] = timings.empty() ? 0 : timings.back().peak_rss_bytes;
     for (const auto* rep : {&r.latitude_report, &r.longitude_report}) {

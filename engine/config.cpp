@@ -77,6 +77,7 @@ std::vector<Field> fields(Config& c) {
         {"auto.finish_iterations", &c.automatic.finish_iterations},
         {"auto.retry_untangle_rounds", &c.automatic.retry_untangle_rounds},
         {"auto.retry_max_iterations", &c.automatic.retry_max_iterations},
+        {"auto.time_budget", &c.automatic.time_budget},
         {"optimize.enabled", &c.optimize.enabled},
         {"optimize.objective", &c.optimize.objective},
         {"optimize.area_weight", &c.optimize.area_weight},
@@ -298,6 +299,8 @@ void validate(const Config& c) {
     if (c.automatic.finish_iterations < 0) bad("auto.finish_iterations", "must be >= 0");
     if (c.automatic.retry_untangle_rounds < 0) bad("auto.retry_untangle_rounds", "must be >= 0");
     if (c.automatic.retry_max_iterations < 0) bad("auto.retry_max_iterations", "must be >= 0");
+    if (!(c.automatic.time_budget >= 0.0 && c.automatic.time_budget <= 1e9))
+        bad("auto.time_budget", "must be in [0, 1e9] seconds");
     const auto& cl = c.clusters;
     if (!(cl.probability > 0.0 && cl.probability < 1.0))
         bad("clusters.probability", "must be in (0, 1)");

@@ -104,6 +104,9 @@ struct Config {
         /// max_iterations raised to these (0: off; README "auto"), the better result kept.
         int32_t retry_untangle_rounds = 10;
         int32_t retry_max_iterations = 3000;
+        /// Seconds per object: auto starts no candidate after the first once they are spent, and
+        /// a later candidate's optimizer and hierarchy get at most what is left (0: none).
+        double time_budget = 600.0;
     } automatic;
     /// Optimization of the sphere map (stages/optimize.h; thesis §2.2.3, §3.2, §3.4).
     struct Optimize {

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 
 #include "engine/errors.h"
 #include "engine/graph_util.h"
@@ -482,6 +483,40 @@ struct MapSnapshot {
     }
 };
 
+/// auto.time_budget of one object: the clock auto's later candidates are started against.
+/// A candidate starts only while time is left, and its optimizer and hierarchy get at most what
+/// is left (their own budgets otherwise); the first candidate always runs in full (no map
+/// otherwise). No budget (0): never spent.
+class AutoBudget {
+public:
+    explicit AutoBudget(double seconds)
+        : seconds_(seconds), start_(std::chrono::steady_clock::now()) {}
+
+    double left() const {
+        if (!(seconds_ > 0.0)) return std::numeric_limits<double>::infinity();
+        return seconds_ -
+               std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+    }
+    bool spent() const { return !(left() > 0.0); }
+    /// `config` with the optimizer's and the hierarchy's time budgets cut to what is left.
+    engine::Config clipped(const engine::Config& config) const {
+        engine::Config c = config;
+        const double l = left();
+        c.optimize.time_budget = std::min(c.optimize.time_budget, l);
+        c.hierarchy.time_budget = std::min(c.hierarchy.time_budget, l);
+        return c;
+    }
+    /// The reason's words for a candidate left out.
+    std::string skipped(const std::string& candidate) const {
+        return "auto.time_budget (" + short_number(seconds_) + " s) spent: " + candidate +
+               " not tried";
+    }
+
+private:
+    double seconds_;
+    std::chrono::steady_clock::time_point start_;
+};
+
 /// The last step of param.method=auto: the best result, flip-free but still above
 /// auto.area_bound after every candidate, gets the area objective alone for up to
 /// auto.finish_iterations more iterations, until D_A ≤ optimize.area_bound (flip-free steps:
@@ -489,12 +524,17 @@ struct MapSnapshot {
 /// Measured (session 10): the optimizer's area-bound finish (500 iterations) leaves CoBrALab
 /// cerebellum brain1 label 10 (34,775 vertices, a large block and a lobe behind a narrow
 /// part, compressed 2×) at D_A 0.21 after the hierarchy; 3,000 take it to 0.048.
-void area_finish(const engine::Config& config, engine::ObjectRecord& record, std::string& reason) {
+void area_finish(const engine::Config& config, const AutoBudget& budget,
+                 engine::ObjectRecord& record, std::string& reason) {
     const engine::MapMetrics kept = result_metrics(record);
     if (!config.optimize.enabled || config.automatic.finish_iterations <= 0 || kept.flips > 0 ||
         !(kept.area_distortion > config.automatic.area_bound))
         return;
-    OptimizeOptions o = optimize_options(config.optimize);
+    if (budget.spent()) {
+        reason += "; " + budget.skipped("area finish");
+        return;
+    }
+    OptimizeOptions o = optimize_options(budget.clipped(config).optimize);
     o.objective = Objective::area;
     o.max_iterations = config.automatic.finish_iterations;
     o.area_bound = 0.0;
@@ -528,9 +568,9 @@ void area_finish(const engine::Config& config, engine::ObjectRecord& record, std
 /// map otherwise; each optimized, and redone with the hierarchy when the result has flips or
 /// D_A above auto.area_bound (the better of the two is kept); after a convex start whose result
 /// still has flips or D_A above the bound, the harmonic map with cluster resolving (+ optimize)
-/// is tried last.
+/// is tried last. Candidates after the first start only within auto.time_budget (`budget`).
 void auto_map(const engine::Adjacency& graph, const engine::Config& config,
-              engine::ObjectRecord& record) {
+              const AutoBudget& budget, engine::ObjectRecord& record) {
     const auto& surface = record.surface;
     ConvexWeights regions;
     timed(record, "predict", [&] {
@@ -573,14 +613,19 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
         record.method_reason = reason;
         return;
     }
-    reason += " + optimize gave " + outcome_of(first) + ": hierarchy";
+    reason += " + optimize gave " + outcome_of(first);
+    if (budget.spent()) {
+        record.method_reason = reason + "; " + budget.skipped("hierarchy");
+        return;
+    }
+    reason += ": hierarchy";
     // Keep the first result in case the hierarchy does worse.
     const std::string first_method = record.method;
     MapSnapshot first_map(record);
     bool better = false;
     std::string outcome;
     try {
-        hierarchy_map(graph, config, record);
+        hierarchy_map(graph, budget.clipped(config), record);
         const engine::MapMetrics second = result_metrics(record);
         better = second.flips < first.flips ||
                  (second.flips == first.flips && second.area_distortion <= first.area_distortion);
@@ -601,14 +646,17 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
     // hierarchy 1.93).
     if (const engine::MapMetrics kept = result_metrics(record);
         (kept.flips > 0 || kept.area_distortion > config.automatic.area_bound) &&
-        first_method == "convex") {
+        first_method == "convex" && budget.spent()) {
+        reason += "; " + budget.skipped("cluster_resolve + optimize");
+    } else if ((kept.flips > 0 || kept.area_distortion > config.automatic.area_bound) &&
+               first_method == "convex") {
         const std::string kept_method = record.method;
         MapSnapshot kept_map(record);
         bool third_better = false;
         try {
             record.clusters = {};
             initial_map(graph, config, "cluster_resolve", record);
-            optimize_stage(config, record);
+            optimize_stage(budget.clipped(config), record);
             const engine::MapMetrics third = result_metrics(record);
             third_better = fewer_flips_or_lower_area_distortion(third, kept);
             outcome = outcome_of(third);
@@ -621,7 +669,7 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
             std::move(kept_map).restore(record);
         }
     }
-    area_finish(config, record, reason);
+    area_finish(config, budget, record, reason);
     record.method_reason = reason;
 }
 
@@ -631,13 +679,19 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
 /// Measured (session 11) on the 7 repaired lace-like atlas labels (85–700 voxels) that kept
 /// 61–3,073 flips with the defaults: 5 map with 0 flips with 10 rounds and 3,000 iterations.
 void auto_retry(const engine::Adjacency& graph, const engine::Config& config,
-                engine::ObjectRecord& record) {
+                const AutoBudget& budget, engine::ObjectRecord& record) {
     const auto& a = config.automatic;
     if (!config.optimize.enabled || a.retry_untangle_rounds <= config.optimize.untangle_rounds)
         return;
     const engine::MapMetrics first = result_metrics(record);
     if (first.flips == 0) return;
-    engine::Config stronger = config;
+    if (budget.spent()) {
+        record.method_reason += "; " + std::to_string(first.flips) + " flips left; " +
+                                budget.skipped("auto again");
+        return;
+    }
+    // The retry's candidates are all later ones: the first too gets only what is left.
+    engine::Config stronger = budget.clipped(config);
     stronger.optimize.untangle_rounds = a.retry_untangle_rounds;
     stronger.optimize.max_iterations =
         std::max(config.optimize.max_iterations, a.retry_max_iterations);
@@ -647,7 +701,7 @@ void auto_retry(const engine::Adjacency& graph, const engine::Config& config,
     bool better = false;
     std::string outcome;
     try {
-        auto_map(graph, stronger, record);
+        auto_map(graph, stronger, budget, record);
         const engine::MapMetrics second = result_metrics(record);
         better = fewer_flips_or_lower_area_distortion(second, first);
         outcome = outcome_of(second);
@@ -727,8 +781,9 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
         find_record_poles(graph, record);
         const std::string& method = config.param.method;
         if (method == "auto") {
-            auto_map(graph, config, record);
-            auto_retry(graph, config, record);
+            const AutoBudget budget(config.automatic.time_budget);
+            auto_map(graph, config, budget, record);
+            auto_retry(graph, config, budget, record);
         } else if (method == "hierarchy") {
             hierarchy_map(graph, config, record);
         } else {

@@ -133,6 +133,29 @@ TEST(PipelineTest, auto_chooses_by_the_predictors_and_says_why) {
     EXPECT_EQ(protrusions.metrics.flips, 0);
 }
 
+// auto.time_budget: once spent, no candidate after the first starts; the first one's result is
+// kept as it is (the same map as param.method=convex) and the reason says what was left out.
+TEST(PipelineTest, auto_time_budget_spent_keeps_the_first_candidate_and_says_so) {
+    engine::Config config;
+    config.descriptors.enabled = false;
+    config.automatic.area_bound = 1e-6;    // no candidate meets it: the hierarchy would be next
+    config.automatic.time_budget = 1e-9;   // spent by the first candidate
+    const auto image = engine::demo_phantom("protrusions").image;
+    engine::ObjectRecord bounded, convex;
+    stages::run_pipeline(image, 0, config, bounded);
+    EXPECT_EQ(bounded.method, "convex");
+    EXPECT_NE(bounded.method_reason.find("auto.time_budget (1e-09 s) spent: hierarchy not tried"),
+              std::string::npos)
+        << bounded.method_reason;
+    EXPECT_EQ(bounded.method_reason.find("area finish"), std::string::npos);
+    EXPECT_FALSE(bounded.hierarchy.ran);
+    EXPECT_EQ(bounded.metrics.flips, 0);
+    config.param.method = "convex";
+    stages::run_pipeline(image, 0, config, convex);
+    EXPECT_EQ(bounded.sphere, convex.sphere);
+    EXPECT_EQ(bounded.metrics.area_distortion, convex.metrics.area_distortion);
+}
+
 // auto's last step: the best flip-free result still above auto.area_bound continues with the
 // area objective alone (auto.finish_iterations) towards optimize.area_bound, and keeps the
 // lower D_A with the optimizer's report extended.
