@@ -376,9 +376,11 @@ RefinedMap refine_pass(const engine::Adjacency& graph, std::span<const double> v
         LatitudeResult lat;
         LongitudeResult lon;
         try {
-            lat = solve_latitude(graph, north, south, solve, trial);
+            // The kept map as the Krylov solver's start (solve_convex_system's guess): a round
+            // reweights some rows, most of the map is close to the new solution already.
+            lat = solve_latitude(graph, north, south, solve, trial, out.theta);
             if (lat.report.converged)
-                lon = solve_longitude(graph, lat.theta, north, south, solve, trial);
+                lon = solve_longitude(graph, lat.theta, north, south, solve, trial, out.phi);
         } catch (const engine::NumericalError&) {
             // Weights spread over many decades can leave a vertex at a pole's latitude (no
             // θ-increasing date line): the round is dropped like one that flips.

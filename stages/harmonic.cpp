@@ -294,10 +294,15 @@ std::vector<double> solve_convex_system(const engine::Adjacency& graph,
                                         std::span<const double> values,
                                         std::span<const uint8_t> removed,
                                         std::span<const double> rhs, const HarmonicOptions& options,
-                                        engine::SolveReport* report) {
+                                        engine::SolveReport* report,
+                                        std::span<const double> guess) {
     if (weights.size() != graph.neighbors.size())
         throw engine::InvalidInput("convex: " + std::to_string(weights.size()) + " weights for " +
                                    std::to_string(graph.neighbors.size()) + " adjacency entries");
+    if (!guess.empty() && guess.size() != graph.offsets.size() - 1)
+        throw engine::InvalidInput("convex: a guess of " + std::to_string(guess.size()) +
+                                   " values for " + std::to_string(graph.offsets.size() - 1) +
+                                   " vertices");
     for (const double w : weights)
         if (!(w > 0.0 && std::isfinite(w)))
             throw engine::InvalidInput("convex: weights must be positive and finite");
@@ -343,6 +348,26 @@ std::vector<double> solve_convex_system(const engine::Adjacency& graph,
     RowMatrix a(nf, nf);
     a.setFromTriplets(triplets.begin(), triplets.end());
     Vector x;
+    Vector x0;
+    if (!guess.empty()) {
+        x0.resize(nf);
+        for (int32_t i = 0; i < nf; ++i) x0[i] = guess[free_vertices[i]];
+        // From a guess near the solution (the refinement's kept map: a round reweights a few
+        // rows) the diagonal preconditioner is enough and costs no factorization, which took
+        // 21-42 % of the refinement with the incomplete LU below (perf, two ../shared/data
+        // objects); measured in the README (Paper III refinement).
+        constexpr int32_t kWarmIterations = 1000;
+        Eigen::BiCGSTAB<RowMatrix, Eigen::DiagonalPreconditioner<double>> warm;
+        warm.setTolerance(options.tolerance);
+        warm.setMaxIterations(std::min(options.max_iterations, kWarmIterations));
+        warm.compute(a);
+        x = warm.solveWithGuess(b, x0);
+        if (warm.info() == Eigen::Success) {
+            local.solver = "bicgstab_jacobi";
+            local.iterations = static_cast<int32_t>(warm.iterations());
+            local.converged = true;
+        }
+    }
     Eigen::BiCGSTAB<RowMatrix, Eigen::IncompleteLUT<double, int>> bicg;
     bicg.preconditioner().setDroptol(1e-4);
     bicg.preconditioner().setFillfactor(10);
@@ -354,9 +379,9 @@ std::vector<double> solve_convex_system(const engine::Adjacency& graph,
     // measured, the refinement of the repaired CoBrALab HistThal-1mm label 2 sat in such solves.
     constexpr int32_t kBicgstabIterations = 300;
     bicg.setMaxIterations(std::min(options.max_iterations, kBicgstabIterations));
-    bicg.compute(a);
-    if (bicg.info() == Eigen::Success) {
-        x = bicg.solve(b);
+    if (!local.converged) bicg.compute(a);
+    if (!local.converged && bicg.info() == Eigen::Success) {
+        x = guess.empty() ? Vector(bicg.solve(b)) : Vector(bicg.solveWithGuess(b, x0));
         local.iterations = static_cast<int32_t>(bicg.iterations());
         local.converged = bicg.info() == Eigen::Success;
     }

@@ -87,6 +87,40 @@ TEST(ConvexTest, non_symmetric_weights_keep_the_maximum_principle) {
                  engine::InvalidInput);
 }
 
+TEST(ConvexTest, a_guess_starts_the_solver_and_gives_the_same_solution) {
+    // The refinement's warm start: the solution of nearby weights as the guess. The same
+    // solution (to the tolerance), from the diagonal preconditioner; a guess of the wrong size is
+    // refused.
+    const auto mesh = test::icosphere(4);
+    const auto n = static_cast<int32_t>(mesh.vertices.size() / 3);
+    const auto g = engine::adjacency_from_triangles(mesh.triangles, n);
+    std::mt19937_64 rng(11);
+    std::uniform_real_distribution<double> d(0.01, 1.0);
+    std::vector<double> w(g.neighbors.size());
+    for (double& x : w) x = d(rng);
+    auto nearby = w;
+    for (size_t k = 0; k < nearby.size(); k += 17) nearby[k] *= 2.0;
+    const std::array<int32_t, 2> fixed{0, 11};
+    const std::array<double, 2> values{0.0, std::numbers::pi};
+    const auto start = stages::solve_convex_system(g, nearby, fixed, values, {}, {}, krylov());
+    engine::SolveReport cold, warm;
+    const auto a = stages::solve_convex_system(g, w, fixed, values, {}, {}, krylov(), &cold);
+    const auto b =
+        stages::solve_convex_system(g, w, fixed, values, {}, {}, krylov(), &warm, start);
+    EXPECT_EQ(cold.solver, "bicgstab_ilut");
+    EXPECT_EQ(warm.solver, "bicgstab_jacobi");
+    EXPECT_TRUE(warm.converged);
+    EXPECT_LT(warm.residual, 1e-10);
+    for (int32_t v = 0; v < n; ++v) EXPECT_NEAR(a[v], b[v], 1e-9) << v;
+    // The exact solution as the guess: nothing to do.
+    engine::SolveReport exact;
+    (void)stages::solve_convex_system(g, w, fixed, values, {}, {}, krylov(), &exact, a);
+    EXPECT_LE(exact.iterations, 1);
+    EXPECT_THROW((void)stages::solve_convex_system(g, w, fixed, values, {}, {}, krylov(), nullptr,
+                                                   std::span<const double>(a).first(5)),
+                 engine::InvalidInput);
+}
+
 TEST(ConvexTest, graph_distance_counts_edges) {
     const auto mesh = test::octahedron();
     const auto g = engine::adjacency_from_triangles(mesh.triangles, 6);
