@@ -29,6 +29,15 @@ stages::HarmonicOptions krylov() {
     return o;
 }
 
+/// Random positive weights w_vu ≠ w_uv in [0.01, 1), one per adjacency entry of `g`.
+std::vector<double> random_weights(const engine::Adjacency& g, uint64_t seed) {
+    std::mt19937_64 rng(seed);
+    std::uniform_real_distribution<double> d(0.01, 1.0);
+    std::vector<double> w(g.neighbors.size());
+    for (double& x : w) x = d(rng);
+    return w;
+}
+
 }  // namespace
 
 TEST(ConvexTest, uniform_weights_reproduce_the_harmonic_maps) {
@@ -56,10 +65,7 @@ TEST(ConvexTest, non_symmetric_weights_keep_the_maximum_principle) {
     const auto mesh = test::icosphere(3);
     const auto n = static_cast<int32_t>(mesh.vertices.size() / 3);
     const auto g = engine::adjacency_from_triangles(mesh.triangles, n);
-    std::mt19937_64 rng(7);
-    std::uniform_real_distribution<double> d(0.01, 1.0);
-    std::vector<double> w(g.neighbors.size());
-    for (double& x : w) x = d(rng);
+    const std::vector<double> w = random_weights(g, 7);
     const std::array<int32_t, 2> fixed{0, 11};
     const std::array<double, 2> values{0.0, std::numbers::pi};
     engine::SolveReport report;
@@ -94,10 +100,7 @@ TEST(ConvexTest, a_guess_starts_the_solver_and_gives_the_same_solution) {
     const auto mesh = test::icosphere(4);
     const auto n = static_cast<int32_t>(mesh.vertices.size() / 3);
     const auto g = engine::adjacency_from_triangles(mesh.triangles, n);
-    std::mt19937_64 rng(11);
-    std::uniform_real_distribution<double> d(0.01, 1.0);
-    std::vector<double> w(g.neighbors.size());
-    for (double& x : w) x = d(rng);
+    const std::vector<double> w = random_weights(g, 11);
     auto nearby = w;
     for (size_t k = 0; k < nearby.size(); k += 17) nearby[k] *= 2.0;
     const std::array<int32_t, 2> fixed{0, 11};
