@@ -339,14 +339,17 @@ int64_t reembed_scored(std::span<const double> vertices, std::span<const int32_t
     return reembedded;
 }
 
+using Clock = std::chrono::steady_clock;
+
 /// The refinement rounds of refine_convex_map; with `each_round`, every map (the start too) is
-/// re-embedded where it has flips before it is scored and reweighted.
+/// re-embedded where it has flips before it is scored and reweighted. No round starts that would
+/// end after `deadline` by `longest`, the longest round so far (in: an estimate; out: updated).
 RefinedMap refine_pass(const engine::Adjacency& graph, std::span<const double> vertices,
                        std::span<const int32_t> triangles, int32_t north, int32_t south,
                        const HarmonicOptions& solve, std::vector<double> weights,
                        std::vector<double> theta, std::vector<double> phi,
-                       const RefineOptions& options, bool each_round,
-                       std::chrono::steady_clock::time_point deadline) {
+                       const RefineOptions& options, bool each_round, Clock::time_point deadline,
+                       Clock::duration& longest) {
     RefinedMap out;
     out.weights = std::move(weights);
     out.theta = std::move(theta);
@@ -363,7 +366,13 @@ RefinedMap refine_pass(const engine::Adjacency& graph, std::span<const double> v
     RefineOptions step = options;
     int32_t retries = 0;
     for (int32_t round = 0; round < options.rounds && retries <= options.retries; ++round) {
-        if (options.time_budget > 0.0 && std::chrono::steady_clock::now() >= deadline) break;
+        const auto round_start = Clock::now();
+        if (options.time_budget > 0.0 && round_start + longest >= deadline) break;
+        struct RoundClock {  // longest = max(longest, this round's duration) however it ends
+            Clock::time_point start;
+            Clock::duration& longest;
+            ~RoundClock() { longest = std::max(longest, Clock::now() - start); }
+        } clock{round_start, longest};
         auto trial = out.weights;
         if (reweight_by_area(graph, vertices, triangles, out.sphere, north, south, step,
                              trial) == 0)
@@ -422,28 +431,36 @@ RefinedMap refine_convex_map(const engine::Adjacency& graph, std::span<const dou
                              const HarmonicOptions& solve, std::vector<double> weights,
                              std::vector<double> theta, std::vector<double> phi,
                              const RefineOptions& options) {
-    const auto deadline =
-        std::chrono::steady_clock::now() +
-        std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-            std::chrono::duration<double>(std::max(0.0, options.time_budget)));
+    const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                             std::chrono::duration<double>(
+                                                 std::max(0.0, options.time_budget)));
+    Clock::duration longest{0};
     if (!options.reembed)
         return refine_pass(graph, vertices, triangles, north, south, solve, std::move(weights),
-                           std::move(theta), std::move(phi), options, false, deadline);
+                           std::move(theta), std::move(phi), options, false, deadline, longest);
     // Two passes where flips are left (measured on the 10 clustered ../shared/data objects whose
     // harmonic map has flips, neither pass is better on all): rounds scored on the raw maps and
     // the last one re-embedded, and rounds scored after each map is re-embedded.
     RefinedMap raw = refine_pass(graph, vertices, triangles, north, south, solve, weights, theta,
-                                 phi, options, false, deadline);
+                                 phi, options, false, deadline, longest);
     if (raw.flips == 0) return raw;
     engine::MapMetrics m;  // reembed_scored recomputes it after the re-embedding
     m.flips = raw.flips;
+    const auto reembed_start = Clock::now();
     raw.reembedded = reembed_scored(vertices, triangles, raw.sphere, m);
+    const auto reembed = Clock::now() - reembed_start;
     raw.flips = m.flips;
     raw.area_ratio_min = m.area_ratio_min;
-    if (options.time_budget > 0.0 && std::chrono::steady_clock::now() >= deadline) return raw;
+    // The second pass re-embeds its start and then every round's map: it starts only if that
+    // and one such round (estimated by the raw pass's longest round and this re-embedding) fit
+    // in the budget. Measured (session 15) on the repaired HistThal-1mm label 2 (43k vertices,
+    // 2,269 flips in the convex start): rounds of 1-3 s, the re-embedding 25 s, and the second
+    // pass's first round 104 s, past a budget that it then overran by 100 s.
+    longest += reembed;
+    if (options.time_budget > 0.0 && Clock::now() + reembed + longest >= deadline) return raw;
     RefinedMap each = refine_pass(graph, vertices, triangles, north, south, solve,
                                   std::move(weights), std::move(theta), std::move(phi), options,
-                                  true, deadline);
+                                  true, deadline, longest);
     const int32_t accepted = raw.accepted + each.accepted;
     const int32_t rejected = raw.rejected + each.rejected;
     RefinedMap out = each.flips < raw.flips || (each.flips == raw.flips &&
