@@ -54,9 +54,15 @@ def load(path, object_id):
         if object_id not in ids:
             sys.exit(f"plot_maps: {path}: no object '{object_id}'")
         i = ids.index(object_id)
-        if ix["status"].asstr()[i] != "done":
-            sys.exit(f"plot_maps: {path}: object '{object_id}' failed: {ix['reason'].asstr()[i]}")
         a = object_arrays(f, i)
+        if ix["status"].asstr()[i] != "done":
+            # A failed object keeps the map it had (e.g. a harmonic map with flips): drawn, so
+            # that the picture shows what failed; without a map there is nothing to draw.
+            reason = ix["reason"].asstr()[i]
+            if len(a["sphere"]) == 0 or len(a["theta"]) == 0:
+                sys.exit(f"plot_maps: {path}: object '{object_id}' failed without a map: {reason}")
+            print(f"plot_maps: {path}: object '{object_id}' failed ({reason}); its map is drawn",
+                  file=sys.stderr)
     return a["triangles"], a["sphere"], a["theta"], a["phi"], a["method"]
 
 
@@ -117,7 +123,7 @@ def main():
                  os.path.join(args.out, f"{args.id}.{label}.map.png"))
     ax.set_xlabel("triangles, sorted by spherical area")
     ax.set_ylabel("log₁₀ (E_t / (4π/F))")
-    ax.set_title(f"{args.id}: sorted spherical triangle areas (Fig. 3.3c)")
+    ax.set_title(f"{args.id}:\nsorted spherical triangle areas (Fig. 3.3c)")
     ax.legend()
     fig.tight_layout()
     out = os.path.join(args.out, f"{args.id}.areas.png")
