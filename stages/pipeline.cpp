@@ -498,12 +498,17 @@ public:
                std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
     }
     bool spent() const { return !(left() > 0.0); }
-    /// `config` with the optimizer's and the hierarchy's time budgets cut to what is left.
+    /// `config` with the optimizer's, the hierarchy's and the convex refinement's time budgets
+    /// cut to what is left (the refinement's 0 means none: then what is left).
     engine::Config clipped(const engine::Config& config) const {
         engine::Config c = config;
-        const double l = left();
+        const double left_now = left();
+        if (!std::isfinite(left_now)) return c;
+        const double l = std::max(left_now, 1e-3);  // > 0: a budget of 0 would mean none
         c.optimize.time_budget = std::min(c.optimize.time_budget, l);
         c.hierarchy.time_budget = std::min(c.hierarchy.time_budget, l);
+        auto& refine = c.convex.refine_time_budget;
+        refine = refine > 0.0 ? std::min(refine, l) : l;
         return c;
     }
     /// The reason's words for a candidate left out.
