@@ -252,7 +252,9 @@ TEST(RepairSharedDataSlowTest, non_genus0_atlas_labels_become_genus0_and_paramet
 // auto's retry (auto.retry_untangle_rounds): the repaired lace-like atlas labels that kept
 // flipped triangles through every candidate with the defaults of session 10 (61-3,073 flips;
 // README "Topology repair"). Measured in session 11: 5 of the 7 then map with 0 flips; without
-// the retry PD25-T1MPRAGE-1mm label 92 keeps its flips.
+// the retry PD25-T1MPRAGE-1mm label 92 keeps its flips. Session 15 (warm-started refinement
+// solves): tal_nlin_sym_09a label 11 maps without the retry (convex + optimize, 0 flips), the
+// retry maps 5 of the other 6 (HistThal-2mm 110 keeps 1,379 flips).
 TEST(RepairSharedDataSlowTest, auto_retry_maps_lace_like_labels_left_tangled) {
     std::string root;
     if (targets(root).empty()) GTEST_SKIP() << "../shared/data absent";
@@ -280,18 +282,22 @@ TEST(RepairSharedDataSlowTest, auto_retry_maps_lace_like_labels_left_tangled) {
             errors[i] = e.what();
         }
     });
-    int64_t mapped = 0;
+    int64_t mapped = 0, retried_to_0 = 0;
     for (size_t i = 0; i < std::size(objects); ++i) {
         const auto& r = records[i];
         std::printf("%s:%lld %s flips %lld D_A %.3f %s | %s\n", objects[i].first,
                     static_cast<long long>(objects[i].second),
                     errors[i].empty() ? "done" : "failed", static_cast<long long>(r.metrics.flips),
                     r.metrics.area_distortion, r.method.c_str(), r.method_reason.c_str());
-        EXPECT_NE(r.method_reason.find("flips left: auto again"), std::string::npos)
-            << r.method_reason;
-        mapped += errors[i].empty() && r.metrics.flips == 0 ? 1 : 0;
+        // Either the first pass maps it, or the retry ran (its reason says so).
+        const bool retried = r.method_reason.find("flips left: auto again") != std::string::npos;
+        const bool ok = errors[i].empty() && r.metrics.flips == 0;
+        EXPECT_TRUE(ok || retried) << r.method_reason;
+        mapped += ok ? 1 : 0;
+        retried_to_0 += ok && retried ? 1 : 0;
     }
     EXPECT_GE(mapped, 5);
+    EXPECT_GE(retried_to_0, 4);  // measured 5 (session 15), one of slack
 
     engine::Config once = config;
     once.automatic.retry_untangle_rounds = 0;
