@@ -270,6 +270,9 @@ TEST(RepairSharedDataSlowTest, auto_retry_maps_lace_like_labels_left_tangled) {
     config.descriptors.enabled = false;
     config.sh.degree = 1;
     config.sh.error_degrees = {1};
+    // The retry itself is tested: no per-object time bound (under load these objects take
+    // minutes, and a spent auto.time_budget would leave the retry out).
+    config.automatic.time_budget = 0.0;
     ASSERT_GT(config.automatic.retry_untangle_rounds, config.optimize.untangle_rounds);
     std::vector<engine::ObjectRecord> records(std::size(objects));
     std::vector<std::string> errors(std::size(objects));
