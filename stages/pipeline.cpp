@@ -649,12 +649,13 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
     // labels that failed with flips without a flip (README "Topology repair"), and the CoBrALab
     // hippocampus white matter brain2 label 33 with D_A 0.050 in 5 s (convex + optimize 0.55,
     // hierarchy 1.93).
-    if (const engine::MapMetrics kept = result_metrics(record);
+    const engine::MapMetrics kept = result_metrics(record);
+    const bool try_third =
         (kept.flips > 0 || kept.area_distortion > config.automatic.area_bound) &&
-        first_method == "convex" && budget.spent()) {
+        first_method == "convex";
+    if (try_third && budget.spent()) {
         reason += "; " + budget.skipped("cluster_resolve + optimize");
-    } else if ((kept.flips > 0 || kept.area_distortion > config.automatic.area_bound) &&
-               first_method == "convex") {
+    } else if (try_third) {
         const std::string kept_method = record.method;
         MapSnapshot kept_map(record);
         bool third_better = false;
