@@ -5,14 +5,25 @@
 # outcome grouped: done with 0 flips and Dice >= 0.97, failures by reason. Resumable: run it
 # again with the same arguments and it continues the store. Hours on 2 cores (README "Topology
 # repair"); tests/stages/repair_shared_data_slow_test.cpp maps a fixed sample of the set.
-# Usage: scripts/repair_shared_data.sh [OUT_DIR] [run args, e.g. --threads 1]
+#
+# With --log TSV (the repository's docs/measurements/repair_whole_set.tsv): the objects already
+# in the log are left out, and the run's outcomes are appended to it with the commit and the run
+# arguments (scripts/whole_set_log.py), so that the set is measured over several sessions whose
+# machines keep only the repository. Stop a long run by killing its `voxsphere run` process: the
+# script then logs what the store holds.
+# Usage: scripts/repair_shared_data.sh [--log TSV] [OUT_DIR] [run args, e.g. --threads 1]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 data=$(cd ../shared/data 2>/dev/null && pwd) || { echo "repair_shared_data: ../shared/data is absent" >&2; exit 1; }
+log=""
+if [ "${1:-}" = "--log" ]; then log=$2; shift 2; fi
 out=${1:-build/repair_shared_data}
 shift || true
 mkdir -p "$out"
 manifest="$out/manifest.csv"
+# The binary and its commit as of the start (a rebuild during the run does not change them).
+commit=$(git rev-parse --short=12 HEAD)$(git diff --quiet HEAD -- engine stages io apps configs || echo "+dirty")
+cp build/voxsphere "$out/voxsphere"
 # Files with fewer target voxels first, labels by size within a file (early progress).
 /usr/bin/python3 - "$data" "$manifest" <<'PY'
 import collections, sys
@@ -37,12 +48,22 @@ with open(manifest, "w") as m:
 print(f"{len(rows)} objects in {len(total)} files: {manifest}")
 PY
 store="$out/repair.h5"
+run_manifest=$manifest
+if [ -n "$log" ]; then
+  run_manifest="$out/pending.csv"
+  /usr/bin/python3 scripts/whole_set_log.py pending "$log" "$data" "$manifest" "$run_manifest"
+fi
 set +e
-build/voxsphere run "$manifest" --out "$store" --quiet "$@"
+"$out/voxsphere" run "$run_manifest" --out "$store" --quiet "$@"
 code=$?
 set -e
 echo "voxsphere run exit code: $code"
-build/voxsphere inspect "$store" --json > "$out/repair.jsonl"
+"$out/voxsphere" inspect "$store" --json > "$out/repair.jsonl"
+if [ -n "$log" ]; then
+  /usr/bin/python3 scripts/whole_set_log.py append "$log" "$data" "$out/repair.jsonl" "$commit" "$*"
+  /usr/bin/python3 scripts/whole_set_log.py summary "$log" "$manifest"
+  exit 0
+fi
 /usr/bin/python3 - "$out/repair.jsonl" <<'PY'
 import collections, json, re, sys
 rows = [json.loads(l) for l in open(sys.argv[1]) if l.strip()]

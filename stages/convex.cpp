@@ -7,6 +7,7 @@
 #include <numbers>
 #include <string>
 
+#include "engine/budget_clock.h"
 #include "engine/errors.h"
 #include "engine/graph_util.h"
 #include "stages/latitude.h"
@@ -339,7 +340,7 @@ int64_t reembed_scored(std::span<const double> vertices, std::span<const int32_t
     return reembedded;
 }
 
-using Clock = std::chrono::steady_clock;
+using Clock = engine::BudgetClock;  // CPU time of this thread (engine/budget_clock.h)
 
 /// The refinement rounds of refine_convex_map; with `each_round`, every map (the start too) is
 /// re-embedded where it has flips before it is scored and reweighted. No round starts that would

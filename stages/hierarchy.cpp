@@ -8,6 +8,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "engine/budget_clock.h"
 #include "engine/errors.h"
 #include "engine/graph_util.h"
 #include "stages/convex.h"
@@ -452,9 +453,10 @@ void map_hierarchy(std::span<const double> vertices, std::span<const int32_t> tr
     if (vertices.size() != static_cast<size_t>(n) * 3)
         throw engine::InvalidInput("hierarchy: the hierarchy is of another surface");
     const auto start = std::chrono::steady_clock::now();
-    const auto elapsed = [&] {
+    const auto elapsed = [&] {  // wall time: the report's level seconds
         return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     };
+    const engine::BudgetTimer budget;  // hierarchy.time_budget: CPU time (engine/budget_clock.h)
     report.ran = true;
     report.levels = hierarchy.level_count();
     const auto levels = static_cast<size_t>(hierarchy.level_count() - 1);  // above M0
@@ -489,7 +491,8 @@ void map_hierarchy(std::span<const double> vertices, std::span<const int32_t> tr
                                             options.level.reembed)
                         .flips_after;
         OptimizeOptions o = options.level;
-        o.time_budget = std::min(o.time_budget, std::max(0.0, options.time_budget - elapsed()));
+        o.time_budget =
+            std::min(o.time_budget, std::max(0.0, options.time_budget - budget.seconds()));
         int32_t iterations = 0;
         if (last) {
             if (flips > 0 && o.time_budget > 0.0) {

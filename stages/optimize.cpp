@@ -23,6 +23,7 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 
+#include "engine/budget_clock.h"
 #include "engine/errors.h"
 #include "engine/fast_math.h"
 #include "engine/memory.h"
@@ -873,7 +874,7 @@ struct PhaseLimits {
 /// with any flipped triangle is rejected, so every accepted iterate stays a bijection.
 PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o,
                   const PhaseLimits& limits, LaplacianPreconditioner* pre) {
-    const auto start = std::chrono::steady_clock::now();
+    const engine::BudgetTimer budget;  // limits.seconds: CPU time (engine/budget_clock.h)
     const size_t n = space.size();
     const auto m = static_cast<size_t>(std::max(1, o.lbfgs_rank));
     std::vector<std::vector<double>> s_hist(m, std::vector<double>(n)), y_hist(m, std::vector<double>(n));
@@ -894,9 +895,7 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
     std::vector<double> recent(window + 1, f);
     for (;;) {
         if (r.iterations >= limits.max_iterations) return r.message = "maximum iterations", r;
-        if (std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() >=
-            limits.seconds)
-            return r.message = "time budget", r;
+        if (budget.seconds() >= limits.seconds) return r.message = "time budget", r;
         if (max_abs(g) <= o.gradient_tolerance) return r.message = "gradient tolerance", r;
         if (!limits.untangle && o.target_area_distortion > 0.0 &&
             r.iterations % std::max(1, o.target_check_interval) == 0 &&
@@ -1117,10 +1116,17 @@ private:
 
 class CeresMonitor final : public ceres::IterationCallback {
 public:
-    CeresMonitor(Space& space, const std::vector<double>& p, bool untangle, double target)
-        : space_(space), p_(p), untangle_(untangle), target_(target) {}
+    CeresMonitor(Space& space, const std::vector<double>& p, bool untangle, double target,
+                 double seconds)
+        : space_(space), p_(p), untangle_(untangle), target_(target), seconds_(seconds) {}
     ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
         if (s.iteration == 0) return ceres::SOLVER_CONTINUE;
+        // The time budget on the BudgetClock (Ceres' own max_solver_time_in_seconds is wall
+        // time): checked after each iteration, as lbfgs checks it before each.
+        if (budget_.seconds() >= seconds_) {
+            message = "time budget";
+            return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+        }
         if (untangle_ && space_.energy().count_flips(space_.positions(p_)) == 0) {
             message = "untangled: no flipped triangle";
             return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
@@ -1139,6 +1145,8 @@ private:
     const std::vector<double>& p_;
     bool untangle_;
     double target_;
+    double seconds_;
+    engine::BudgetTimer budget_;
 };
 
 PhaseResult ceres_lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o,
@@ -1149,14 +1157,14 @@ PhaseResult ceres_lbfgs(Space& space, std::vector<double>& p, const OptimizeOpti
             ? ceres::GradientProblem(new CeresFunction(space, !limits.untangle, r.evaluations),
                                      new UnitSpheres(space))
             : ceres::GradientProblem(new CeresFunction(space, !limits.untangle, r.evaluations));
-    CeresMonitor monitor(space, p, limits.untangle, o.target_area_distortion);
+    CeresMonitor monitor(space, p, limits.untangle, o.target_area_distortion, limits.seconds);
     ceres::GradientProblemSolver::Options co;
     co.line_search_direction_type = ceres::LBFGS;
     co.line_search_type = ceres::WOLFE;
     co.max_lbfgs_rank = o.lbfgs_rank;
     co.use_approximate_eigenvalue_bfgs_scaling = true;
     co.max_num_iterations = limits.max_iterations;
-    co.max_solver_time_in_seconds = limits.seconds;
+    co.max_solver_time_in_seconds = 1e9;  // the monitor's BudgetClock bounds it
     co.function_tolerance = o.relative_decrease;
     co.gradient_tolerance = o.gradient_tolerance;
     co.parameter_tolerance = 1e-15;  // stop on the objective, not on small steps
@@ -1280,9 +1288,10 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
             throw engine::NumericalError("optimize: the starting map has a non-finite point (vertex " +
                                          std::to_string(i / 3) + ")");
     const auto start = std::chrono::steady_clock::now();
-    const auto elapsed = [&] {
+    const auto elapsed = [&] {  // wall time: the report's seconds
         return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     };
+    const engine::BudgetTimer budget;  // optimize.time_budget: CPU time (engine/budget_clock.h)
     OptimizeReport report;
     report.ran = true;
     report.objective = to_string(options.objective);
@@ -1340,7 +1349,7 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
                               options.objective != Objective::area;
         en.set_barrier(!untangle && options.barrier_weight > 0.0);
         limits.max_iterations = std::min(iteration_cap, options.max_iterations - report.iterations);
-        limits.seconds = options.time_budget - elapsed();
+        limits.seconds = options.time_budget - budget.seconds();
         if (limits.max_iterations <= 0 || limits.seconds <= 0.0) return;
         const PhaseResult r =
             options.solver == Solver::lbfgs
@@ -1391,7 +1400,7 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
         run_phase(pull_en, pull_sp, true, more ? options.untangle_iterations : kAll);
         flips = energy.count_flips(space.positions(p));
         if (flips == 0 || !more || report.iterations >= options.max_iterations ||
-            elapsed() >= options.time_budget)
+            budget.seconds() >= options.time_budget)
             break;
         if (options.untangle_reembed) reembed_now(pull_sp);
         pull.constraint_weight *= options.untangle_weight_growth;
@@ -1417,7 +1426,7 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
         Space area_space(area_energy, options.variables);
         PhaseLimits limits;
         limits.max_iterations = options.area_bound_iterations;
-        limits.seconds = options.time_budget - elapsed();
+        limits.seconds = options.time_budget - budget.seconds();
         if (limits.max_iterations > 0 && limits.seconds > 0.0) {
             const PhaseResult r =
                 options.solver == Solver::lbfgs

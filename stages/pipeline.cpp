@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <limits>
 
+#include "engine/budget_clock.h"
 #include "engine/errors.h"
 #include "engine/graph_util.h"
 #include "engine/memory.h"
@@ -483,19 +484,18 @@ struct MapSnapshot {
     }
 };
 
-/// auto.time_budget of one object: the clock auto's later candidates are started against.
+/// auto.time_budget of one object: the clock auto's later candidates are started against (CPU
+/// seconds of the object's thread, engine/budget_clock.h).
 /// A candidate starts only while time is left, and its optimizer and hierarchy get at most what
 /// is left (their own budgets otherwise); the first candidate always runs in full (no map
 /// otherwise). No budget (0): never spent.
 class AutoBudget {
 public:
-    explicit AutoBudget(double seconds)
-        : seconds_(seconds), start_(std::chrono::steady_clock::now()) {}
+    explicit AutoBudget(double seconds) : seconds_(seconds) {}
 
     double left() const {
         if (!(seconds_ > 0.0)) return std::numeric_limits<double>::infinity();
-        return seconds_ -
-               std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+        return seconds_ - timer_.seconds();
     }
     bool spent() const { return !(left() > 0.0); }
     /// `config` with the optimizer's, the hierarchy's and the convex refinement's time budgets
@@ -519,7 +519,7 @@ public:
 
 private:
     double seconds_;
-    std::chrono::steady_clock::time_point start_;
+    engine::BudgetTimer timer_;  // CPU time of the object's thread
 };
 
 /// The last step of param.method=auto: the best result, flip-free but still above
