@@ -70,7 +70,7 @@ struct Config {
         double refine_cap = 16.0;
         /// flips left in the final map: its tangled regions re-embedded (stages/untangle.h)
         bool reembed = true;
-        double refine_time_budget = 60.0;  ///< seconds per refinement start (0: none)
+        double refine_time_budget = 30.0;  ///< CPU seconds per refinement start (0: none)
     } convex;
     /// Coarse-to-fine hierarchy of Paper IV (stages/hierarchy.h; thesis §3.4).
     struct HierarchyCfg {
@@ -83,7 +83,7 @@ struct Config {
         std::string level_objective = "area";     ///< objective of M0 … MN−1
         int32_t level_iterations = 300;           ///< optimizer iterations per level
         double level_target_area_distortion = 0.05;  ///< a level stops once D_A ≤ this (0 = off)
-        double time_budget = 300.0;               ///< seconds for M0 … MN−1
+        double time_budget = 150.0;               ///< CPU seconds for M0 … MN−1
         /// flipped triangles after a reinsertion are re-embedded locally before the optimizer
         bool reembed_inserted = true;
         /// objective on M (optimize.* otherwise); combined: measured 3–9× faster than isometric
@@ -104,9 +104,9 @@ struct Config {
         /// max_iterations raised to these (0: off; README "auto"), the better result kept.
         int32_t retry_untangle_rounds = 10;
         int32_t retry_max_iterations = 3000;
-        /// Seconds per object: auto starts no candidate after the first once they are spent, and
-        /// a later candidate's optimizer and hierarchy get at most what is left (0: none).
-        double time_budget = 600.0;
+        /// CPU seconds per object: auto starts no candidate after the first once they are spent,
+        /// and a later candidate's optimizer and hierarchy get at most what is left (0: none).
+        double time_budget = 300.0;
     } automatic;
     /// Optimization of the sphere map (stages/optimize.h; thesis §2.2.3, §3.2, §3.4).
     struct Optimize {
@@ -143,7 +143,7 @@ struct Config {
         double converged_area_distortion = 0.05;   ///< ... and D_A at most this (0: any)
         double stall_relative_decrease = 1e-6;     ///< any phase: per iteration, 5 in a row
         double gradient_tolerance = 0.0;     ///< stop at this max |gradient| (0 = off)
-        double time_budget = 120.0;          ///< seconds per object
+        double time_budget = 60.0;           ///< CPU seconds per object
         double target_area_distortion = 0.0; ///< stop once D_A ≤ this (0 = off)
         double area_bound = 0.05;            ///< area objective after combined while D_A > this
         int32_t area_bound_iterations = 500;

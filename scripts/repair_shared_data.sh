@@ -58,6 +58,8 @@ set +e
 code=$?
 set -e
 echo "voxsphere run exit code: $code"
+# A killed run leaves committed objects in the store's .parts: merge them first.
+"$out/voxsphere" compact "$store" >/dev/null 2>&1 || true
 "$out/voxsphere" inspect "$store" --json > "$out/repair.jsonl"
 if [ -n "$log" ]; then
   /usr/bin/python3 scripts/whole_set_log.py append "$log" "$data" "$out/repair.jsonl" "$commit" "$*"
