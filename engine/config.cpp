@@ -60,6 +60,11 @@ std::vector<Field> fields(Config& c) {
         {"convex.refine_cap", &c.convex.refine_cap},
         {"convex.reembed", &c.convex.reembed},
         {"convex.refine_time_budget", &c.convex.refine_time_budget},
+        {"convex.resolve_after", &c.convex.resolve_after},
+        {"convex.resolve_trigger", &c.convex.resolve_trigger},
+        {"convex.resolve_probability", &c.convex.resolve_probability},
+        {"convex.resolve_min_gain", &c.convex.resolve_min_gain},
+        {"convex.resolve_patience", &c.convex.resolve_patience},
         {"hierarchy.clusters", &c.hierarchy.clusters},
         {"hierarchy.base_vertices", &c.hierarchy.base_vertices},
         {"hierarchy.level_fraction", &c.hierarchy.level_fraction},
@@ -325,6 +330,12 @@ void validate(const Config& c) {
         bad("convex.refine_exponent", "must be in (0, 2]");
     if (!(c.convex.refine_time_budget >= 0.0 && c.convex.refine_time_budget <= 1e9))
         bad("convex.refine_time_budget", "must be in [0, 1e9] seconds");
+    if (!(c.convex.resolve_trigger >= 0.0 && c.convex.resolve_trigger <= 1.0))
+        bad("convex.resolve_trigger", "must be in [0, 1]");
+    if (!(c.convex.resolve_probability > 0.0 && c.convex.resolve_probability < 1.0))
+        bad("convex.resolve_probability", "must be in (0, 1)");
+    if (!(c.convex.resolve_min_gain >= 1.0)) bad("convex.resolve_min_gain", "must be >= 1");
+    if (c.convex.resolve_patience < 1) bad("convex.resolve_patience", "must be >= 1");
     if (!(c.convex.refine_cap > 1.0 && c.convex.refine_cap <= 1e6))
         bad("convex.refine_cap", "must be in (1, 1e6]");
     if (c.param.graph != "triangles" && c.param.graph != "quads")

@@ -71,6 +71,13 @@ struct Config {
         /// flips left in the final map: its tangled regions re-embedded (stages/untangle.h)
         bool reembed = true;
         double refine_time_budget = 30.0;  ///< CPU seconds per refinement start (0: none)
+        /// Paper II's T_v rounds (stages::resolve_clusters, clusters.* otherwise) on the final
+        /// Paper III map while its min area ratio is below resolve_trigger (ours, session 16)
+        bool resolve_after = true;
+        double resolve_trigger = 1e-2;
+        double resolve_probability = 0.1;  ///< its cluster edges (clusters.probability: 0.01)
+        double resolve_min_gain = 1.01;    ///< its stopping rule (clusters.min_gain) …
+        int32_t resolve_patience = 5;      ///< … and patience
     } convex;
     /// Coarse-to-fine hierarchy of Paper IV (stages/hierarchy.h; thesis §3.4).
     struct HierarchyCfg {

@@ -331,6 +331,7 @@ const Schema& schema() {
          VS_COL("cluster_rounds", clusters.rounds),
          VS_COL("cluster_transforms", clusters.transforms),
          VS_COL("cluster_rejected", clusters.rejected),
+         VS_COL("cluster_resolved", clusters.resolved),
          VS_COL("hierarchy_levels", hierarchy.levels),
          VS_COL("hierarchy_cluster_vertices", hierarchy.cluster_vertices),
          VS_COL("hierarchy_clusters_left", hierarchy.clusters_left),

@@ -208,27 +208,35 @@ void find_record_poles(const engine::Adjacency& graph, engine::ObjectRecord& rec
     });
 }
 
-/// Paper II on the record's map (stages/clusters.h), with the triangles' edge graph.
+ClusterOptions cluster_options(const engine::Config& config) {
+    ClusterOptions o;
+    o.probability = config.clusters.probability;
+    o.min_size = config.clusters.min_size;
+    o.max_rounds = config.clusters.max_rounds;
+    o.fair_share = config.clusters.fair_share;
+    o.min_gain = config.clusters.min_gain;
+    o.patience = config.clusters.patience;
+    return o;
+}
+
+/// Paper II's rounds on the record's map with the triangles' edge graph (the harmonic systems'
+/// graph `graph` unless param.graph=quads). \returns the report.
+engine::ClusterReport resolve_on_triangles(const engine::Adjacency& graph,
+                                           const engine::Config& config,
+                                           const ClusterOptions& o, engine::ObjectRecord& record) {
+    const auto& surface = record.surface;
+    engine::Adjacency triangle_graph;
+    if (config.param.graph != "triangles")
+        triangle_graph = engine::adjacency_from_triangles(surface.triangles, surface.vertex_count());
+    const engine::Adjacency& edges = config.param.graph == "triangles" ? graph : triangle_graph;
+    return resolve_clusters(edges, surface.vertices, surface.triangles, record.sphere, o);
+}
+
+/// Paper II on the record's map (stages/clusters.h).
 void resolve_record_clusters(const engine::Adjacency& graph, const engine::Config& config,
                              engine::ObjectRecord& record) {
-    const auto& surface = record.surface;
     timed(record, "clusters", [&] {
-        ClusterOptions o;
-        o.probability = config.clusters.probability;
-        o.min_size = config.clusters.min_size;
-        o.max_rounds = config.clusters.max_rounds;
-        o.fair_share = config.clusters.fair_share;
-        o.min_gain = config.clusters.min_gain;
-        o.patience = config.clusters.patience;
-        // The triangles' edge graph: the harmonic systems' graph unless param.graph=quads.
-        engine::Adjacency triangle_graph;
-        if (config.param.graph != "triangles")
-            triangle_graph =
-                engine::adjacency_from_triangles(surface.triangles, surface.vertex_count());
-        const engine::Adjacency& edges =
-            config.param.graph == "triangles" ? graph : triangle_graph;
-        record.clusters = resolve_clusters(edges, surface.vertices, surface.triangles,
-                                           record.sphere, o);
+        record.clusters = resolve_on_triangles(graph, config, cluster_options(config), record);
         spherical_from_cartesian(record);
     });
 }
@@ -371,8 +379,31 @@ void initial_map(const engine::Adjacency& graph, const engine::Config& config,
             } else if (flips > 0 && config.convex.reembed) {
                 reembedded = reembed_flips(surface.vertices, surface.triangles, record.sphere);
             }
-            if (reembedded > 0) spherical_from_cartesian(record);  // θ, φ of the sphere map
             record.clusters.reembedded = reembedded;
+            // Paper II's T_v rounds on the map still clustered (convex.resolve_after; ours):
+            // the refinement stalls once its smallest triangles sit in compressed patches that
+            // reweighting rows cannot open (README "Clusters"), which a T_v towards them
+            // magnifies, inside the kernel of the map's polyhedron (no flip added). Measured on
+            // issue #4's 37 objects (session 16, denser cluster edges p = 0.1 than
+            // clusters.probability's 0.01: the refined maps' dense spots are mild): the
+            // criterion holds on 28 instead of 24 (AICHA 83 gain 4.1e3 -> 3.2e4, aal 59 2.1e3 ->
+            // 2.3e4, hippocampus-whitematter brain2 11 3.4e3 -> 7.0e4; torsoLabel 2's optimizer
+            // D_A 0.144 -> 0.046 from its better start).
+            bool moved = reembedded > 0;
+            if (config.convex.resolve_after) {
+                const auto before =
+                    compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
+                if (before.area_ratio_min < config.convex.resolve_trigger) {
+                    ClusterOptions o = cluster_options(config);
+                    o.probability = config.convex.resolve_probability;
+                    o.min_gain = config.convex.resolve_min_gain;
+                    o.patience = config.convex.resolve_patience;
+                    record.clusters.resolved =
+                        resolve_on_triangles(graph, config, o, record).transforms;
+                    moved = moved || record.clusters.resolved > 0;
+                }
+            }
+            if (moved) spherical_from_cartesian(record);  // θ, φ of the sphere map
             // The figures of the map the weights gave (the harmonic map is not computed).
             const auto m = compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
             record.clusters.flips_after = m.flips;

@@ -85,8 +85,7 @@ inline std::string shared_data(const std::string& relative) {
 /// A demo phantom through the pipeline with `param.method = method`, the optimizer on or off,
 /// and a degree-1 fit (the tests here look at the sphere map, not the expansion).
 inline engine::ObjectRecord map_record(const std::string& id, const std::string& method,
-                                       bool optimize) {
-    engine::Config config;
+                                       bool optimize, engine::Config config = {}) {
     config.param.method = method;
     config.optimize.enabled = optimize;
     config.sh.degree = 1;

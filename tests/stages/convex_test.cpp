@@ -135,14 +135,26 @@ TEST(ConvexTest, graph_distance_counts_edges) {
 
 TEST(ConvexTest, objects_without_dead_ends_have_no_regions) {
     // The 6×6×60 bar too: with the poles at its ends it has no dead end (harmonic min r 0.081).
+    // Without regions the weights are uniform: the harmonic map, unless Paper II's T_v rounds
+    // (convex.resolve_after) take a map below convex.resolve_trigger (cube_concavity: 6.2e-3),
+    // which may only raise its min ratio (measured 6.2e-3 -> 2.5e-2) and add no flip.
+    engine::Config plain;
+    plain.convex.resolve_after = false;
     for (const char* id : {"ellipsoid", "cube_concavity", "bar"}) {
         SCOPED_TRACE(id);
-        const auto c = voxsphere::testing::map_record(id, "convex", false);
+        const auto c = voxsphere::testing::map_record(id, "convex", false, plain);
         ASSERT_TRUE(c.failed_stage.empty()) << c.reason;
         EXPECT_EQ(c.clusters.clusters, 0);
         const auto h = voxsphere::testing::map_record(id, "harmonic", false);
         EXPECT_NEAR(c.metrics.area_ratio_min, h.metrics.area_ratio_min,
                     1e-6 * h.metrics.area_ratio_min);
+        const auto t = voxsphere::testing::map_record(id, "convex", false);
+        EXPECT_EQ(t.clusters.clusters, 0);
+        EXPECT_EQ(t.metrics.flips, 0);
+        EXPECT_GE(t.metrics.area_ratio_min, (1.0 - 1e-6) * h.metrics.area_ratio_min);
+        if (h.metrics.area_ratio_min >= plain.convex.resolve_trigger) {
+            EXPECT_EQ(t.clusters.resolved, 0);  // not clustered: left alone
+        }
     }
 }
 
