@@ -389,26 +389,25 @@ void initial_map(const engine::Adjacency& graph, const engine::Config& config,
             // criterion holds on 28 instead of 24 (AICHA 83 gain 4.1e3 -> 3.2e4, aal 59 2.1e3 ->
             // 2.3e4, hippocampus-whitematter brain2 11 3.4e3 -> 7.0e4; torsoLabel 2's optimizer
             // D_A 0.144 -> 0.046 from its better start).
-            bool moved = reembedded > 0;
-            if (config.convex.resolve_after) {
-                const auto before =
-                    compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
-                if (before.area_ratio_min < config.convex.resolve_trigger) {
-                    ClusterOptions o = cluster_options(config);
-                    o.probability = config.convex.resolve_probability;
-                    o.min_gain = config.convex.resolve_min_gain;
-                    o.patience = config.convex.resolve_patience;
-                    record.clusters.resolved =
-                        resolve_on_triangles(graph, config, o, record).transforms;
-                    moved = moved || record.clusters.resolved > 0;
-                }
-            }
-            if (moved) spherical_from_cartesian(record);  // θ, φ of the sphere map
-            // The figures of the map the weights gave (the harmonic map is not computed).
+            // The figures of the map the weights gave (the harmonic map is not computed); the
+            // T_v rounds report those of their final map.
             const auto m = compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
             record.clusters.flips_after = m.flips;
             record.clusters.area_ratio_min_after = m.area_ratio_min;
             record.clusters.area_ratio_max_after = m.area_ratio_max;
+            if (config.convex.resolve_after && m.area_ratio_min < config.convex.resolve_trigger) {
+                ClusterOptions o = cluster_options(config);
+                o.probability = config.convex.resolve_probability;
+                o.min_gain = config.convex.resolve_min_gain;
+                o.patience = config.convex.resolve_patience;
+                const auto rep = resolve_on_triangles(graph, config, o, record);
+                record.clusters.resolved = rep.transforms;
+                record.clusters.flips_after = rep.flips_after;
+                record.clusters.area_ratio_min_after = rep.area_ratio_min_after;
+                record.clusters.area_ratio_max_after = rep.area_ratio_max_after;
+            }
+            if (reembedded > 0 || record.clusters.resolved > 0)
+                spherical_from_cartesian(record);  // θ, φ of the sphere map
         });
     }
     if (record.method == "cluster_resolve") resolve_record_clusters(graph, config, record);
