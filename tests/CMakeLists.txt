@@ -29,6 +29,18 @@ file(GLOB_RECURSE VOXSPHERE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURC
 #     allocations are reported as leaks); the store code runs in store_test and bad_input_test.
 set(VOXSPHERE_ASAN_SKIP cli_test descriptors_test store_resume_test)
 
+# ctest -j runs tests in descending COST order; a clean clone (CI) has no measured costs
+# (Testing/Temporary/CTestCostData.txt), so without these the longest slow tests started last
+# and ran alone at the end (stop 27's CI: 59 of its 76 minutes in scripts/test.sh). Seconds of
+# the slow suite alone on the 2-core machine (session 16): the two longest start first and the
+# other tests fill the second slot. A build directory that has run the tests uses its own
+# measured costs instead.
+set(VOXSPHERE_TEST_COST_shared_data_slow_test 1500)
+set(VOXSPHERE_TEST_COST_clusters_shared_data_slow_test 360)
+set(VOXSPHERE_TEST_COST_hierarchy_slow_test 130)
+set(VOXSPHERE_TEST_COST_random_mask_slow_test 200)
+set(VOXSPHERE_TEST_COST_scale_slow_test 115)
+
 foreach(src ${VOXSPHERE_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
@@ -41,8 +53,20 @@ foreach(src ${VOXSPHERE_TEST_SOURCES})
      name MATCHES "^(report_|store_resume|scale_)")
     add_dependencies(${name} voxsphere)  # runs the executable
   endif()
-  if(name MATCHES "_slow_")
-    gtest_discover_tests(${name} PROPERTIES LABELS slow TIMEOUT 3600 DISCOVERY_TIMEOUT 60)
+  if(name STREQUAL "repair_shared_data_slow_test")
+    # The whole-pipeline sample is the longest test of all: its own COST (the filters split the
+    # executable's tests between two discoveries).
+    gtest_discover_tests(${name} TEST_FILTER "*parameterize*" PROPERTIES LABELS slow TIMEOUT 3600
+                         COST 1800 DISCOVERY_TIMEOUT 60)
+    gtest_discover_tests(${name} TEST_FILTER "-*parameterize*" PROPERTIES LABELS slow TIMEOUT 3600
+                         COST 400 DISCOVERY_TIMEOUT 60)
+  elseif(name MATCHES "_slow_")
+    set(cost 100)
+    if(DEFINED VOXSPHERE_TEST_COST_${name})
+      set(cost ${VOXSPHERE_TEST_COST_${name}})
+    endif()
+    gtest_discover_tests(${name} PROPERTIES LABELS slow TIMEOUT 3600 COST ${cost}
+                         DISCOVERY_TIMEOUT 60)
   elseif(name IN_LIST VOXSPHERE_ASAN_SKIP)
     gtest_discover_tests(${name} PROPERTIES LABELS asan_skip TIMEOUT 600 DISCOVERY_TIMEOUT 60)
   else()
