@@ -75,6 +75,7 @@ nlohmann::json row_json(const io::IndexRow& r,
         j["cluster_flips_after"] = c.flips_after;
         j["cluster_reembedded"] = c.reembedded;
         j["cluster_resolved"] = c.resolved;
+        j["cluster_relaxed"] = c.relaxed;
         j["cluster_area_ratio_min_before"] = number(c.area_ratio_min_before);
         j["cluster_area_ratio_min_after"] = number(c.area_ratio_min_after);
         j["cluster_area_ratio_max_before"] = number(c.area_ratio_max_before);

@@ -65,6 +65,13 @@ std::vector<Field> fields(Config& c) {
         {"convex.resolve_probability", &c.convex.resolve_probability},
         {"convex.resolve_min_gain", &c.convex.resolve_min_gain},
         {"convex.resolve_patience", &c.convex.resolve_patience},
+        {"relax.enabled", &c.relax.enabled},
+        {"relax.trigger", &c.relax.trigger},
+        {"relax.sweeps", &c.relax.sweeps},
+        {"relax.below", &c.relax.below},
+        {"relax.ceiling", &c.relax.ceiling},
+        {"relax.min_gain", &c.relax.min_gain},
+        {"relax.patience", &c.relax.patience},
         {"hierarchy.clusters", &c.hierarchy.clusters},
         {"hierarchy.base_vertices", &c.hierarchy.base_vertices},
         {"hierarchy.level_fraction", &c.hierarchy.level_fraction},
@@ -335,6 +342,15 @@ void validate(const Config& c) {
     if (!(c.convex.resolve_probability > 0.0 && c.convex.resolve_probability < 1.0))
         bad("convex.resolve_probability", "must be in (0, 1)");
     if (!(c.convex.resolve_min_gain >= 1.0)) bad("convex.resolve_min_gain", "must be >= 1");
+    if (!(c.relax.trigger >= 0.0 && c.relax.trigger <= 1.0))
+        bad("relax.trigger", "must be in [0, 1]");
+    if (c.relax.sweeps < 0) bad("relax.sweeps", "must be >= 0");
+    if (!(c.relax.below >= 1.0 && c.relax.below <= 1e12))
+        bad("relax.below", "must be in [1, 1e12]");
+    if (!(c.relax.ceiling > 0.0 && c.relax.ceiling <= 1e12))
+        bad("relax.ceiling", "must be in (0, 1e12]");
+    if (!(c.relax.min_gain >= 1.0)) bad("relax.min_gain", "must be >= 1");
+    if (c.relax.patience < 1) bad("relax.patience", "must be >= 1");
     if (c.convex.resolve_patience < 1) bad("convex.resolve_patience", "must be >= 1");
     if (!(c.convex.refine_cap > 1.0 && c.convex.refine_cap <= 1e6))
         bad("convex.refine_cap", "must be in (1, 1e6]");

@@ -79,6 +79,17 @@ struct Config {
         double resolve_min_gain = 1.01;    ///< its stopping rule (clusters.min_gain) …
         int32_t resolve_patience = 5;      ///< … and patience
     } convex;
+    /// Max-min relaxation of the smallest area ratios of the Paper II and Paper III initial
+    /// maps (stages/relax.h; ours, session 17): maps whose min area ratio is below `trigger`
+    struct Relax {
+        bool enabled = true;
+        double trigger = 1e-2;
+        int32_t sweeps = 100;   ///< Gauss–Seidel sweeps (stages::RelaxOptions)
+        double below = 100.0;   ///< corners of triangles within this × the min ratio move
+        double ceiling = 1e-2;  ///< … and below this ratio
+        double min_gain = 1.1;  ///< stop after `patience` sweeps raising the min by less
+        int32_t patience = 1;
+    } relax;
     /// Coarse-to-fine hierarchy of Paper IV (stages/hierarchy.h; thesis §3.4).
     struct HierarchyCfg {
         bool clusters = true;              ///< pre-detected cluster vertices are removed first

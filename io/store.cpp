@@ -298,6 +298,7 @@ const Schema& schema() {
          VS_COL("cluster_flips_before", clusters.flips_before),
          VS_COL("cluster_flips_after", clusters.flips_after),
          VS_COL("cluster_reembedded", clusters.reembedded),
+         VS_COL("cluster_relaxed", clusters.relaxed),
          VS_ARR("image_size", 3, frame.size),
          VS_COL("kernel_voxels", kernel.voxels),
          VS_COL("kernel_boundary_voxels", kernel.boundary_voxels),

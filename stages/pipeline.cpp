@@ -22,6 +22,7 @@
 #include "stages/optimize.h"
 #include "stages/poles.h"
 #include "stages/reconstruct.h"
+#include "stages/relax.h"
 #include "stages/repair.h"
 #include "stages/sh_fit.h"
 #include "stages/starshaped.h"
@@ -232,11 +233,34 @@ engine::ClusterReport resolve_on_triangles(const engine::Adjacency& graph,
     return resolve_clusters(edges, surface.vertices, surface.triangles, record.sphere, o);
 }
 
-/// Paper II on the record's map (stages/clusters.h).
+/// The max-min relaxation (stages/relax.h, relax.*) of the record's Paper II or Paper III map
+/// while its min area ratio (the cluster report's, after the method) is below relax.trigger;
+/// the report's figures are then the relaxed map's. \returns whether a vertex moved.
+bool relax_record_map(const engine::Config& config, engine::ObjectRecord& record) {
+    auto& c = record.clusters;
+    if (!config.relax.enabled || !(c.area_ratio_min_after < config.relax.trigger)) return false;
+    RelaxOptions o;
+    o.sweeps = config.relax.sweeps;
+    o.below = config.relax.below;
+    o.ceiling = config.relax.ceiling;
+    o.min_gain = config.relax.min_gain;
+    o.patience = config.relax.patience;
+    const auto& surface = record.surface;
+    c.relaxed = relax_min_area_ratio(surface.vertices, surface.triangles, record.sphere, o).moves;
+    if (c.relaxed == 0) return false;
+    const auto m = compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
+    c.flips_after = m.flips;
+    c.area_ratio_min_after = m.area_ratio_min;
+    c.area_ratio_max_after = m.area_ratio_max;
+    return true;
+}
+
+/// Paper II on the record's map (stages/clusters.h), then the relaxation.
 void resolve_record_clusters(const engine::Adjacency& graph, const engine::Config& config,
                              engine::ObjectRecord& record) {
     timed(record, "clusters", [&] {
         record.clusters = resolve_on_triangles(graph, config, cluster_options(config), record);
+        relax_record_map(config, record);
         spherical_from_cartesian(record);
     });
 }
@@ -406,7 +430,10 @@ void initial_map(const engine::Adjacency& graph, const engine::Config& config,
                 record.clusters.area_ratio_min_after = rep.area_ratio_min_after;
                 record.clusters.area_ratio_max_after = rep.area_ratio_max_after;
             }
-            if (reembedded > 0 || record.clusters.resolved > 0)
+            // The last slivers and dense spots: single vertices moved to the max-min of their
+            // stars' area ratios (relax.*; ours, session 17: README "Clusters").
+            const bool relaxed = relax_record_map(config, record);
+            if (reembedded > 0 || record.clusters.resolved > 0 || relaxed)
                 spherical_from_cartesian(record);  // θ, φ of the sphere map
         });
     }

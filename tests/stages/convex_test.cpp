@@ -137,9 +137,11 @@ TEST(ConvexTest, objects_without_dead_ends_have_no_regions) {
     // The 6×6×60 bar too: with the poles at its ends it has no dead end (harmonic min r 0.081).
     // Without regions the weights are uniform: the harmonic map, unless Paper II's T_v rounds
     // (convex.resolve_after) take a map below convex.resolve_trigger (cube_concavity: 6.2e-3),
-    // which may only raise its min ratio (measured 6.2e-3 -> 2.5e-2) and add no flip.
+    // which may only raise its min ratio (measured 6.2e-3 -> 2.5e-2) and add no flip, and the
+    // max-min relaxation (relax.*, the same trigger) likewise.
     engine::Config plain;
     plain.convex.resolve_after = false;
+    plain.relax.enabled = false;
     for (const char* id : {"ellipsoid", "cube_concavity", "bar"}) {
         SCOPED_TRACE(id);
         const auto c = voxsphere::testing::map_record(id, "convex", false, plain);
@@ -154,6 +156,9 @@ TEST(ConvexTest, objects_without_dead_ends_have_no_regions) {
         EXPECT_GE(t.metrics.area_ratio_min, (1.0 - 1e-6) * h.metrics.area_ratio_min);
         if (h.metrics.area_ratio_min >= plain.convex.resolve_trigger) {
             EXPECT_EQ(t.clusters.resolved, 0);  // not clustered: left alone
+        }
+        if (h.metrics.area_ratio_min >= plain.relax.trigger) {
+            EXPECT_EQ(t.clusters.relaxed, 0);
         }
     }
 }
@@ -377,7 +382,10 @@ TEST(ConvexTest, flips_left_in_the_convex_map_are_re_embedded) {
     EXPECT_EQ(bounded.clusters.flips_after, 0);
     EXPECT_GT(bounded.clusters.reembedded, 0);
 
+    // Without the re-embedding (and without the max-min relaxation after it, which unflips
+    // stars one vertex at a time) the flips stay.
     config.convex.reembed = false;
+    config.relax.enabled = false;
     engine::ObjectRecord off;
     EXPECT_THROW(stages::run_pipeline(arms.image, 0, config, off), std::exception);  // flips
     EXPECT_GT(off.clusters.flips_after, 0);
