@@ -80,7 +80,7 @@ struct Config {
         int32_t resolve_patience = 5;      ///< … and patience
     } convex;
     /// Max-min relaxation of the smallest area ratios of the Paper II and Paper III initial
-    /// maps (stages/relax.h; ours, session 17): maps whose min area ratio is below `trigger`
+    /// maps whose min area ratio is below `trigger` (stages/relax.h; ours, session 17)
     struct Relax {
         bool enabled = true;
         double trigger = 1e-2;

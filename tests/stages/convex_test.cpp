@@ -382,6 +382,19 @@ TEST(ConvexTest, flips_left_in_the_convex_map_are_re_embedded) {
     EXPECT_EQ(bounded.clusters.flips_after, 0);
     EXPECT_GT(bounded.clusters.reembedded, 0);
 
+    // The max-min relaxation (relax.*, on by default) took the re-embedded map further up, and
+    // from a flip-free map adds no flip.
+    engine::Config unrelaxed = config;
+    unrelaxed.relax.enabled = false;
+    engine::ObjectRecord u;
+    ASSERT_NO_THROW(stages::run_pipeline(arms.image, 0, unrelaxed, u));
+    EXPECT_EQ(u.clusters.relaxed, 0);
+    EXPECT_EQ(u.clusters.flips_after, 0);
+    ASSERT_LT(u.clusters.area_ratio_min_after, config.relax.trigger);
+    EXPECT_GT(on.clusters.relaxed, 0);
+    EXPECT_GT(on.clusters.area_ratio_min_after, u.clusters.area_ratio_min_after);
+    EXPECT_DOUBLE_EQ(on.clusters.area_ratio_min_before, u.clusters.area_ratio_min_before);
+
     // Without the re-embedding (and without the max-min relaxation after it, which unflips
     // stars one vertex at a time) the flips stay.
     config.convex.reembed = false;
