@@ -27,6 +27,7 @@
 #include "engine/errors.h"
 #include "engine/fast_math.h"
 #include "engine/memory.h"
+#include "engine/vec3.h"
 #include "stages/multigrid.h"
 #include "stages/metrics.h"
 
@@ -49,13 +50,10 @@ constexpr int32_t kMetisVertices = 50'000;
 /// final metrics; README). Chosen equal to kMetisVertices, not measured on its own.
 constexpr int32_t kTrimVertices = 50'000;
 
-using Vec3 = std::array<double, 3>;
-
-inline Vec3 load(const double* p) { return {p[0], p[1], p[2]}; }
-inline double dot(const Vec3& a, const Vec3& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
-inline Vec3 cross(const Vec3& a, const Vec3& b) {
-    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
-}
+using engine::cross;
+using engine::dot;
+using engine::load;
+using engine::Vec3;
 
 /// Loops over fewer elements than this run on the calling thread: a 5k-vertex object's loops
 /// (15k coordinates) took longer to split into TBB tasks than to run, and in a batch run the

@@ -8,20 +8,18 @@
 #include <string>
 
 #include "engine/errors.h"
+#include "engine/vec3.h"
 #include "stages/metrics.h"
 
 namespace voxsphere::stages {
 namespace {
 
-using Vec3 = std::array<double, 3>;
+using engine::cross;
+using engine::dot;
+using engine::Vec3;
 
 Vec3 at(std::span<const double> x, int32_t v) {
-    const size_t i = 3 * static_cast<size_t>(v);
-    return {x[i], x[i + 1], x[i + 2]};
-}
-double dot(const Vec3& a, const Vec3& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
-Vec3 cross(const Vec3& a, const Vec3& b) {
-    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+    return engine::load(&x[3 * static_cast<size_t>(v)]);
 }
 
 /// det of the matrix with columns a, b, c.
@@ -30,8 +28,8 @@ double det3(const Vec3& a, const Vec3& b, const Vec3& c) { return dot(a, cross(b
 /// Signed spherical area of the geodesic triangle (a, b, c): negative when det[a, b, c] ≤ 0 (a
 /// flip of DESIGN §6; a degenerate triangle counts as flipped, as in count_flips).
 double signed_area(const Vec3& a, const Vec3& b, const Vec3& c) {
-    const double e = spherical_triangle_area(a.data(), b.data(), c.data());
-    return dot(a, cross(b, c)) > 0.0 ? e : -std::max(e, std::numeric_limits<double>::min());
+    const double e = engine::signed_spherical_area(a, b, c);
+    return e > 0.0 ? e : std::min(e, -std::numeric_limits<double>::min());
 }
 
 /// The star of a vertex: its triangles as (triangle, a, b) with (v, a, b) counter-clockwise.

@@ -11,23 +11,21 @@
 
 #include "engine/errors.h"
 #include "engine/graph_util.h"
+#include "engine/vec3.h"
 
 namespace voxsphere::stages {
 
 namespace {
 
-using Vec3 = std::array<double, 3>;
-
-inline Vec3 load(const double* p) { return {p[0], p[1], p[2]}; }
-inline double dot(const Vec3& a, const Vec3& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
-inline Vec3 cross(const Vec3& a, const Vec3& b) {
-    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
-}
-inline Vec3 sub(const Vec3& a, const Vec3& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
-inline double norm(const Vec3& a) { return std::sqrt(dot(a, a)); }
+using engine::cross;
+using engine::dot;
+using engine::load;
+using engine::norm;
+using engine::sub;
+using engine::Vec3;
 
 double signed_area(const Vec3& a, const Vec3& b, const Vec3& c) {
-    return 2.0 * std::atan2(dot(a, cross(b, c)), 1.0 + dot(a, b) + dot(b, c) + dot(c, a));
+    return engine::signed_spherical_area(a, b, c);
 }
 
 /// One region's patch: its triangles, and scratch indexed by vertex or triangle (reset after
