@@ -1,6 +1,6 @@
 #pragma once
 /// Small 3-vector helpers shared by the stages that work on sphere points (optimize, untangle,
-/// relax): header-only so that the optimizer's inner loops keep them inlined.
+/// relax, metrics): header-only so that the optimizer's inner loops keep them inlined.
 #include <array>
 #include <cmath>
 

@@ -13,6 +13,7 @@
 #include <tbb/parallel_sort.h>
 
 #include "engine/errors.h"
+#include "engine/vec3.h"
 #include "stages/sh_fit.h"
 
 namespace voxsphere::stages {
@@ -24,20 +25,15 @@ namespace {
 constexpr double kTinyFloor = 1e-300;
 constexpr size_t kGrain = 4096;
 
-struct Vec3 {
-    double x, y, z;
-};
+using engine::cross;
+using engine::dot;
+using engine::norm;
+using engine::sub;
+using engine::Vec3;
 
 Vec3 at(std::span<const double> a, int64_t i) {
-    const auto k = static_cast<size_t>(3 * i);
-    return {a[k], a[k + 1], a[k + 2]};
+    return engine::load(a.data() + static_cast<size_t>(3 * i));
 }
-Vec3 sub(const Vec3& a, const Vec3& b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
-double dot(const Vec3& a, const Vec3& b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
-Vec3 cross(const Vec3& a, const Vec3& b) {
-    return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
-}
-double norm(const Vec3& a) { return std::sqrt(dot(a, a)); }
 double det3(const Vec3& a, const Vec3& b, const Vec3& c) { return dot(a, cross(b, c)); }
 
 void check_mesh(const char* what, std::span<const double> vertices,
@@ -78,9 +74,7 @@ double deterministic_sum(size_t n, F&& f) {
 }  // namespace
 
 double spherical_triangle_area(const double* a, const double* b, const double* c) {
-    const Vec3 va{a[0], a[1], a[2]};
-    const Vec3 vb{b[0], b[1], b[2]};
-    const Vec3 vc{c[0], c[1], c[2]};
+    const Vec3 va = engine::load(a), vb = engine::load(b), vc = engine::load(c);
     const double numerator = std::abs(det3(va, vb, vc));
     const double denominator = 1.0 + dot(va, vb) + dot(vb, vc) + dot(vc, va);
     // atan2 keeps E/2 in [0, π) when the denominator is ≤ 0 (triangles larger than a hemisphere's
@@ -264,11 +258,9 @@ double mesh_volume(std::span<const double> vertices, std::span<const int32_t> tr
     // Relative to the centroid (same value for a closed mesh, without the cancellation of
     // det[a,b,c] far from the origin).
     Vec3 o{0.0, 0.0, 0.0};
-    o.x = deterministic_sum(nv, [&](size_t i) { return vertices[3 * i]; }) / static_cast<double>(nv);
-    o.y = deterministic_sum(nv, [&](size_t i) { return vertices[3 * i + 1]; }) /
-          static_cast<double>(nv);
-    o.z = deterministic_sum(nv, [&](size_t i) { return vertices[3 * i + 2]; }) /
-          static_cast<double>(nv);
+    for (size_t k = 0; k < 3; ++k)
+        o[k] = deterministic_sum(nv, [&](size_t i) { return vertices[3 * i + k]; }) /
+               static_cast<double>(nv);
     return deterministic_sum(triangles.size() / 3, [&](size_t t) {
                const Vec3 a = sub(at(vertices, triangles[3 * t]), o);
                const Vec3 b = sub(at(vertices, triangles[3 * t + 1]), o);

@@ -54,10 +54,10 @@ foreach(src ${VOXSPHERE_TEST_SOURCES})
     add_dependencies(${name} voxsphere)  # runs the executable
   endif()
   if(name STREQUAL "repair_shared_data_slow_test")
-    # The whole-pipeline sample is the longest test of all: its own COST (the filters split the
-    # executable's tests between two discoveries).
+    # The whole-pipeline sample is one of the two longest tests: its own COST (the filters split
+    # the executable's tests between two discoveries).
     gtest_discover_tests(${name} TEST_FILTER "*parameterize*" PROPERTIES LABELS slow TIMEOUT 3600
-                         COST 1800 DISCOVERY_TIMEOUT 60)
+                         COST 1300 DISCOVERY_TIMEOUT 60)
     gtest_discover_tests(${name} TEST_FILTER "-*parameterize*" PROPERTIES LABELS slow TIMEOUT 3600
                          COST 400 DISCOVERY_TIMEOUT 60)
   elseif(name MATCHES "_slow_")

@@ -5,8 +5,8 @@
 // every result is a ball, and the share that is genus 0 within the budget with Dice ≥ 0.97 is
 // at least what was measured (README). Then the whole pipeline with the default config
 // (param.method = auto) on a fixed sample (every fourth object of those with fewer than 30,000
-// voxels, files in name order, labels in STATS.tsv order: 102 objects, 20 CPU minutes measured on
-// a loaded core, so ~10 min on 2 cores); the whole set is
+// voxels, files in name order, labels in STATS.tsv order, less five lace-like sheets: 97 objects,
+// ~1,600 object-seconds measured in session 17); the whole set is
 // scripts/repair_shared_data.sh (hours). Per-object lines go to
 // $TMPDIR/voxsphere_repair_only.tsv and $TMPDIR/voxsphere_repair_shared_data.tsv.
 #include <gtest/gtest.h>
@@ -147,12 +147,19 @@ TEST(RepairSharedDataSlowTest, non_genus0_atlas_labels_become_genus0_and_paramet
     auto by_file = targets(root);
     if (by_file.empty()) GTEST_SKIP() << "../shared/data absent";
     // The sample: every fourth object of those with < 30,000 voxels (files by name, labels in
-    // STATS.tsv order).
+    // STATS.tsv order), less five of the six lace-like hippocampal sheets it holds (labels 6 and
+    // 106 of the hippocampus atlases: chi6 < -150, 150-290 handles, 21k-27k voxels). Measured in
+    // session 17: the six took 2,005 of the sample's 3,593 object-seconds (245-396 s each, all
+    // mapped with 0 flips); CI ran 69 minutes. hippocampus-whitematter brain1 label 6 (245 s)
+    // stays as their witness; the others are scripts/repair_shared_data.sh's (the whole set).
     size_t small = 0;
     for (auto& [file, list] : by_file) {
         std::vector<Target> kept;
+        const bool witness = file.find("hippocampus-whitematter_labels_brain1_") != std::string::npos;
         for (const auto& t : list)
-            if (t.filled < 30'000 && small++ % 4 == 0) kept.push_back(t);
+            if (t.filled < 30'000 && small++ % 4 == 0 &&
+                (t.chi6 >= -150 || t.filled <= 20'000 || witness))
+                kept.push_back(t);
         list = std::move(kept);
     }
     std::erase_if(by_file, [](const auto& f) { return f.second.empty(); });
@@ -243,10 +250,11 @@ TEST(RepairSharedDataSlowTest, non_genus0_atlas_labels_become_genus0_and_paramet
     std::printf("\n");
     // Measured (README, session 11 with the Dice budget and auto's retry): 96 of the 102 genus 0
     // with Dice >= 0.97 and 0 flips (6 over the budget, 0 with flips; without the retry 94 and 2
-    // with flips; session 10 with the 5 % budget: 90, 11, 1); asserted with one object of slack.
-    // The whole set is scripts/repair_shared_data.sh (README "Topology repair").
-    EXPECT_EQ(all.size(), size_t{102});
-    EXPECT_GE(good, 95);
+    // with flips; session 10 with the 5 % budget: 90, 11, 1); the 5 sheets left out since
+    // session 18 were among the good: 91 of 97, asserted with one object of slack. The whole set
+    // is scripts/repair_shared_data.sh (README "Topology repair").
+    EXPECT_EQ(all.size(), size_t{97});
+    EXPECT_GE(good, 90);
 }
 
 // auto's retry (auto.retry_untangle_rounds): the repaired lace-like atlas labels that kept
