@@ -88,7 +88,7 @@ struct Config {
         double below = 100.0;   ///< corners of triangles within this × the min ratio move
         double ceiling = 1e-2;  ///< … and below this ratio
         double min_gain = 1.1;  ///< stop after `patience` sweeps raising the min by less
-        int32_t patience = 1;
+        int32_t patience = 3;   ///< (1 in session 17; 3: issue #4's 37 criterion 33 -> 34)
     } relax;
     /// Coarse-to-fine hierarchy of Paper IV (stages/hierarchy.h; thesis §3.4).
     struct HierarchyCfg {

@@ -29,9 +29,11 @@ struct RelaxOptions {
     /// Measured on issue #4's 37 objects (README "Clusters"): a long relaxation (1.01, 3: up
     /// to 100 sweeps, ~1 move per vertex and sweep on the large clusters) leaves maps from which
     /// the optimizer stalls (hippocampus-subfields brain5 104: 13,094 moves, D_A 0.66 instead of
-    /// 0.050); stopping at the first sweep under 10 % (1,215 moves) keeps its 0.050.
+    /// 0.050); stopping at the first sweep under 10 % (1,215 moves) keeps its 0.050, and
+    /// stopping at the third such sweep in a row (session 18) meets the issue's criterion on one
+    /// object more (inia19 87) and on none fewer.
     double min_gain = 1.1;
-    int32_t patience = 1;
+    int32_t patience = 3;
 };
 
 struct RelaxReport {

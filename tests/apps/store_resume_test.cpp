@@ -93,7 +93,9 @@ TEST(StoreResumeTest, killed_runs_resume_to_the_uninterrupted_store) {
         ::kill(child.pid, SIGKILL);
         const int code = vt::wait_child(child);
         const bool finished = code != -SIGKILL;  // before the kill: nothing left to interrupt
-        if (finished) EXPECT_TRUE(code == 0 || code == 3) << code;
+        if (finished) {
+            EXPECT_TRUE(code == 0 || code == 3) << code;
+        }
         // The store opens, every committed object is whole, no object was committed twice.
         int64_t duplicates = -1;
         std::map<std::string, engine::ObjectRecord> now;
@@ -115,7 +117,9 @@ TEST(StoreResumeTest, killed_runs_resume_to_the_uninterrupted_store) {
     ASSERT_EQ(last.code, ref_code) << last.out;
     const std::string expect =
         ", " + std::to_string(committed_before) + " already in the store (";
-    if (committed_before > 0) EXPECT_NE(last.out.find(expect), std::string::npos) << last.out;
+    if (committed_before > 0) {
+        EXPECT_NE(last.out.find(expect), std::string::npos) << last.out;
+    }
     EXPECT_FALSE(fs::exists(io::parts_folder(store)));  // merged, parts deleted
     const io::StoreReader merged(store);
     EXPECT_EQ(merged.index().size(), 200u);  // the main file alone holds them all
