@@ -26,6 +26,7 @@ constexpr double kTinyFloor = 1e-300;
 constexpr size_t kGrain = 4096;
 
 using engine::cross;
+using engine::det3;
 using engine::dot;
 using engine::norm;
 using engine::sub;
@@ -34,7 +35,6 @@ using engine::Vec3;
 Vec3 at(std::span<const double> a, int64_t i) {
     return engine::load(a.data() + static_cast<size_t>(3 * i));
 }
-double det3(const Vec3& a, const Vec3& b, const Vec3& c) { return dot(a, cross(b, c)); }
 
 void check_mesh(const char* what, std::span<const double> vertices,
                 std::span<const int32_t> triangles) {

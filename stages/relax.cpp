@@ -15,6 +15,7 @@ namespace voxsphere::stages {
 namespace {
 
 using engine::cross;
+using engine::det3;
 using engine::dot;
 using engine::Vec3;
 
@@ -22,8 +23,6 @@ Vec3 at(std::span<const double> x, int32_t v) {
     return engine::load(&x[3 * static_cast<size_t>(v)]);
 }
 
-/// det of the matrix with columns a, b, c.
-double det3(const Vec3& a, const Vec3& b, const Vec3& c) { return dot(a, cross(b, c)); }
 
 /// Signed spherical area of the geodesic triangle (a, b, c): negative when det[a, b, c] ≤ 0 (a
 /// flip of DESIGN §6; a degenerate triangle counts as flipped, as in count_flips).

@@ -21,12 +21,9 @@ using engine::cross;
 using engine::dot;
 using engine::load;
 using engine::norm;
+using engine::signed_spherical_area;
 using engine::sub;
 using engine::Vec3;
-
-double signed_area(const Vec3& a, const Vec3& b, const Vec3& c) {
-    return engine::signed_spherical_area(a, b, c);
-}
 
 /// One region's patch: its triangles, and scratch indexed by vertex or triangle (reset after
 /// each use).
@@ -389,9 +386,9 @@ bool embed(std::span<const double> vertices, std::span<const int32_t> tri, Patch
     const auto area_of = [&](const std::vector<double>& pos) {
         double sum = 0.0;
         for (const int64_t t : patch.triangles())
-            sum += signed_area(load(&pos[3 * static_cast<size_t>(tri[3 * t])]),
-                               load(&pos[3 * static_cast<size_t>(tri[3 * t + 1])]),
-                               load(&pos[3 * static_cast<size_t>(tri[3 * t + 2])]));
+            sum += signed_spherical_area(load(&pos[3 * static_cast<size_t>(tri[3 * t])]),
+                                         load(&pos[3 * static_cast<size_t>(tri[3 * t + 1])]),
+                                         load(&pos[3 * static_cast<size_t>(tri[3 * t + 2])]));
         return sum;
     };
     const double area_before = area_of(u);
