@@ -53,6 +53,7 @@ nlohmann::json row_json(const io::IndexRow& r,
         j["optimize_solver"] = o.solver;
         j["optimize_termination"] = o.termination;
         j["optimize_iterations"] = o.iterations;
+        j["optimize_free_iterations"] = o.free_iterations;
         j["optimize_untangle_iterations"] = o.untangle_iterations;
         j["optimize_area_bound_iterations"] = o.area_bound_iterations;
         j["optimize_seconds"] = number(o.seconds);

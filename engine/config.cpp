@@ -106,6 +106,8 @@ std::vector<Field> fields(Config& c) {
         {"optimize.equalize_latitude", &c.optimize.equalize_latitude},
         {"optimize.untangle_iterations", &c.optimize.untangle_iterations},
         {"optimize.untangle_rounds", &c.optimize.untangle_rounds},
+        {"optimize.free_iterations", &c.optimize.free_iterations},
+        {"optimize.free_after", &c.optimize.free_after},
         {"optimize.untangle_weight_growth", &c.optimize.untangle_weight_growth},
         {"optimize.untangle_weights", &c.optimize.untangle_weights},
         {"optimize.max_iterations", &c.optimize.max_iterations},
@@ -379,6 +381,8 @@ void validate(const Config& c) {
         bad("optimize.restart_step_ratio", "must be in [0, 1)");
     if (o.untangle_iterations < 1) bad("optimize.untangle_iterations", "must be >= 1");
     if (o.untangle_rounds < 0) bad("optimize.untangle_rounds", "must be >= 0");
+    if (o.free_iterations < 0) bad("optimize.free_iterations", "must be >= 0");
+    if (o.free_after < 1) bad("optimize.free_after", "must be >= 1");
     if (!(o.untangle_weight_growth >= 1.0 && o.untangle_weight_growth <= 1e6))
         bad("optimize.untangle_weight_growth", "must be in [1, 1e6]");
     if (o.untangle_weights != "mean_value" && o.untangle_weights != "uniform")

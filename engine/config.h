@@ -88,7 +88,7 @@ struct Config {
         double below = 100.0;   ///< corners of triangles within this × the min ratio move
         double ceiling = 1e-2;  ///< … and below this ratio
         double min_gain = 1.1;  ///< stop after `patience` sweeps raising the min by less
-        int32_t patience = 3;   ///< (1 in session 17; 3: issue #4's 37 criterion 33 -> 34)
+        int32_t patience = 3;   ///< (1 in session 17; 3 since 18: README "Clusters")
     } relax;
     /// Coarse-to-fine hierarchy of Paper IV (stages/hierarchy.h; thesis §3.4).
     struct HierarchyCfg {
@@ -155,6 +155,12 @@ struct Config {
         double untangle_weight_growth = 10.0;
         bool untangle_reembed = true;
         std::string untangle_weights = "mean_value";  ///< mean_value | uniform
+        /// Free start: when the flip-free phase is still above converged_area_distortion after
+        /// free_after iterations, up to free_iterations L-BFGS iterations without the
+        /// feasibility test follow (flips allowed on the way, untangled after; 0 = off). README
+        /// "The optimizer", Free start.
+        int32_t free_iterations = 100;
+        int32_t free_after = 100;
         int32_t max_iterations = 1000;
         double relative_decrease = 1e-3;     ///< stop when decrease_window iterations gain less (relative)
         int32_t decrease_window = 10;

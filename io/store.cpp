@@ -326,6 +326,7 @@ const Schema& schema() {
          VS_COL("latitude_iterations", latitude_report.iterations),
          VS_COL("longitude_iterations", longitude_report.iterations),
          VS_COL("optimize_iterations", optimize.iterations),
+         VS_COL("optimize_free_iterations", optimize.free_iterations),
          VS_COL("optimize_untangle_iterations", optimize.untangle_iterations),
          VS_COL("optimize_area_bound_iterations", optimize.area_bound_iterations),
          VS_COL("clusters", clusters.clusters), VS_COL("clusters_after", clusters.clusters_after),

@@ -12,7 +12,7 @@
 
 namespace voxsphere::io {
 
-inline constexpr int32_t kStoreFormatVersion = 8;  ///< 2: optimization columns; 3: area-bound finish; 4: hierarchy and auto columns; 5: run provenance (metadata, rank, host), generation and config hash; 6: cluster_reembedded; 7: cluster_resolved; 8: cluster_relaxed
+inline constexpr int32_t kStoreFormatVersion = 9;  ///< 2: optimization columns; 3: area-bound finish; 4: hierarchy and auto columns; 5: run provenance (metadata, rank, host), generation and config hash; 6: cluster_reembedded; 7: cluster_resolved; 8: cluster_relaxed; 9: optimize_free_iterations
 
 /// One row of the object index table.
 struct IndexRow {

@@ -172,6 +172,8 @@ OptimizeOptions optimize_options(const engine::Config::Optimize& c) {
     o.equalize_latitude = c.equalize_latitude;
     o.untangle_iterations = c.untangle_iterations;
     o.untangle_rounds = c.untangle_rounds;
+    o.free_iterations = c.free_iterations;
+    o.free_after = c.free_after;
     o.untangle_weight_growth = c.untangle_weight_growth;
     reembed_weights_from_string(c.untangle_weights.c_str(), o.reembed.weights);
     return o;
@@ -860,6 +862,10 @@ struct PhaseResult {
 
 struct PhaseLimits {
     bool untangle = false;  ///< stop at the first flip-free iterate; no feasibility test
+    /// Free start (with `untangle`): no feasibility test either, but the phase runs on through
+    /// flip-free iterates; it stops at the first one with D_A ≤ converged_area_distortion (or
+    /// by the limits and the stall rule).
+    bool free_start = false;
     /// The area-bound finish follows: a plateau above converged_area_distortion ends the phase
     /// (the finish's area objective takes it on) instead of waiting for the stall rule.
     bool plateau_exit = false;
@@ -884,7 +890,8 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
     int64_t flips = 0;
     double f = space.evaluate(p, g.data(), flips);
     ++r.evaluations;
-    if (limits.untangle && flips == 0) return r.message = "untangled: no flipped triangle", r;
+    if (limits.untangle && !limits.free_start && flips == 0)
+        return r.message = "untangled: no flipped triangle", r;
     constexpr double kArmijo = 1e-4;
     constexpr int kPatience = 5;
     int small_steps = 0;
@@ -1019,7 +1026,16 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
         p.swap(trial);
         g.swap(g_trial);
         f = f_trial;
-        if (limits.untangle && flips == 0) return r.message = "untangled: no flipped triangle", r;
+        if (limits.untangle && !limits.free_start && flips == 0)
+            return r.message = "untangled: no flipped triangle", r;
+        const auto k = static_cast<size_t>(r.iterations);
+        recent[k % (window + 1)] = f;
+        // The free start hands over at its first flip-free iterate within the converged area
+        // distortion: the flip-free phase finishes from there (without this, easy objects spent
+        // all free_iterations: the 1:20 bar 101 iterations instead of 30).
+        if (limits.free_start && flips == 0 && o.converged_area_distortion > 0.0 &&
+            space.energy().area_distortion(space.positions(p)) <= o.converged_area_distortion)
+            return r.message = "flip-free within the converged area distortion", r;
         // Stall (any phase): 5 iterations in a row each gained less than stall_relative_decrease
         // (a step cut short by a nearly flipping triangle can gain little once).
         small_steps =
@@ -1032,8 +1048,6 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
             // stopped changing; the D_A condition keeps a clustered map, whose steps stay short
             // for a while before its clusters open, from stopping on that plateau (README,
             // "Stopping rule").
-            const auto k = static_cast<size_t>(r.iterations);
-            recent[k % (window + 1)] = f;
             if (k >= window &&
                 recent[(k - window) % (window + 1)] - f < o.relative_decrease * std::abs(f)) {
                 const double da = o.converged_area_distortion <= 0.0
@@ -1340,24 +1354,29 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
     int64_t flips = 0;
     report.objective_before = space.evaluate(p, nullptr, flips);
 
-    const auto run_phase = [&](MapEnergy& en, Space& sp, bool untangle, int32_t iteration_cap) {
+    const auto run_phase = [&](MapEnergy& en, Space& sp, bool untangle, int32_t iteration_cap,
+                               bool free_start = false) {
         PhaseLimits limits;
         limits.untangle = untangle;
+        limits.free_start = free_start;
         limits.plateau_exit = !untangle && options.area_bound > 0.0 &&
                               options.objective != Objective::area;
         en.set_barrier(!untangle && options.barrier_weight > 0.0);
         limits.max_iterations = std::min(iteration_cap, options.max_iterations - report.iterations);
         limits.seconds = options.time_budget - budget.seconds();
-        if (limits.max_iterations <= 0 || limits.seconds <= 0.0) return;
+        if (limits.max_iterations <= 0 || limits.seconds <= 0.0) return PhaseResult{};
         const PhaseResult r =
             options.solver == Solver::lbfgs
                 ? lbfgs(sp, p, options, limits, pre.get())
                 : ceres_lbfgs(sp, p, options, limits, options.variables == Variables::tangent);
         report.iterations += r.iterations;
         report.evaluations += r.evaluations;
-        if (untangle) report.untangle_iterations += r.iterations;
-        report.termination += std::string(report.termination.empty() ? "" : "; ") +
-                              (untangle ? "untangle: " : "optimize: ") + r.message;
+        if (free_start) report.free_iterations += r.iterations;
+        else if (untangle) report.untangle_iterations += r.iterations;
+        const char* phase = free_start ? "free start: " : untangle ? "untangle: " : "optimize: ";
+        report.termination +=
+            std::string(report.termination.empty() ? "" : "; ") + phase + r.message;
+        return r;
     };
     // Untangling (README "The optimizer"): L-BFGS on the constraint-pulled objective, in rounds
     // of at most `untangle_iterations`; after a round with flips left, the regions still tangled
@@ -1383,6 +1402,31 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
                               std::to_string(flips) + " flips left";
     };
     constexpr int32_t kAll = std::numeric_limits<int32_t>::max();
+    // Free start (ours, README "The optimizer", Free start): a flip-free start whose flip-free
+    // phase is still above converged_area_distortion after `free_after` iterations gets at most
+    // `free_iterations` of L-BFGS without the feasibility test and the barrier — the orientation
+    // constraint term alone holds triangles back, so the map may pass through transient flips
+    // on its way; what is flipped at its end is untangled as any tangled start (the rounds
+    // below, the last capped at untangle_iterations too). The flip-free phase alone crawls from
+    // strongly non-uniform starts: its line search stops at the first flip along every
+    // direction, and its L-BFGS memory keeps being dropped (issue #4's misses: hippocampus-
+    // whitematter brain2 label 33 from Paper III's map, D_A 0.92 → 0.43 in 1,500 iterations).
+    // Not from the start: on easy maps the detour through flips costs more than it gains (the
+    // 1:20 bar: 101 iterations instead of 30). Tangled at the end anyway: back to where the free
+    // start began, and the flip-free phase goes on from there as without it.
+    bool free_start = false, flip_free_done = false;
+    std::vector<double> start_point;
+    if (flips == 0 && options.free_iterations > 0 && options.solver == Solver::lbfgs) {
+        const PhaseResult r = run_phase(energy, space, false, options.free_after);
+        flip_free_done = r.iterations < options.free_after;  // stopped by its own rule or budget
+        free_start = !flip_free_done &&
+                     energy.area_distortion(space.positions(p)) > options.converged_area_distortion;
+        if (free_start) {
+            start_point = p;
+            run_phase(energy, space, true, options.free_iterations, true);
+            flips = energy.count_flips(space.positions(p));
+        }
+    }
     OptimizeOptions pull = options;
     std::unique_ptr<MapEnergy> pull_energy;  // only once μ has grown (a copy of the scratch)
     std::unique_ptr<Space> pull_space;
@@ -1395,7 +1439,8 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
         }
         MapEnergy& pull_en = pull_energy ? *pull_energy : energy;
         Space& pull_sp = pull_space ? *pull_space : space;
-        run_phase(pull_en, pull_sp, true, more ? options.untangle_iterations : kAll);
+        run_phase(pull_en, pull_sp, true,
+                  more || free_start ? options.untangle_iterations : kAll);
         flips = energy.count_flips(space.positions(p));
         if (flips == 0 || !more || report.iterations >= options.max_iterations ||
             budget.seconds() >= options.time_budget)
@@ -1405,7 +1450,14 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
     }
     pull_space.reset();
     pull_energy.reset();
-    if (flips == 0) run_phase(energy, space, false, kAll);
+    if (free_start && flips > 0) {
+        p.swap(start_point);
+        report.termination += "; " + std::to_string(flips) +
+                              " flips left after the free start: back to where it began";
+        flips = 0;
+    }
+    start_point = {};
+    if (flips == 0 && !flip_free_done) run_phase(energy, space, false, kAll);
     if (report.termination.empty()) report.termination = "no iteration budget";
     // A large object's L-BFGS vectors go back to the kernel before the metrics allocate theirs
     // (heap fragments of #V×3 doubles do not fit #E-sized arrays: the peak grew by 90 B per

@@ -85,6 +85,16 @@ struct OptimizeOptions {
     /// next round's μ is `untangle_weight_growth` times larger. After `untangle_rounds` rounds
     /// the last one runs on the rest of the budget (0 rounds: the single untangle phase).
     int32_t untangle_rounds = 0;
+    /// Free start (README "The optimizer", Free start): when the flip-free phase from a
+    /// flip-free start has run `free_after` iterations and D_A is still above
+    /// converged_area_distortion, at most `free_iterations` L-BFGS iterations follow as if
+    /// untangling (no feasibility test, no barrier: the orientation constraint term alone holds
+    /// triangles back), on through flip-free iterates until one has D_A within
+    /// converged_area_distortion or the flip-free convergence rule holds; flips at its end are
+    /// untangled in the rounds (each at most untangle_iterations); flips left after them: back
+    /// to where the free start began. Then the flip-free phase goes on (0 = off).
+    int32_t free_iterations = 0;
+    int32_t free_after = 100;
     int32_t untangle_iterations = 100;
     double untangle_weight_growth = 1.0;
     bool untangle_reembed = false;

@@ -30,8 +30,9 @@ struct RelaxOptions {
     /// to 100 sweeps, ~1 move per vertex and sweep on the large clusters) leaves maps from which
     /// the optimizer stalls (hippocampus-subfields brain5 104: 13,094 moves, D_A 0.66 instead of
     /// 0.050); stopping at the first sweep under 10 % (1,215 moves) keeps its 0.050, and
-    /// stopping at the third such sweep in a row (session 18) meets the criterion on one
-    /// object more (inia19 87) and on none fewer.
+    /// stopping at the third such sweep in a row (session 18) raises inia19 87's Paper III gain
+    /// to 1.4e4 (its map keeps 1 flip, so the criterion's count stays 33: session 18 counted it
+    /// by the optimized map's flips, a mistake found in session 19) and lowers none.
     double min_gain = 1.1;
     int32_t patience = 3;
 };

@@ -383,6 +383,59 @@ TEST(OptimizeTest, every_variant_keeps_a_flip_free_map_flip_free) {
     }
 }
 
+TEST(OptimizeTest, free_start_opens_maps_the_flip_free_phase_crawls_on) {
+    // The stress set's eight arms from Paper III's map (flip-free, D_A 2.9) and its hand from the
+    // harmonic map (flip-free, D_A 4.3): the flip-free phase alone crawled (D_A 2.50 and 0.101
+    // after 1,500 iterations, default config, README "The optimizer", Free start); with the
+    // free start both end flip-free within the converged area distortion. The 1:20 bar
+    // converges before free_after and is not touched (bit-identical).
+    struct Case {
+        const char* id;
+        const char* method;
+        bool crawls;
+    };
+    const engine::Config defaults;
+    for (const Case& c : {Case{"eight_arms", "convex", true}, Case{"hand", "harmonic", true},
+                          Case{"bar_1x20", "harmonic", false}}) {
+        SCOPED_TRACE(c.id);
+        engine::ObjectRecord r;
+        engine::Config initial;
+        initial.param.method = c.method;
+        initial.optimize.enabled = false;
+        initial.sh.degree = 1;
+        initial.sh.error_degrees = {1};
+        for (auto& p : engine::stress_phantoms())
+            if (p.id == c.id) stages::run_pipeline(p.image, 0, initial, r);
+        ASSERT_TRUE(r.failed_stage.empty()) << r.reason;
+        ASSERT_FALSE(r.sphere.empty());
+        OptimizeOptions o = stages::optimize_options(defaults.optimize);
+        o.time_budget = 1e9;  // iteration limits only
+        const auto run = [&](int32_t free_iterations, std::vector<double>& map) {
+            o.free_iterations = free_iterations;
+            map = r.sphere;
+            return stages::optimize_map(r.surface.vertices, r.surface.triangles, map, o);
+        };
+        std::vector<double> plain_map, free_map;
+        const auto plain = run(0, plain_map), free = run(100, free_map);
+        EXPECT_EQ(plain.before.flips, 0);
+        EXPECT_EQ(plain.free_iterations, 0);
+        EXPECT_EQ(plain.after.flips, 0);
+        EXPECT_EQ(free.after.flips, 0) << free.termination;
+        EXPECT_LE(free.after.area_distortion, o.converged_area_distortion) << free.termination;
+        if (c.crawls) {
+            EXPECT_GT(free.free_iterations, 0) << free.termination;
+            EXPECT_NE(free.termination.find("free start: "), std::string::npos);
+            EXPECT_GT(plain.after.area_distortion, 2.0 * o.converged_area_distortion)
+                << "the flip-free phase no longer crawls here: " << plain.termination;
+            EXPECT_LT(free.iterations, plain.iterations);
+        } else {
+            EXPECT_EQ(free.free_iterations, 0) << free.termination;
+            EXPECT_EQ(free.iterations, plain.iterations);
+            EXPECT_EQ(free_map, plain_map);
+        }
+    }
+}
+
 TEST(OptimizeTest, stopping_rules) {
     auto f = fixture(3, 0.3, 5);
     OptimizeOptions o;
