@@ -78,7 +78,7 @@ struct OptimizeReport {
     std::string solver;               ///< lbfgs | ceres
     std::string termination;          ///< why each phase stopped
     int32_t iterations = 0;           ///< both phases
-    int32_t free_iterations = 0;      ///< free start (0 when off or the start had flips)
+    int32_t free_iterations = 0;      ///< free start (0 when not taken)
     int32_t untangle_iterations = 0;  ///< untangling (0 when nothing was ever flipped)
     int32_t area_bound_iterations = 0;  ///< area-bound finish (0 when not needed or off)
     int64_t evaluations = 0;          ///< objective + gradient evaluations

@@ -90,7 +90,7 @@ struct OptimizeOptions {
     /// converged_area_distortion, at most `free_iterations` L-BFGS iterations follow as if
     /// untangling (no feasibility test, no barrier: the orientation constraint term alone holds
     /// triangles back), on through flip-free iterates until one has D_A within
-    /// converged_area_distortion or the flip-free convergence rule holds; flips at its end are
+    /// converged_area_distortion (or the limits or the stall rule end it); flips at its end are
     /// untangled in the rounds (each at most untangle_iterations); flips left after them: back
     /// to where the free start began. Then the flip-free phase goes on (0 = off).
     int32_t free_iterations = 0;

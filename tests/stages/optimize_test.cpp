@@ -5,6 +5,7 @@
 #include <tbb/task_arena.h>
 
 #include <cmath>
+#include <cstdio>
 #include <random>
 
 #include "engine/config.h"
@@ -384,10 +385,11 @@ TEST(OptimizeTest, every_variant_keeps_a_flip_free_map_flip_free) {
 }
 
 TEST(OptimizeTest, free_start_opens_maps_the_flip_free_phase_crawls_on) {
-    // The stress set's eight arms from Paper III's map (flip-free, D_A 2.9) and its hand from the
-    // harmonic map (flip-free, D_A 4.3): the flip-free phase alone crawled (D_A 2.50 and 0.101
-    // after 1,500 iterations, default config, README "The optimizer", Free start); with the
-    // free start both end flip-free within the converged area distortion. The 1:20 bar
+    // The stress set's eight arms from Paper III's map (flip-free, D_A 2.9) and its hand from
+    // Paper II's (flip-free, D_A 2.4): the flip-free phase alone crawled (D_A 2.50 and 0.639
+    // after 1,500 iterations, default config, README "The optimizer", Free start; here, with
+    // 500 + 300, 2.59 and 1.09); with the free start both end flip-free within the converged
+    // area distortion (0.049 in 467 and 442 iterations, 2026-12-15). The 1:20 bar
     // converges before free_after and is not touched (bit-identical).
     struct Case {
         const char* id;
@@ -395,7 +397,7 @@ TEST(OptimizeTest, free_start_opens_maps_the_flip_free_phase_crawls_on) {
         bool crawls;
     };
     const engine::Config defaults;
-    for (const Case& c : {Case{"eight_arms", "convex", true}, Case{"hand", "harmonic", true},
+    for (const Case& c : {Case{"eight_arms", "convex", true}, Case{"hand", "cluster_resolve", true},
                           Case{"bar_1x20", "harmonic", false}}) {
         SCOPED_TRACE(c.id);
         engine::ObjectRecord r;
@@ -410,6 +412,8 @@ TEST(OptimizeTest, free_start_opens_maps_the_flip_free_phase_crawls_on) {
         ASSERT_FALSE(r.sphere.empty());
         OptimizeOptions o = stages::optimize_options(defaults.optimize);
         o.time_budget = 1e9;  // iteration limits only
+        o.max_iterations = 500;  // (1,000 by default: the plain runs' cost, 77 s under ASan)
+        o.area_bound_iterations = 300;
         const auto run = [&](int32_t free_iterations, std::vector<double>& map) {
             o.free_iterations = free_iterations;
             map = r.sphere;
@@ -417,6 +421,9 @@ TEST(OptimizeTest, free_start_opens_maps_the_flip_free_phase_crawls_on) {
         };
         std::vector<double> plain_map, free_map;
         const auto plain = run(0, plain_map), free = run(100, free_map);
+        std::printf("[ free     ] %s: without D_A %.3f in %d iterations, with %.3f in %d\n", c.id,
+                    plain.after.area_distortion, plain.iterations, free.after.area_distortion,
+                    free.iterations);
         EXPECT_EQ(plain.before.flips, 0);
         EXPECT_EQ(plain.free_iterations, 0);
         EXPECT_EQ(plain.after.flips, 0);
