@@ -1402,61 +1402,61 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
                               std::to_string(flips) + " flips left";
     };
     constexpr int32_t kAll = std::numeric_limits<int32_t>::max();
-    // Free start (ours, README "The optimizer", Free start): a flip-free start whose flip-free
-    // phase is still above converged_area_distortion after `free_after` iterations gets at most
-    // `free_iterations` of L-BFGS without the feasibility test and the barrier — the orientation
-    // constraint term alone holds triangles back, so the map may pass through transient flips
-    // on its way; what is flipped at its end is untangled as any tangled start (the rounds
-    // below, the last capped at untangle_iterations too). The flip-free phase alone crawls from
-    // strongly non-uniform starts: its line search stops at the first flip along every
+    // Untangling rounds (above); `capped`: the last round too stops at untangle_iterations.
+    const auto run_untangling = [&](bool capped) {
+        OptimizeOptions pull = options;
+        std::unique_ptr<MapEnergy> pull_energy;  // only once μ has grown (a copy of the scratch)
+        std::unique_ptr<Space> pull_space;
+        for (int32_t round = 0; flips > 0; ++round) {
+            const bool more = round < options.untangle_rounds;
+            if (pull.constraint_weight != options.constraint_weight) {
+                pull_space.reset();
+                pull_energy = std::make_unique<MapEnergy>(vertices, triangles, pull);
+                pull_space = std::make_unique<Space>(*pull_energy, options.variables);
+            }
+            MapEnergy& pull_en = pull_energy ? *pull_energy : energy;
+            Space& pull_sp = pull_space ? *pull_space : space;
+            run_phase(pull_en, pull_sp, true,
+                      more || capped ? options.untangle_iterations : kAll);
+            flips = energy.count_flips(space.positions(p));
+            if (flips == 0 || !more || report.iterations >= options.max_iterations ||
+                budget.seconds() >= options.time_budget)
+                break;
+            if (options.untangle_reembed) reembed_now(pull_sp);
+            pull.constraint_weight *= options.untangle_weight_growth;
+        }
+    };
+    run_untangling(false);
+    // Free start (ours, README "The optimizer", Free start): a flip-free phase (from a flip-free
+    // start or after untangling) still above converged_area_distortion after `free_after`
+    // iterations gets at most `free_iterations` of L-BFGS without the feasibility test and the
+    // barrier — the orientation constraint term alone holds triangles back, so the map may pass
+    // through transient flips on its way; what is flipped at its end is untangled in rounds
+    // again (the last capped at untangle_iterations too). The flip-free phase alone crawls from
+    // strongly non-uniform maps: its line search stops at the first flip along every
     // direction, and its L-BFGS memory keeps being dropped (issue #4's misses: hippocampus-
     // whitematter brain2 label 33 from Paper III's map, D_A 0.92 → 0.43 in 1,500 iterations).
-    // Not from the start: on easy maps the detour through flips costs more than it gains (the
-    // 1:20 bar: 101 iterations instead of 30). Tangled at the end anyway: back to where the free
-    // start began, and the flip-free phase goes on from there as without it.
-    bool free_start = false, flip_free_done = false;
-    std::vector<double> start_point;
+    // Not from the first iteration: on easy maps the detour through flips costs more than it
+    // gains (the 1:20 bar: 101 iterations instead of 30). Tangled at the end anyway: back to
+    // where the free start began, and the flip-free phase goes on from there as without it.
+    bool flip_free_done = false;
     if (flips == 0 && options.free_iterations > 0 && options.solver == Solver::lbfgs) {
         const PhaseResult r = run_phase(energy, space, false, options.free_after);
         flip_free_done = r.iterations < options.free_after;  // stopped by its own rule or budget
-        free_start = !flip_free_done &&
-                     energy.area_distortion(space.positions(p)) > options.converged_area_distortion;
-        if (free_start) {
-            start_point = p;
+        if (!flip_free_done &&
+            energy.area_distortion(space.positions(p)) > options.converged_area_distortion) {
+            std::vector<double> start_point = p;
             run_phase(energy, space, true, options.free_iterations, true);
             flips = energy.count_flips(space.positions(p));
+            run_untangling(true);
+            if (flips > 0) {
+                p.swap(start_point);
+                report.termination += "; " + std::to_string(flips) +
+                                      " flips left after the free start: back to where it began";
+                flips = 0;
+            }
         }
     }
-    OptimizeOptions pull = options;
-    std::unique_ptr<MapEnergy> pull_energy;  // only once μ has grown (a copy of the scratch)
-    std::unique_ptr<Space> pull_space;
-    for (int32_t round = 0; flips > 0; ++round) {
-        const bool more = round < options.untangle_rounds;
-        if (pull.constraint_weight != options.constraint_weight) {
-            pull_space.reset();
-            pull_energy = std::make_unique<MapEnergy>(vertices, triangles, pull);
-            pull_space = std::make_unique<Space>(*pull_energy, options.variables);
-        }
-        MapEnergy& pull_en = pull_energy ? *pull_energy : energy;
-        Space& pull_sp = pull_space ? *pull_space : space;
-        run_phase(pull_en, pull_sp, true,
-                  more || free_start ? options.untangle_iterations : kAll);
-        flips = energy.count_flips(space.positions(p));
-        if (flips == 0 || !more || report.iterations >= options.max_iterations ||
-            budget.seconds() >= options.time_budget)
-            break;
-        if (options.untangle_reembed) reembed_now(pull_sp);
-        pull.constraint_weight *= options.untangle_weight_growth;
-    }
-    pull_space.reset();
-    pull_energy.reset();
-    if (free_start && flips > 0) {
-        p.swap(start_point);
-        report.termination += "; " + std::to_string(flips) +
-                              " flips left after the free start: back to where it began";
-        flips = 0;
-    }
-    start_point = {};
     if (flips == 0 && !flip_free_done) run_phase(energy, space, false, kAll);
     if (report.termination.empty()) report.termination = "no iteration budget";
     // A large object's L-BFGS vectors go back to the kernel before the metrics allocate theirs

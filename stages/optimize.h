@@ -85,9 +85,9 @@ struct OptimizeOptions {
     /// next round's μ is `untangle_weight_growth` times larger. After `untangle_rounds` rounds
     /// the last one runs on the rest of the budget (0 rounds: the single untangle phase).
     int32_t untangle_rounds = 0;
-    /// Free start (README "The optimizer", Free start): when the flip-free phase from a
-    /// flip-free start has run `free_after` iterations and D_A is still above
-    /// converged_area_distortion, at most `free_iterations` L-BFGS iterations follow as if
+    /// Free start (README "The optimizer", Free start): when the flip-free phase (from a
+    /// flip-free start or after untangling) has run `free_after` iterations and D_A is still
+    /// above converged_area_distortion, at most `free_iterations` L-BFGS iterations follow as if
     /// untangling (no feasibility test, no barrier: the orientation constraint term alone holds
     /// triangles back), on through flip-free iterates until one has D_A within
     /// converged_area_distortion (or the limits or the stall rule end it); flips at its end are
