@@ -72,6 +72,8 @@ std::vector<Field> fields(Config& c) {
         {"relax.ceiling", &c.relax.ceiling},
         {"relax.min_gain", &c.relax.min_gain},
         {"relax.patience", &c.relax.patience},
+        {"relax.joint_vertices", &c.relax.joint_vertices},
+        {"relax.joint_rings", &c.relax.joint_rings},
         {"hierarchy.clusters", &c.hierarchy.clusters},
         {"hierarchy.base_vertices", &c.hierarchy.base_vertices},
         {"hierarchy.level_fraction", &c.hierarchy.level_fraction},
@@ -353,6 +355,10 @@ void validate(const Config& c) {
         bad("relax.ceiling", "must be in (0, 1e12]");
     if (!(c.relax.min_gain >= 1.0)) bad("relax.min_gain", "must be >= 1");
     if (c.relax.patience < 1) bad("relax.patience", "must be >= 1");
+    if (c.relax.joint_vertices < 0 || c.relax.joint_vertices > 1000)
+        bad("relax.joint_vertices", "must be in [0, 1000]");
+    if (c.relax.joint_rings < 0 || c.relax.joint_rings > 10)
+        bad("relax.joint_rings", "must be in [0, 10]");
     if (c.convex.resolve_patience < 1) bad("convex.resolve_patience", "must be >= 1");
     if (!(c.convex.refine_cap > 1.0 && c.convex.refine_cap <= 1e6))
         bad("convex.refine_cap", "must be in (1, 1e6]");

@@ -89,6 +89,8 @@ struct Config {
         double ceiling = 1e-2;  ///< … and below this ratio
         double min_gain = 1.1;  ///< stop after `patience` sweeps raising the min by less
         int32_t patience = 3;   ///< (1 in session 17; 3 since 18: README "Clusters")
+        int32_t joint_vertices = 24;  ///< joint moves of the flips left (0: off; session 20)
+        int32_t joint_rings = 1;      ///< … the flips' corners and up to this many rings more
     } relax;
     /// Coarse-to-fine hierarchy of Paper IV (stages/hierarchy.h; thesis §3.4).
     struct HierarchyCfg {

@@ -245,6 +245,8 @@ bool relax_record_map(const engine::Config& config, engine::ObjectRecord& record
     o.ceiling = config.relax.ceiling;
     o.min_gain = config.relax.min_gain;
     o.patience = config.relax.patience;
+    o.joint_vertices = config.relax.joint_vertices;
+    o.joint_rings = config.relax.joint_rings;
     const auto& surface = record.surface;
     c.relaxed = relax_min_area_ratio(surface.vertices, surface.triangles, record.sphere, o).moves;
     if (c.relaxed == 0) return false;

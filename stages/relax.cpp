@@ -7,6 +7,8 @@
 #include <numbers>
 #include <string>
 
+#include <Eigen/Dense>
+
 #include "engine/errors.h"
 #include "engine/vec3.h"
 #include "stages/metrics.h"
@@ -76,6 +78,148 @@ bool max_min_position(std::span<const std::array<double, 4>> rows, double& p1, d
             }
     s = best;
     return found;
+}
+
+double joint_max_min(std::span<const int32_t> free, std::span<const int32_t> touched,
+                     std::span<const double> target, std::vector<double>& sphere,
+                     int32_t stages) {
+    const size_t k = free.size(), m = touched.size() / 3;
+    const auto n = static_cast<Eigen::Index>(2 * k + 1);  // (p, s): s is the last variable
+    // Each corner's free vertex (or −1: it stays where it is).
+    std::vector<int32_t> local(touched.size(), -1);
+    for (size_t c = 0; c < touched.size(); ++c)
+        if (const auto it = std::find(free.begin(), free.end(), touched[c]); it != free.end())
+            local[c] = static_cast<int32_t>(it - free.begin());
+    // Coordinates p in the tangent planes at `base`, rebased at every Newton iteration (so a
+    // vertex is not held to the hemisphere around its start).
+    std::vector<Vec3> base(k), e1(k), e2(k), y(k);
+    std::vector<double> norm(k);
+    auto rebase = [&](std::span<const Vec3> points) {
+        for (size_t i = 0; i < k; ++i) {
+            const Vec3 x = points[i];
+            base[i] = x;
+            const Vec3 seed = std::fabs(x[0]) < 0.6 ? Vec3{1, 0, 0} : Vec3{0, 1, 0};
+            e1[i] = cross(seed, x);
+            const double l = std::sqrt(dot(e1[i], e1[i]));
+            for (double& c : e1[i]) c /= l;
+            e2[i] = cross(x, e1[i]);
+        }
+    };
+    for (size_t i = 0; i < k; ++i) y[i] = at(sphere, free[i]);
+    rebase(y);
+    Eigen::VectorXd r(static_cast<Eigen::Index>(m));
+    // Per triangle the gradient of r_t in its (up to 3) free corners' tangent coordinates.
+    std::vector<std::array<double, 6>> grad(m);
+    auto evaluate = [&](const Eigen::VectorXd& z, bool gradient) {
+        for (size_t i = 0; i < k; ++i) {
+            Vec3 q;
+            for (int d = 0; d < 3; ++d)
+                q[d] = base[i][d] + z[2 * i] * e1[i][d] + z[2 * i + 1] * e2[i][d];
+            norm[i] = std::sqrt(dot(q, q));
+            for (int d = 0; d < 3; ++d) y[i][d] = q[d] / norm[i];
+        }
+        for (size_t t = 0; t < m; ++t) {
+            std::array<Vec3, 3> u;
+            for (int j = 0; j < 3; ++j) {
+                const int32_t l = local[3 * t + j];
+                u[j] = l >= 0 ? y[l] : at(sphere, touched[3 * t + j]);
+            }
+            const double det = det3(u[0], u[1], u[2]);
+            const double den = 1.0 + dot(u[0], u[1]) + dot(u[1], u[2]) + dot(u[2], u[0]);
+            r[static_cast<Eigen::Index>(t)] = 2.0 * std::atan2(det, den) / target[t];
+            if (!gradient) continue;
+            // ∂E/∂u_a = 2(den·(u_b × u_c) − det·(u_b + u_c))/(det² + den²), cyclically.
+            const double q = 2.0 / ((det * det + den * den) * target[t]);
+            for (int j = 0; j < 3; ++j) {
+                const int32_t l = local[3 * t + j];
+                if (l < 0) {
+                    grad[t][2 * j] = grad[t][2 * j + 1] = 0.0;
+                    continue;
+                }
+                const Vec3& b = u[(j + 1) % 3];
+                const Vec3& c = u[(j + 2) % 3];
+                const Vec3 bc = cross(b, c);
+                Vec3 g;
+                for (int d = 0; d < 3; ++d) g[d] = q * (den * bc[d] - det * (b[d] + c[d]));
+                // Through the projection y = q/|q|: (I − y yᵀ)/|q|, then onto e1, e2.
+                const double gy = dot(g, y[l]);
+                for (int d = 0; d < 3; ++d) g[d] = (g[d] - gy * y[l][d]) / norm[l];
+                grad[t][2 * j] = dot(g, e1[l]);
+                grad[t][2 * j + 1] = dot(g, e2[l]);
+            }
+        }
+    };
+    Eigen::VectorXd z = Eigen::VectorXd::Zero(n);
+    evaluate(z, false);
+    const double start = m > 0 ? r.minCoeff() : 0.0;
+    if (m == 0 || !std::isfinite(start)) return start;
+    const double scale = std::max(1.0, std::fabs(start));
+    z[n - 1] = start - 0.1 * scale;
+    double mu = 0.1 * scale;
+    auto barrier = [&](double s) {  // after evaluate(): −s − μ Σ ln(r_t − s), +∞ if infeasible
+        double f = -s;
+        for (size_t t = 0; t < m; ++t) {
+            const double g = r[static_cast<Eigen::Index>(t)] - s;
+            if (!(g > 0.0)) return std::numeric_limits<double>::infinity();
+            f -= mu * std::log(g);
+        }
+        return f;
+    };
+    Eigen::MatrixXd hessian(n, n);
+    Eigen::VectorXd gradient(n), trial(n);
+    std::array<Eigen::Index, 7> index;
+    std::array<double, 7> row;
+    for (int32_t stage = 0; stage < stages; ++stage, mu *= 0.1) {
+        for (int iteration = 0; iteration < 60; ++iteration) {
+            rebase(y);  // y: the positions at z, which become p = 0
+            z.head(n - 1).setZero();
+            evaluate(z, true);
+            const double f = barrier(z[n - 1]);
+            hessian.setZero();
+            gradient.setZero();
+            gradient[n - 1] = -1.0;
+            for (size_t t = 0; t < m; ++t) {
+                // a = ∇(r_t − s) (sparse: the free corners' coordinates and s).
+                const double g = r[static_cast<Eigen::Index>(t)] - z[n - 1];
+                int nz = 0;
+                for (int j = 0; j < 3; ++j)
+                    if (const int32_t l = local[3 * t + j]; l >= 0)
+                        for (int d = 0; d < 2; ++d) {
+                            index[nz] = 2 * l + d;
+                            row[nz++] = grad[t][2 * j + d];
+                        }
+                index[nz] = n - 1;
+                row[nz++] = -1.0;
+                for (int i = 0; i < nz; ++i) {
+                    gradient[index[i]] -= mu * row[i] / g;
+                    for (int j = 0; j < nz; ++j)
+                        hessian(index[i], index[j]) += mu * row[i] * row[j] / (g * g);
+                }
+            }
+            hessian.diagonal().array() += 1e-12 * (hessian.trace() / static_cast<double>(n));
+            const Eigen::VectorXd step = hessian.ldlt().solve(-gradient);
+            const double decrement = -gradient.dot(step);
+            if (!(decrement > 1e-12 * std::max(1.0, std::fabs(f)))) break;
+            bool accepted = false;
+            for (double t = 1.0; t > 1e-12; t *= 0.5) {
+                trial = z + t * step;
+                evaluate(trial, false);
+                if (barrier(trial[n - 1]) <= f - 1e-4 * t * decrement) {
+                    accepted = true;
+                    break;
+                }
+            }
+            if (!accepted) {
+                evaluate(z, false);  // y back at z
+                break;
+            }
+            z = trial;
+        }
+    }
+    evaluate(z, false);
+    for (size_t i = 0; i < k; ++i)
+        for (int d = 0; d < 3; ++d) sphere[3 * static_cast<size_t>(free[i]) + d] = y[i][d];
+    return r.minCoeff();
 }
 
 RelaxReport relax_min_area_ratio(std::span<const double> vertices,
@@ -187,38 +331,129 @@ RelaxReport relax_min_area_ratio(std::span<const double> vertices,
 
     std::vector<std::pair<double, int32_t>> order;
     std::vector<char> picked(static_cast<size_t>(nv));
-    int32_t stalled = 0;
     double current = report.ratio_before;
-    for (int32_t sweep = 0; sweep < options.sweeps; ++sweep) {
-        // The selection: corners of triangles below `below` × the min (of the min positive
-        // ratio while flips are left), smallest star first.
-        double low = std::numeric_limits<double>::infinity();
-        for (const double r : ratio)
-            if (r > 0.0) low = std::min(low, r);
-        const double threshold = std::min(low * options.below, options.ceiling);
-        order.clear();
-        std::fill(picked.begin(), picked.end(), 0);
-        for (size_t t = 0; t < nf; ++t)
-            if (ratio[t] < threshold)
-                for (int k = 0; k < 3; ++k) {
-                    const int32_t v = triangles[3 * t + k];
-                    if (!picked[v]) {
-                        picked[v] = 1;
-                        order.emplace_back(star_min(v), v);
+    auto sweeps = [&] {  // until `patience` sweeps in a row gained less than min_gain
+        int32_t stalled = 0;
+        for (int32_t sweep = 0; sweep < options.sweeps; ++sweep) {
+            // The selection: corners of triangles below `below` × the min (of the min positive
+            // ratio while flips are left), smallest star first.
+            double low = std::numeric_limits<double>::infinity();
+            for (const double r : ratio)
+                if (r > 0.0) low = std::min(low, r);
+            const double threshold = std::min(low * options.below, options.ceiling);
+            order.clear();
+            std::fill(picked.begin(), picked.end(), 0);
+            for (size_t t = 0; t < nf; ++t)
+                if (ratio[t] < threshold)
+                    for (int k = 0; k < 3; ++k) {
+                        const int32_t v = triangles[3 * t + k];
+                        if (!picked[v]) {
+                            picked[v] = 1;
+                            order.emplace_back(star_min(v), v);
+                        }
+                    }
+            if (order.empty()) break;
+            std::sort(order.begin(), order.end());
+            int64_t moves = 0;
+            for (const auto& [m, v] : order) moves += relax_vertex(v) ? 1 : 0;
+            report.moves += moves;
+            ++report.sweeps;
+            const double next = min_ratio();
+            const bool gained = current > 0.0 ? next >= current * options.min_gain : next > current;
+            current = next;
+            if (moves == 0) break;
+            stalled = gained ? 0 : stalled + 1;
+            if (stalled >= options.patience) break;
+        }
+    };
+    sweeps();
+
+    // Joint moves of the flips left (RelaxOptions::joint_vertices), region by region.
+    std::vector<int32_t> region, free, touched_triangles, touched;
+    std::vector<double> touched_target, saved;
+    std::vector<char> in_region(nf, 0), seen(nf, 0);
+    auto flipped = [&](size_t t) { return !(ratio[t] > 0.0); };
+    auto corner = [&](int32_t t, int j) { return triangles[3 * static_cast<size_t>(t) + j]; };
+    auto area_of = [&](int32_t t) {
+        return signed_area(at(sphere, corner(t, 0)), at(sphere, corner(t, 1)),
+                           at(sphere, corner(t, 2)));
+    };
+    for (size_t first = 0; options.joint_vertices > 0 && first < nf; ++first) {
+        if (!flipped(first) || in_region[first]) continue;
+        // The region: flipped triangles connected through shared corners (breadth first).
+        region.assign(1, static_cast<int32_t>(first));
+        in_region[first] = 1;
+        for (size_t i = 0; i < region.size(); ++i)
+            for (int j = 0; j < 3; ++j) {
+                const int32_t v = corner(region[i], j);
+                for (int32_t c = offsets[v]; c < offsets[v + 1]; ++c) {
+                    const auto t = static_cast<size_t>(star[c].triangle);
+                    if (flipped(t) && !in_region[t]) {
+                        in_region[t] = 1;
+                        region.push_back(static_cast<int32_t>(t));
                     }
                 }
-        if (order.empty()) break;
-        std::sort(order.begin(), order.end());
-        int64_t moves = 0;
-        for (const auto& [m, v] : order) moves += relax_vertex(v) ? 1 : 0;
-        report.moves += moves;
-        ++report.sweeps;
-        const double next = min_ratio();
-        const bool gained = current > 0.0 ? next >= current * options.min_gain : next > current;
-        current = next;
-        if (moves == 0) break;
-        stalled = gained ? 0 : stalled + 1;
-        if (stalled >= options.patience) break;
+            }
+        free.clear();
+        for (const int32_t t : region)
+            for (int j = 0; j < 3; ++j) free.push_back(corner(t, j));
+        for (int32_t ring = 0; ring <= options.joint_rings; ++ring) {
+            if (ring > 0) {  // one ring more: the neighbours of the free vertices
+                const size_t inner = free.size();
+                for (size_t i = 0; i < inner; ++i)
+                    for (int32_t c = offsets[free[i]]; c < offsets[free[i] + 1]; ++c)
+                        free.insert(free.end(), {star[c].a, star[c].b});
+            }
+            std::sort(free.begin(), free.end());
+            free.erase(std::unique(free.begin(), free.end()), free.end());
+            if (free.size() > static_cast<size_t>(options.joint_vertices)) break;
+            // The triangles they touch (the solver takes those with a target area).
+            touched_triangles.clear();
+            for (const int32_t v : free)
+                for (int32_t c = offsets[v]; c < offsets[v + 1]; ++c)
+                    if (const int32_t t = star[c].triangle; !seen[t]) {
+                        seen[t] = 1;
+                        touched_triangles.push_back(t);
+                    }
+            touched.clear();
+            touched_target.clear();
+            for (const int32_t t : touched_triangles) {
+                seen[t] = 0;
+                if (!(target[t] > 0.0)) continue;
+                for (int j = 0; j < 3; ++j) touched.push_back(corner(t, j));
+                touched_target.push_back(target[t]);
+            }
+            // The floor: the map's smallest positive ratio (it must not fall).
+            double low = std::numeric_limits<double>::infinity();
+            for (const double x : ratio)
+                if (x > 0.0) low = std::min(low, x);
+            saved.clear();
+            for (const int32_t v : free) {
+                const Vec3 x = at(sphere, v);
+                saved.insert(saved.end(), x.begin(), x.end());
+            }
+            joint_max_min(free, touched, touched_target, sphere);
+            // Kept if every touched triangle has positive area and none fell below the floor.
+            bool keep = true;
+            for (const int32_t t : touched_triangles) {
+                const double e = area_of(t);
+                if (!(e > 0.0) || (target[t] > 0.0 && e / target[t] < low)) keep = false;
+            }
+            if (!keep) {
+                for (size_t i = 0; i < free.size(); ++i)
+                    std::copy_n(&saved[3 * i], 3, &sphere[3 * static_cast<size_t>(free[i])]);
+                continue;
+            }
+            for (const int32_t t : touched_triangles)
+                if (target[t] > 0.0) ratio[t] = area_of(t) / target[t];
+            report.moves += static_cast<int64_t>(free.size());
+            ++report.joint_moves;
+            break;
+        }
+    }
+    if (report.joint_moves > 0) {
+        current = min_ratio();
+        sweeps();
     }
     report.ratio_after = current;
     return report;

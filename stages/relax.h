@@ -14,6 +14,18 @@
 /// circles are lines in the gnomonic plane, so a star with positive planar areas is an
 /// embedding on the sphere: a move never adds a flip, the map's min ratio never falls and
 /// triangles outside the moved stars are untouched.
+///
+/// Joint moves (ours, session 20): a flipped triangle of a coarse map can have corners none of
+/// which can unflip it alone (inia19 87's Paper III map: one corner's ring has an empty kernel,
+/// the other two have neighbours beyond their hemisphere, where the gnomonic plane fails). Flips
+/// left after the sweeps are taken region by region (flipped triangles sharing a corner): their
+/// corners, then also their neighbours (`joint_rings`), are moved together to the max-min of the
+/// area ratios of every triangle they touch, a nonlinear program in 2 tangent coordinates per
+/// vertex solved by a log-barrier interior-point method (joint_max_min). It starts feasible
+/// (s below the smallest ratio, flips included) and follows the central path, so it can carry a
+/// flipped triangle through to positive area; the move is kept only if the touched triangles
+/// end with positive area and none below the map's smallest positive ratio, so a joint move also
+/// never adds a flip nor lowers the min. The sweeps then run again.
 #include <array>
 #include <cstdint>
 #include <span>
@@ -35,11 +47,16 @@ struct RelaxOptions {
     /// by the optimized map's flips, a mistake found in session 19) and lowers none.
     double min_gain = 1.1;
     int32_t patience = 3;
+    /// Joint moves of the flips left after the sweeps: at most this many vertices moved
+    /// together (0: off), the region's corners and up to `joint_rings` rings around them.
+    int32_t joint_vertices = 24;
+    int32_t joint_rings = 1;
 };
 
 struct RelaxReport {
     int32_t sweeps = 0;         ///< sweeps run
-    int64_t moves = 0;          ///< vertex moves kept
+    int64_t moves = 0;          ///< vertex moves kept (a joint move counts its vertices)
+    int32_t joint_moves = 0;    ///< joint moves kept (regions of flips unflipped together)
     double ratio_before = 0.0;  ///< min r_t before and after (signed: < 0 for a flipped triangle)
     double ratio_after = 0.0;
 };
@@ -52,6 +69,18 @@ struct RelaxReport {
 /// than 3 rows, or all parallel); else (p₁, p₂) and s.
 bool max_min_position(std::span<const std::array<double, 4>> rows, double& p1, double& p2,
                       double& s);
+
+/// The max-min of the area ratios r_t = E_t/target_t (E_t the signed spherical area of
+/// triangle t of `sphere`) over the triangles `touched` (#T×3 corners into `sphere`) when the
+/// vertices `free` move together, each within its tangent plane and projected back. A
+/// log-barrier interior-point method on (p, s): minimize −s − μ Σ_t ln(r_t(p) − s) with
+/// Gauss–Newton steps (the barrier's Hessian without the ratios' own curvature) and a
+/// backtracking line search that keeps every r_t − s > 0, μ divided by 10 over `stages`
+/// stages. Dense: for a few dozen vertices. Moves the free vertices of `sphere` to the result
+/// and \returns the min r_t there (touched triangles only; the caller decides whether to keep).
+double joint_max_min(std::span<const int32_t> free, std::span<const int32_t> touched,
+                     std::span<const double> target, std::vector<double>& sphere,
+                     int32_t stages = 8);
 
 /// Relaxes `sphere` (#V×3 unit vectors) of the surface `vertices` (#V×3) with `triangles`
 /// (#F×3, outward) in place (RelaxOptions). Flipped triangles count with negative ratio, so

@@ -3,24 +3,20 @@
 // method over the whole data and is checked again here). The issue's criterion per object:
 // after Paper II (cluster_resolve) or Paper III (convex) the min area ratio is at least 10⁴×
 // the harmonic map's, the map has 0 flips, and the optimizer from it reaches 0 flips with
-// D_A ≤ 0.1. It is met on 36 of the 37 in session 19 (Paper III with the area-driven
-// refinement of its weights, the re-embedding of the flips left, warm-started solves, Paper
-// II's T_v rounds on the refined map, convex.resolve_after, and the max-min relaxation of the
-// smallest ratios, relax.*, which also lifts Paper II's maps; since session 19 the optimizer's
-// free start, optimize.free_iterations, takes the three maps it had crawled on to D_A ≤ 0.05;
-// sessions 17 and 18: 33, session 16: 28, session 15: 24, session 14: 23, session 13: 22,
-// before: 2). colin27 hires label 9 came and went with last-bit differences of its map before
-// the free start (its optimizer ended at D_A 0.068, 0.756, 0.050 and 0.298 from maps of
-// similar min ratio), so the floor is 35: one object of slack. README issue #4 says which and
-// why the other misses:
-// the test holds that count as a floor, and what Paper II guarantees on every object (the min
-// ratio never falls, no flip where the harmonic map had none). VOXSPHERE_ISSUE4_STRICT=1 makes
-// it demand the issue's criterion on every object (it then fails, listing inia19 87, whose
-// Paper II and Paper III maps keep 2 and 1 flipped triangles).
+// D_A ≤ 0.1. It is met on all 37 since session 20 (Paper III with the area-driven refinement
+// of its weights, the re-embedding of the flips left, warm-started solves, Paper II's T_v
+// rounds on the refined map, convex.resolve_after, and the max-min relaxation of the smallest
+// ratios, relax.*, which also lifts Paper II's maps; since session 19 the optimizer's free
+// start, optimize.free_iterations, takes the three maps it had crawled on to D_A ≤ 0.05; since
+// session 20 the relaxation's joint moves, relax.joint_vertices, unflip inia19 87's coarse
+// Paper II and Paper III maps; session 19: 36, sessions 17 and 18: 33, session 16: 28, session
+// 15: 24, session 14: 23, session 13: 22, before: 2). The results depend on the code only (no
+// time budget, thread-count independent), so the test demands every object; README issue #4
+// has the per-object table (which method wins). It also holds what Paper II guarantees on
+// every object (the min ratio never falls, no flip where the harmonic map had none).
 #include <gtest/gtest.h>
 
 #include <cstdio>
-#include <cstdlib>
 #include <exception>
 #include <map>
 #include <string>
@@ -163,9 +159,5 @@ TEST(ClustersSharedDataSlowTest, paper_ii_or_iii_resolve_the_clustered_real_obje
     std::printf("issue #4 criterion met on %d of %zu objects\n", passed, std::size(kObjects));
     std::string list;
     for (const auto& m : missed) list += "\n  " + m;
-    EXPECT_GE(passed, 35) << "fewer objects than measured (36 in session 19, one of slack) meet "
-                             "the criterion";
-    if (const char* strict = std::getenv("VOXSPHERE_ISSUE4_STRICT"); strict && *strict == '1') {
-        EXPECT_TRUE(missed.empty()) << missed.size() << " objects miss the criterion:" << list;
-    }
+    EXPECT_EQ(missed.size(), 0u) << missed.size() << " objects miss the criterion:" << list;
 }

@@ -8,9 +8,13 @@
 #include <numbers>
 #include <random>
 
+#include "engine/config.h"
 #include "engine/errors.h"
+#include "io/image_io.h"
 #include "stages/metrics.h"
+#include "stages/pipeline.h"
 #include "stages/reconstruct.h"
+#include "tests/helpers.h"
 
 namespace voxsphere::stages {
 namespace {
@@ -180,6 +184,117 @@ TEST(RelaxTest, min_ratio_never_falls_and_no_flip_appears) {
         }
     }
     EXPECT_GE(relaxed, 10);  // flip-free starts whose min ratio rose
+}
+
+// The joint solve against a known max-min: on the icosahedron with equal targets, the three
+// corners of one face moved away (a flip among their triangles) and solved together over every
+// triangle they touch. Those triangles cover a fixed region (its boundary stays), so their
+// smallest ratio is at most 1, with equality only at the regular positions.
+TEST(RelaxTest, the_joint_solve_finds_the_regular_positions_of_three_corners) {
+    const auto s = surface(0);
+    auto sphere = s.vertices;
+    const std::array<int32_t, 3> free = {s.triangles[0], s.triangles[1], s.triangles[2]};
+    set(sphere, free[0], {0.3, -0.2, 1.0});
+    set(sphere, free[1], {-0.5, 0.4, 0.2});
+    set(sphere, free[2], {0.1, 0.9, -0.3});
+    ASSERT_GT(count_flips(sphere, s.triangles), 0);
+    std::vector<int32_t> touched;
+    std::vector<double> target;
+    for (size_t t = 0; t < s.triangles.size() / 3; ++t) {
+        bool hit = false;
+        for (int k = 0; k < 3; ++k)
+            hit = hit || std::count(free.begin(), free.end(), s.triangles[3 * t + k]) > 0;
+        if (!hit) continue;
+        touched.insert(touched.end(), &s.triangles[3 * t], &s.triangles[3 * t] + 3);
+        target.push_back(4.0 * std::numbers::pi / 20.0);
+    }
+    // Three stars of 5 triangles: the face is in all three, the 3 across its edges in two.
+    ASSERT_EQ(target.size(), 10u);
+    const double s_max = joint_max_min(free, touched, target, sphere);
+    EXPECT_GT(s_max, 0.999);
+    EXPECT_LE(s_max, 1.0 + 1e-12);
+    EXPECT_EQ(count_flips(sphere, s.triangles), 0);
+    for (const int32_t v : free)
+        for (int d = 0; d < 3; ++d)
+            EXPECT_NEAR(sphere[3 * static_cast<size_t>(v) + d],
+                        s.vertices[3 * static_cast<size_t>(v) + d], 2e-3);
+}
+
+// Two vertices two edges apart on a coarse icosphere swapped: 4 triangles flip, and the
+// single-vertex moves leave them (each vertex would have to pass through the other's ring). The
+// joint move of the flips' corners undoes it: 0 flips, the ratios back near the icosphere's.
+TEST(RelaxTest, a_swap_that_single_vertex_moves_cannot_undo_is_undone_jointly) {
+    const auto s = surface(1);
+    const auto nv = static_cast<int32_t>(s.vertices.size() / 3);
+    std::vector<std::vector<int32_t>> ring(static_cast<size_t>(nv));
+    for (size_t t = 0; t < s.triangles.size() / 3; ++t)
+        for (int k = 0; k < 3; ++k)
+            ring[s.triangles[3 * t + k]].push_back(s.triangles[3 * t + (k + 1) % 3]);
+    int swapped = 0;
+    for (int32_t a = 0; a < 12; ++a) {  // the icosahedron's vertices (degree 5)
+        const auto& ra = ring[a];
+        int32_t b = -1;  // the first neighbour of a neighbour that is neither a nor next to a
+        for (const int32_t c : ring[ra[0]])
+            if (b < 0 && c != a && std::count(ra.begin(), ra.end(), c) == 0) b = c;
+        ASSERT_GE(b, 0);
+        auto sphere = s.vertices;
+        const auto pa = point(sphere, a);
+        set(sphere, a, point(sphere, b));
+        set(sphere, b, pa);
+        ASSERT_EQ(count_flips(sphere, s.triangles), 4);
+        auto single = sphere;
+        RelaxOptions alone;
+        alone.joint_vertices = 0;
+        const auto r0 = relax_min_area_ratio(s.vertices, s.triangles, single, alone);
+        EXPECT_EQ(count_flips(single, s.triangles), 4) << "single-vertex moves undid swap " << a;
+        EXPECT_EQ(r0.joint_moves, 0);
+        const auto report = relax_min_area_ratio(s.vertices, s.triangles, sphere);
+        EXPECT_EQ(count_flips(sphere, s.triangles), 0) << a;
+        EXPECT_EQ(report.joint_moves, 1) << a;
+        EXPECT_GT(report.ratio_after, 0.99 * min_ratio(s, s.vertices)) << a;
+        EXPECT_NEAR(report.ratio_after, min_ratio(s, sphere), 1e-12);
+        ++swapped;
+    }
+    EXPECT_EQ(swapped, 12);
+}
+
+// Where the joint move matters (issue #4): inia19-NeuroMaps label 87 (202 vertices), whose
+// Paper III map kept 1 flipped triangle after the sweeps and Paper II's 2 (one corner's ring
+// with an empty kernel, the others' stars beyond their hemisphere). With the joint moves both
+// maps are flip-free at a min area ratio over 10⁴ times the harmonic map's (the criterion's
+// first half; the optimizer's half is in clusters_shared_data_slow_test).
+TEST(RelaxTest, joint_moves_unflip_the_coarse_inia19_label_87) {
+    const auto path =
+        voxsphere::testing::shared_data("debian-mricron-data/inia19-NeuroMaps.nii.gz");
+    if (path.empty()) GTEST_SKIP() << "../shared/data absent";
+    const auto image = io::read_label_image(path);
+    for (const char* method : {"convex", "cluster_resolve"}) {
+        for (const int32_t joint : {0, 24}) {
+            engine::Config config;
+            config.param.method = method;
+            config.optimize.enabled = false;
+            config.relax.joint_vertices = joint;
+            config.sh.degree = 1;
+            config.sh.error_degrees = {1};
+            config.descriptors.enabled = false;
+            config.convex.refine_time_budget = 0.0;  // iteration limits only
+            engine::ObjectRecord r;
+            try {
+                run_pipeline(image, 87, config, r);
+            } catch (const std::exception&) {  // the metrics stage refuses a map with flips
+            }
+            const auto& c = r.clusters;
+            SCOPED_TRACE(std::string(method) + " joint_vertices " + std::to_string(joint));
+            ASSERT_EQ(r.surface.vertex_count(), 202);
+            if (joint == 0) {
+                EXPECT_GT(c.flips_after, 0);
+                continue;
+            }
+            EXPECT_EQ(c.flips_after, 0);
+            EXPECT_EQ(count_flips(r.sphere, r.surface.triangles), 0);
+            EXPECT_GE(c.area_ratio_min_after, 1e4 * c.area_ratio_min_before);
+        }
+    }
 }
 
 TEST(RelaxTest, mismatched_sizes_are_refused) {
