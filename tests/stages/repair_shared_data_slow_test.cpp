@@ -310,9 +310,11 @@ TEST(RepairSharedDataSlowTest, auto_retry_maps_lace_like_labels_left_tangled) {
         mapped += ok ? 1 : 0;
         retried_to_0 += ok && retried ? 1 : 0;
     }
-    EXPECT_GE(mapped, 4);  // measured 6 (session 15), 5 (session 17): one of slack
-    // Measured 5 (session 15), 3 in session 17 (two of the seven map in the first pass now):
-    // the retry must still map some that the first pass leaves tangled.
+    // Measured 6 (session 15), 5 (session 17), 6 (session 20: tal_nlin_sym_09c 11 maps again
+    // with the relaxation's joint moves): one of slack.
+    EXPECT_GE(mapped, 5);
+    // Measured 5 (session 15), 3 in session 17 (two of the seven map in the first pass now), 4
+    // in session 20: the retry must still map some that the first pass leaves tangled.
     EXPECT_GE(retried_to_0, 2);
 
     engine::Config once = config;
