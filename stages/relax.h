@@ -72,12 +72,15 @@ bool max_min_position(std::span<const std::array<double, 4>> rows, double& p1, d
 
 /// The max-min of the area ratios r_t = E_t/target_t (E_t the signed spherical area of
 /// triangle t of `sphere`) over the triangles `touched` (#T×3 corners into `sphere`) when the
-/// vertices `free` move together, each within its tangent plane and projected back. A
-/// log-barrier interior-point method on (p, s): minimize −s − μ Σ_t ln(r_t(p) − s) with
-/// Gauss–Newton steps (the barrier's Hessian without the ratios' own curvature) and a
-/// backtracking line search that keeps every r_t − s > 0, μ divided by 10 over `stages`
-/// stages. Dense: for a few dozen vertices. Moves the free vertices of `sphere` to the result
-/// and \returns the min r_t there (touched triangles only; the caller decides whether to keep).
+/// vertices `free` move together (targets > 0). Each free vertex moves in its tangent plane
+/// and is projected back, the planes rebased at every step (so no vertex is held to the
+/// hemisphere around its start). A log-barrier interior-point method on (p, s): minimize
+/// −s − μ Σ_t ln(r_t(p) − s) with Gauss–Newton steps (the barrier's Hessian without the
+/// ratios' own curvature) and a backtracking line search that keeps every r_t − s > 0, μ
+/// divided by 10 over `stages` stages of at most 60 steps. A local method (a start far from an
+/// embedding may stay at s < 0). Dense: for a few dozen vertices. Moves the free vertices of
+/// `sphere` to the result and \returns the min r_t there (touched triangles only; the caller
+/// decides whether to keep it).
 double joint_max_min(std::span<const int32_t> free, std::span<const int32_t> touched,
                      std::span<const double> target, std::vector<double>& sphere,
                      int32_t stages = 8);
