@@ -6,6 +6,8 @@
 #include <limits>
 #include <numbers>
 #include <string>
+#include <tuple>
+#include <utility>
 
 #include <Eigen/Dense>
 
@@ -31,6 +33,16 @@ Vec3 at(std::span<const double> x, int32_t v) {
 double signed_area(const Vec3& a, const Vec3& b, const Vec3& c) {
     const double e = engine::signed_spherical_area(a, b, c);
     return e > 0.0 ? e : std::min(e, -std::numeric_limits<double>::min());
+}
+
+/// Orthonormal e1, e2 in the tangent plane at the unit vector x, with e1 × e2 = x
+/// (counter-clockwise seen from outside).
+std::pair<Vec3, Vec3> tangent_frame(const Vec3& x) {
+    const Vec3 seed = std::fabs(x[0]) < 0.6 ? Vec3{1, 0, 0} : Vec3{0, 1, 0};
+    Vec3 e1 = cross(seed, x);
+    const double l = std::sqrt(dot(e1, e1));
+    for (double& c : e1) c /= l;
+    return {e1, cross(x, e1)};
 }
 
 /// The star of a vertex: its triangles as (triangle, a, b) with (v, a, b) counter-clockwise.
@@ -96,13 +108,8 @@ double joint_max_min(std::span<const int32_t> free, std::span<const int32_t> tou
     std::vector<double> norm(k);
     auto rebase = [&](std::span<const Vec3> points) {
         for (size_t i = 0; i < k; ++i) {
-            const Vec3 x = points[i];
-            base[i] = x;
-            const Vec3 seed = std::fabs(x[0]) < 0.6 ? Vec3{1, 0, 0} : Vec3{0, 1, 0};
-            e1[i] = cross(seed, x);
-            const double l = std::sqrt(dot(e1[i], e1[i]));
-            for (double& c : e1[i]) c /= l;
-            e2[i] = cross(x, e1[i]);
+            base[i] = points[i];
+            std::tie(e1[i], e2[i]) = tangent_frame(base[i]);
         }
     };
     for (size_t i = 0; i < k; ++i) y[i] = at(sphere, free[i]);
@@ -247,6 +254,12 @@ RelaxReport relax_min_area_ratio(std::span<const double> vertices,
         ratio[t] = target[t] > 0.0 ? e / target[t] : std::numeric_limits<double>::infinity();
     }
     auto min_ratio = [&] { return *std::min_element(ratio.begin(), ratio.end()); };
+    auto min_positive_ratio = [&] {  // the min while flips are left
+        double low = std::numeric_limits<double>::infinity();
+        for (const double r : ratio)
+            if (r > 0.0) low = std::min(low, r);
+        return low;
+    };
     report.ratio_before = report.ratio_after = nf > 0 ? min_ratio() : 0.0;
     if (options.sweeps <= 0 || nf == 0) return report;
 
@@ -277,12 +290,7 @@ RelaxReport relax_min_area_ratio(std::span<const double> vertices,
     // sphere (halved up to 3 times towards the old position if the true ratios do not rise).
     auto relax_vertex = [&](int32_t v) -> bool {
         const Vec3 x = at(sphere, v);
-        // Orthonormal e1, e2 with e1 × e2 = x (counter-clockwise seen from outside).
-        const Vec3 seed = std::fabs(x[0]) < 0.6 ? Vec3{1, 0, 0} : Vec3{0, 1, 0};
-        Vec3 e1 = cross(seed, x);
-        const double l1 = std::sqrt(dot(e1, e1));
-        for (double& c : e1) c /= l1;
-        const Vec3 e2 = cross(x, e1);
+        const auto [e1, e2] = tangent_frame(x);
         rows.clear();
         const double before = star_min(v);
         for (int32_t i = offsets[v]; i < offsets[v + 1]; ++i) {
@@ -337,10 +345,8 @@ RelaxReport relax_min_area_ratio(std::span<const double> vertices,
         for (int32_t sweep = 0; sweep < options.sweeps; ++sweep) {
             // The selection: corners of triangles below `below` × the min (of the min positive
             // ratio while flips are left), smallest star first.
-            double low = std::numeric_limits<double>::infinity();
-            for (const double r : ratio)
-                if (r > 0.0) low = std::min(low, r);
-            const double threshold = std::min(low * options.below, options.ceiling);
+            const double threshold =
+                std::min(min_positive_ratio() * options.below, options.ceiling);
             order.clear();
             std::fill(picked.begin(), picked.end(), 0);
             for (size_t t = 0; t < nf; ++t)
@@ -370,7 +376,7 @@ RelaxReport relax_min_area_ratio(std::span<const double> vertices,
 
     // Joint moves of the flips left (RelaxOptions::joint_vertices), region by region.
     std::vector<int32_t> region, free, touched_triangles, touched;
-    std::vector<double> touched_target, saved;
+    std::vector<double> touched_target, saved, after;
     std::vector<char> in_region(nf, 0), seen(nf, 0);
     auto flipped = [&](size_t t) { return !(ratio[t] > 0.0); };
     auto corner = [&](int32_t t, int j) { return triangles[3 * static_cast<size_t>(t) + j]; };
@@ -397,6 +403,7 @@ RelaxReport relax_min_area_ratio(std::span<const double> vertices,
         free.clear();
         for (const int32_t t : region)
             for (int j = 0; j < 3; ++j) free.push_back(corner(t, j));
+        const double low = min_positive_ratio();  // the floor: it must not fall
         for (int32_t ring = 0; ring <= options.joint_rings; ++ring) {
             if (ring > 0) {  // one ring more: the neighbours of the free vertices
                 const size_t inner = free.size();
@@ -423,10 +430,6 @@ RelaxReport relax_min_area_ratio(std::span<const double> vertices,
                 for (int j = 0; j < 3; ++j) touched.push_back(corner(t, j));
                 touched_target.push_back(target[t]);
             }
-            // The floor: the map's smallest positive ratio (it must not fall).
-            double low = std::numeric_limits<double>::infinity();
-            for (const double x : ratio)
-                if (x > 0.0) low = std::min(low, x);
             saved.clear();
             for (const int32_t v : free) {
                 const Vec3 x = at(sphere, v);
@@ -435,8 +438,10 @@ RelaxReport relax_min_area_ratio(std::span<const double> vertices,
             joint_max_min(free, touched, touched_target, sphere);
             // Kept if every touched triangle has positive area and none fell below the floor.
             bool keep = true;
+            after.clear();
             for (const int32_t t : touched_triangles) {
                 const double e = area_of(t);
+                after.push_back(e);
                 if (!(e > 0.0) || (target[t] > 0.0 && e / target[t] < low)) keep = false;
             }
             if (!keep) {
@@ -444,8 +449,9 @@ RelaxReport relax_min_area_ratio(std::span<const double> vertices,
                     std::copy_n(&saved[3 * i], 3, &sphere[3 * static_cast<size_t>(free[i])]);
                 continue;
             }
-            for (const int32_t t : touched_triangles)
-                if (target[t] > 0.0) ratio[t] = area_of(t) / target[t];
+            for (size_t i = 0; i < touched_triangles.size(); ++i)
+                if (const int32_t t = touched_triangles[i]; target[t] > 0.0)
+                    ratio[t] = after[i] / target[t];
             report.moves += static_cast<int64_t>(free.size());
             ++report.joint_moves;
             break;
