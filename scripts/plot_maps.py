@@ -68,7 +68,7 @@ def load(path, object_id):
 
 def spherical_areas(u, tri):
     a, b, c = u[tri[:, 0]], u[tri[:, 1]], u[tri[:, 2]]
-    det = np.einsum("ij,ij->i", a, np.cross(b, c))
+    det = np.einsum("ij,ij->i", a, np.cross(b - a, c - a))  # as engine::orientation
     den = 1 + (a * b).sum(1) + (b * c).sum(1) + (c * a).sum(1)
     return 2 * np.arctan2(np.abs(det), den), det
 

@@ -10,6 +10,7 @@
 #include "engine/budget_clock.h"
 #include "engine/errors.h"
 #include "engine/graph_util.h"
+#include "engine/vec3.h"
 #include "stages/latitude.h"
 #include "stages/longitude.h"
 #include "stages/metrics.h"
@@ -233,9 +234,7 @@ std::vector<int32_t> regions_on_flips(const ConvexWeights& weights,
         const double* a = &sphere[3 * static_cast<size_t>(triangles[t])];
         const double* b = &sphere[3 * static_cast<size_t>(triangles[t + 1])];
         const double* c = &sphere[3 * static_cast<size_t>(triangles[t + 2])];
-        const double det = a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) +
-                           a[2] * (b[0] * c[1] - b[1] * c[0]);
-        if (det > 0.0) continue;
+        if (engine::orientation(engine::load(a), engine::load(b), engine::load(c)) > 0.0) continue;
         for (int k = 0; k < 3; ++k) {
             const int32_t r = weights.region[static_cast<size_t>(triangles[t + k])];
             if (r >= 0) hit[static_cast<size_t>(r)] = 1;

@@ -27,6 +27,7 @@ constexpr size_t kGrain = 4096;
 
 using engine::cross;
 using engine::det3;
+using engine::orientation;
 using engine::dot;
 using engine::norm;
 using engine::sub;
@@ -75,7 +76,7 @@ double deterministic_sum(size_t n, F&& f) {
 
 double spherical_triangle_area(const double* a, const double* b, const double* c) {
     const Vec3 va = engine::load(a), vb = engine::load(b), vc = engine::load(c);
-    const double numerator = std::abs(det3(va, vb, vc));
+    const double numerator = std::abs(orientation(va, vb, vc));
     const double denominator = 1.0 + dot(va, vb) + dot(vb, vc) + dot(vc, va);
     // atan2 keeps E/2 in [0, π) when the denominator is ≤ 0 (triangles larger than a hemisphere's
     // worth of angle), where atan(num/den) would give the wrong branch.
@@ -122,8 +123,8 @@ int64_t count_flips(std::span<const double> sphere, std::span<const int32_t> tri
         [&](const tbb::blocked_range<size_t>& r, int64_t n) {
             for (size_t t = r.begin(); t != r.end(); ++t)
                 // !(det > 0): a NaN determinant (a non-finite point) is a flip too.
-                n += !(det3(at(sphere, triangles[3 * t]), at(sphere, triangles[3 * t + 1]),
-                            at(sphere, triangles[3 * t + 2])) > 0.0)
+                n += !(orientation(at(sphere, triangles[3 * t]), at(sphere, triangles[3 * t + 1]),
+                                   at(sphere, triangles[3 * t + 2])) > 0.0)
                          ? 1
                          : 0;
             return n;
@@ -166,7 +167,7 @@ engine::MapMetrics compute_map_metrics(std::span<const double> vertices,
                               const Vec3 ua = at(sphere, ia);
                               const Vec3 ub = at(sphere, ib);
                               const Vec3 uc = at(sphere, ic);
-                              flipped[t] = !(det3(ua, ub, uc) > 0.0) ? 1 : 0;  // NaN: flip
+                              flipped[t] = !(orientation(ua, ub, uc) > 0.0) ? 1 : 0;  // NaN: flip
                               sphere_area[t] = spherical_triangle_area(
                                   sphere.data() + 3 * ia, sphere.data() + 3 * ib,
                                   sphere.data() + 3 * ic);

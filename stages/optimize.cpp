@@ -290,8 +290,7 @@ double MapEnergy::evaluate(std::span<const double> x, double* gradient, int64_t*
         const Vec3 a = load(&u_[3 * static_cast<size_t>(triangles_[3 * t])]);
         const Vec3 b = load(&u_[3 * static_cast<size_t>(triangles_[3 * t + 1])]);
         const Vec3 c = load(&u_[3 * static_cast<size_t>(triangles_[3 * t + 2])]);
-        const Vec3 bc = cross(b, c);
-        const double det = dot(a, bc);
+        const double det = engine::orientation(a, b, c);
         const double den = 1.0 + dot(a, b) + dot(b, c) + dot(c, a);
         const double target = target_area_[t];
         double term = 0.0, d_det = 0.0, d_den = 0.0;
@@ -387,7 +386,7 @@ int64_t MapEnergy::count_flips(std::span<const double> x) const {
                 const Vec3 a = load(&x[3 * static_cast<size_t>(triangles_[3 * t])]);
                 const Vec3 b = load(&x[3 * static_cast<size_t>(triangles_[3 * t + 1])]);
                 const Vec3 c = load(&x[3 * static_cast<size_t>(triangles_[3 * t + 2])]);
-                n += !(dot(a, cross(b, c)) > 0.0);  // NaN: flip
+                n += !(engine::orientation(a, b, c) > 0.0);  // NaN: flip
             }
             return n;
         },
@@ -402,7 +401,7 @@ double MapEnergy::area_distortion(std::span<const double> x) const {
             return Vec3{p[0] / n, p[1] / n, p[2] / n};
         };
         const Vec3 a = at(0), b = at(1), c = at(2);
-        const double det = dot(a, cross(b, c));
+        const double det = engine::orientation(a, b, c);
         const double e = 2.0 * engine::fast_atan2(det, 1.0 + dot(a, b) + dot(b, c) + dot(c, a));
         return det > 0.0 ? target_area_[t] / kFourPi * std::abs(std::log(e / target_area_[t]))
                          : std::numeric_limits<double>::infinity();
@@ -461,7 +460,7 @@ std::array<double, 4> flip_cubic(std::span<const int32_t> triangles, std::span<c
     const size_t ic = 3 * static_cast<size_t>(triangles[3 * t + 2]);
     const Vec3 a = load(&x[ia]), b = load(&x[ib]), c = load(&x[ic]);
     const Vec3 da = load(&d[ia]), db = load(&d[ib]), dc = load(&d[ic]);
-    return {det3(a, b, c), det3(da, b, c) + det3(a, db, c) + det3(a, b, dc),
+    return {engine::orientation(a, b, c), det3(da, b, c) + det3(a, db, c) + det3(a, b, dc),
             det3(da, db, c) + det3(da, b, dc) + det3(a, db, dc), det3(da, db, dc)};
 }
 

@@ -131,7 +131,7 @@ double joint_max_min(std::span<const int32_t> free, std::span<const int32_t> tou
                 const int32_t l = local[3 * t + j];
                 u[j] = l >= 0 ? y[l] : at(sphere, touched[3 * t + j]);
             }
-            const double det = det3(u[0], u[1], u[2]);
+            const double det = engine::orientation(u[0], u[1], u[2]);
             const double den = 1.0 + dot(u[0], u[1]) + dot(u[1], u[2]) + dot(u[2], u[0]);
             r[static_cast<Eigen::Index>(t)] = 2.0 * std::atan2(det, den) / target[t];
             if (!gradient) continue;

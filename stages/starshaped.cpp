@@ -6,6 +6,7 @@
 
 #include "engine/errors.h"
 #include "engine/graph_util.h"
+#include "engine/vec3.h"
 #include "stages/metrics.h"
 
 namespace voxsphere::stages {
@@ -178,7 +179,8 @@ std::vector<uint8_t> flipped(std::span<const int32_t> triangles, const std::vect
         const double* a = &u[3 * static_cast<size_t>(triangles[3 * t])];
         const double* b = &u[3 * static_cast<size_t>(triangles[3 * t + 1])];
         const double* c = &u[3 * static_cast<size_t>(triangles[3 * t + 2])];
-        if (det3(a, b, c) <= 0.0) out[t] = 1, ++count;
+        if (!(engine::orientation(engine::load(a), engine::load(b), engine::load(c)) > 0.0))
+            out[t] = 1, ++count;
     }
     return out;
 }

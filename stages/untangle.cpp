@@ -407,7 +407,7 @@ bool embed(std::span<const double> vertices, std::span<const int32_t> tri, Patch
         const Vec3 a0 = load(&u[3 * static_cast<size_t>(tri[3 * t])]);
         const Vec3 b0 = load(&u[3 * static_cast<size_t>(tri[3 * t + 1])]);
         const Vec3 c0 = load(&u[3 * static_cast<size_t>(tri[3 * t + 2])]);
-        if (!(dot(a0, cross(b0, c0)) > 0.0)) {
+        if (!(engine::orientation(a0, b0, c0) > 0.0)) {
             ok = false;
             break;
         }
@@ -426,7 +426,7 @@ bool flipped(std::span<const int32_t> tri, const std::vector<double>& u, int64_t
     const Vec3 a = load(&u[3 * static_cast<size_t>(tri[3 * t])]);
     const Vec3 b = load(&u[3 * static_cast<size_t>(tri[3 * t + 1])]);
     const Vec3 c = load(&u[3 * static_cast<size_t>(tri[3 * t + 2])]);
-    return !(dot(a, cross(b, c)) > 0.0);
+    return !(engine::orientation(a, b, c) > 0.0);
 }
 
 }  // namespace

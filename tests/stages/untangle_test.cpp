@@ -235,8 +235,10 @@ TEST(UntangleTest, rounds_map_real_objects_that_the_single_phase_leaves_tangled)
             EXPECT_NE(std::string(e.what()).find("flipped triangles"), std::string::npos) << e.what();
         }
         // Since session 11 (hierarchy levels that about halve) the single phase maps sym 09a
-        // label 89 through the hierarchy; the two average305 labels still need the rounds.
-        if (label != 89) {
+        // label 89 through the hierarchy, and since session 22 (flip tests by
+        // engine::orientation, no longer fooled by rounding) average305 label 92 too; label 11
+        // still needs the rounds.
+        if (label == 11) {
             EXPECT_FALSE(mapped) << file << " " << label << ": the single phase mapped it";
         }
     }
