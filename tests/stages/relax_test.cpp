@@ -220,6 +220,38 @@ TEST(RelaxTest, the_joint_solve_finds_the_regular_positions_of_three_corners) {
                         s.vertices[3 * static_cast<size_t>(v) + d], 2e-3);
 }
 
+// The joint solve is scale-free: a hexagonal fan around the north pole with its ring fixed at
+// radius h (gnomonic) and its centre pushed outside the ring (3 triangles flipped), targets
+// 4π/1000 each, so the max-min ratio (centre at the pole) is (√3/4)h²/(4π/1000) — 3.4e-15 at
+// h = 1e-8, the scale of the resolved clusters of large objects' maps (session 22: brain1
+// label 7's smallest ratios 1e-16..1e-14). Session 21 suspected the barrier's absolute start
+// (s = min − 0.1, μ from 0.1 to 1e-8) of failing there; it does not: the Gauss–Newton steps
+// are invariant to the ratios' scale, and with s far below the ratios the barrier's centre
+// still evens them out.
+TEST(RelaxTest, the_joint_solve_unflips_a_fan_at_every_scale) {
+    for (const double h : {0.1, 1e-4, 1e-8}) {
+        SCOPED_TRACE("h = " + std::to_string(h));
+        std::vector<double> sphere;
+        const auto put = [&](double x, double y) {  // gnomonic (x, y) at the north pole
+            const double l = std::sqrt(x * x + y * y + 1.0);
+            sphere.insert(sphere.end(), {x / l, y / l, 1.0 / l});
+        };
+        put(1.5 * h, 0.2 * h);  // the centre, outside the ring
+        for (int k = 0; k < 6; ++k)
+            put(h * std::cos(k * std::numbers::pi / 3), h * std::sin(k * std::numbers::pi / 3));
+        std::vector<int32_t> touched;
+        for (int32_t k = 0; k < 6; ++k) touched.insert(touched.end(), {0, 1 + k, 1 + (k + 1) % 6});
+        const std::vector<double> target(6, 4.0 * std::numbers::pi / 1000.0);
+        ASSERT_GT(count_flips(sphere, touched), 0);
+        const std::vector<int32_t> free = {0};
+        const double s_max = joint_max_min(free, touched, target, sphere);
+        const double best = std::sqrt(3.0) / 4.0 * h * h / target[0];
+        EXPECT_EQ(count_flips(sphere, touched), 0);
+        EXPECT_GT(s_max, 0.99 * best);
+        EXPECT_LT(std::hypot(sphere[0], sphere[1]), 1e-2 * h);  // the centre at the pole
+    }
+}
+
 // Two vertices two edges apart on a coarse icosphere swapped: 4 triangles flip, and the
 // single-vertex moves leave them (each vertex would have to pass through the other's ring). The
 // joint move of the flips' corners undoes it: 0 flips, the ratios back near the icosphere's.
