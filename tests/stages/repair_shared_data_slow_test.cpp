@@ -265,7 +265,10 @@ TEST(RepairSharedDataSlowTest, non_genus0_atlas_labels_become_genus0_and_paramet
 // retry maps 5 of the other 6 (HistThal-2mm 110 keeps 1,379 flips). Session 17 (the max-min
 // relaxation of the Paper II / III maps, relax.*): tal_nlin_asym_09c label 92 maps without the
 // retry too (cluster_resolve), the retry maps 3 of the other 5, and tal_nlin_sym_09c label 11
-// keeps 1 flip after it: 5 of the 7 mapped (6 before).
+// keeps 1 flip after it: 5 of the 7 mapped (6 before). Session 22 (flip tests by
+// engine::orientation, no phantom flips from rounding): all 7 map with 0 flips, 6 of them in the
+// first pass; tal_nlin_sym_09c label 11 still needs the retry (92 flips before it). The two
+// HistThal labels end at D_A 9.97 and 7.64 (flip-free, but far from area-preserving).
 TEST(RepairSharedDataSlowTest, auto_retry_maps_lace_like_labels_left_tangled) {
     std::string root;
     if (targets(root).empty()) GTEST_SKIP() << "../shared/data absent";
@@ -311,17 +314,19 @@ TEST(RepairSharedDataSlowTest, auto_retry_maps_lace_like_labels_left_tangled) {
         retried_to_0 += ok && retried ? 1 : 0;
     }
     // Measured 6 (session 15), 5 (session 17), 6 (session 20: tal_nlin_sym_09c 11 maps again
-    // with the relaxation's joint moves): one of slack.
-    EXPECT_GE(mapped, 5);
+    // with the relaxation's joint moves), 7 (session 22): one of slack.
+    EXPECT_GE(mapped, 6);
     // Measured 5 (session 15), 3 in session 17 (two of the seven map in the first pass now), 4
-    // in session 20: the retry must still map some that the first pass leaves tangled.
-    EXPECT_GE(retried_to_0, 2);
+    // in session 20, 1 in session 22: the retry must still map one that the first pass leaves
+    // tangled.
+    EXPECT_GE(retried_to_0, 1);
 
     engine::Config once = config;
     once.automatic.retry_untangle_rounds = 0;
-    const auto image = io::read_label_image(root + "cobralab-atlases/" + objects[3].first);
+    // Without the retry the label that needed it fails (PD25-T1MPRAGE 92 until session 21).
+    const auto image = io::read_label_image(root + "cobralab-atlases/" + objects[6].first);
     engine::ObjectRecord r;
-    EXPECT_THROW(stages::run_pipeline(image, objects[3].second, once, r), engine::NumericalError);
+    EXPECT_THROW(stages::run_pipeline(image, objects[6].second, once, r), engine::NumericalError);
     EXPECT_GT(r.metrics.flips, 0);
 }
 
