@@ -27,9 +27,9 @@ constexpr size_t kGrain = 4096;
 
 using engine::cross;
 using engine::det3;
-using engine::orientation;
 using engine::dot;
 using engine::norm;
+using engine::orientation;
 using engine::sub;
 using engine::Vec3;
 
