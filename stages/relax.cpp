@@ -436,13 +436,17 @@ RelaxReport relax_min_area_ratio(std::span<const double> vertices,
                 saved.insert(saved.end(), x.begin(), x.end());
             }
             joint_max_min(free, touched, touched_target, sphere);
-            // Kept if every touched triangle has positive area and none fell below the floor.
+            // Kept if every touched triangle has positive area and none fell below the floor,
+            // to 1e-12 of it: a region that returns to the map's own smallest ratio ties with
+            // the floor to the last bits, which the rounding of the build decides (session 22:
+            // icosphere swap 11 was rejected at 0.99624307434941339 < ...362 without FMA).
             bool keep = true;
             after.clear();
+            const double floor = low * (1.0 - 1e-12);
             for (const int32_t t : touched_triangles) {
                 const double e = area_of(t);
                 after.push_back(e);
-                if (!(e > 0.0) || (target[t] > 0.0 && e / target[t] < low)) keep = false;
+                if (!(e > 0.0) || (target[t] > 0.0 && e / target[t] < floor)) keep = false;
             }
             if (!keep) {
                 for (size_t i = 0; i < free.size(); ++i)

@@ -197,13 +197,16 @@ TEST(UntangleTest, weights_names_round_trip) {
     EXPECT_FALSE(stages::reembed_weights_from_string("tutte", out));
 }
 
-TEST(UntangleTest, rounds_map_real_objects_that_the_single_phase_leaves_tangled) {
+TEST(UntangleTest, rounds_map_real_objects_that_the_single_phase_left_tangled) {
     // Three repaired atlas labels whose maps the single untangle phase left with 4-6 flipped
     // triangles through every candidate of param.method = auto (session 9, README "The
     // optimizer"): with the default rounds (mu growth, re-embedding) all three map with 0 flips.
     // (A synthetic fold with target areas pushing against the pull, the first version of this
     // test, was untangled or not depending on the summation order of a dot product: the rounds
-    // are not robust there, see README.)
+    // are not robust there, see README.) The single phase itself is no longer run here: since
+    // session 11 it maps sym 09a label 89 through the hierarchy, since session 22 (flip tests by
+    // engine::orientation, no longer fooled by rounding) average305 label 92 too, and label 11
+    // in a build without FMA (the sanitizer build) but not with it — no fixed fact to assert.
     const std::string root = voxsphere::testing::shared_data("cobralab-atlases");
     if (root.empty()) GTEST_SKIP() << "../shared/data is absent";
     const std::pair<const char*, int64_t> objects[] = {
@@ -221,26 +224,6 @@ TEST(UntangleTest, rounds_map_real_objects_that_the_single_phase_leaves_tangled)
         ASSERT_NO_THROW(stages::run_pipeline(image, label, config, r)) << file << " " << label;
         EXPECT_EQ(r.metrics.flips, 0) << file << " " << label;
         EXPECT_NEAR(r.metrics.spherical_area_sum, 4 * std::numbers::pi, 1e-9);
-
-        engine::Config single = config;
-        single.optimize.untangle_rounds = 0;
-        single.hierarchy.reembed_inserted = false;  // no re-embedding anywhere
-        single.automatic.retry_untangle_rounds = 0;  // and no retry with rounds
-        engine::ObjectRecord s;
-        bool mapped = true;
-        try {
-            stages::run_pipeline(image, label, single, s);
-        } catch (const std::exception& e) {
-            mapped = false;
-            EXPECT_NE(std::string(e.what()).find("flipped triangles"), std::string::npos) << e.what();
-        }
-        // Since session 11 (hierarchy levels that about halve) the single phase maps sym 09a
-        // label 89 through the hierarchy, and since session 22 (flip tests by
-        // engine::orientation, no longer fooled by rounding) average305 label 92 too; label 11
-        // still needs the rounds.
-        if (label == 11) {
-            EXPECT_FALSE(mapped) << file << " " << label << ": the single phase mapped it";
-        }
     }
 }
 
