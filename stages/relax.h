@@ -24,8 +24,9 @@
 /// vertex solved by a log-barrier interior-point method (joint_max_min). It starts feasible
 /// (s below the smallest ratio, flips included) and follows the central path, so it can carry a
 /// flipped triangle through to positive area; the move is kept only if the touched triangles
-/// end with positive area and none below the map's smallest positive ratio, so a joint move also
-/// never adds a flip nor lowers the min. The sweeps then run again.
+/// end with positive area and none below the map's smallest positive ratio (to a relative 1e-12:
+/// ties are decided by rounding), so a joint move also never adds a flip nor lowers the min by
+/// more than that. The sweeps then run again.
 #include <array>
 #include <cstdint>
 #include <span>
