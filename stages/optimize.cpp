@@ -51,6 +51,7 @@ constexpr int32_t kMetisVertices = 50'000;
 constexpr int32_t kTrimVertices = 50'000;
 
 using engine::cross;
+using engine::det3;
 using engine::dot;
 using engine::load;
 using engine::Vec3;
@@ -449,8 +450,6 @@ double first_root(double c0, double c1, double c2, double c3, double cap) {
     }
     return p(cap) <= 0.0 ? bracket(cap) : cap;
 }
-
-inline double det3(const Vec3& a, const Vec3& b, const Vec3& c) { return dot(a, cross(b, c)); }
 
 /// Coefficients c0..c3 of det(a + t·da, b + t·db, c + t·dc) for triangle t of x moving along d.
 std::array<double, 4> flip_cubic(std::span<const int32_t> triangles, std::span<const double> x,
