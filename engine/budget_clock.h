@@ -1,6 +1,8 @@
 #pragma once
-// The clock of the time budgets (optimize.time_budget, hierarchy.time_budget,
-// convex.refine_time_budget, auto.time_budget): CPU time of the calling thread.
+// The clock of the opt-in time limit auto.time_budget (and of the stages' time_budget options it
+// sets: RefineOptions, OptimizeOptions, HierarchyMapOptions): CPU time of the calling thread.
+// Every default limit counts work (iterations, rounds) instead, so that the same input, config
+// and binary give the same store on any machine, under any load and at any --threads.
 //
 // Wall-clock budgets made results depend on the machine's load: the same object, mapped beside
 // a test suite or niced under another run, got fewer optimizer iterations or refinement rounds

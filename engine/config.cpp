@@ -59,7 +59,6 @@ std::vector<Field> fields(Config& c) {
         {"convex.refine_exponent", &c.convex.refine_exponent},
         {"convex.refine_cap", &c.convex.refine_cap},
         {"convex.reembed", &c.convex.reembed},
-        {"convex.refine_time_budget", &c.convex.refine_time_budget},
         {"convex.resolve_after", &c.convex.resolve_after},
         {"convex.resolve_trigger", &c.convex.resolve_trigger},
         {"convex.resolve_probability", &c.convex.resolve_probability},
@@ -82,7 +81,6 @@ std::vector<Field> fields(Config& c) {
         {"hierarchy.level_objective", &c.hierarchy.level_objective},
         {"hierarchy.level_iterations", &c.hierarchy.level_iterations},
         {"hierarchy.level_target_area_distortion", &c.hierarchy.level_target_area_distortion},
-        {"hierarchy.time_budget", &c.hierarchy.time_budget},
         {"hierarchy.reembed_inserted", &c.hierarchy.reembed_inserted},
         {"hierarchy.final_objective", &c.hierarchy.final_objective},
         {"auto.cluster_ratio", &c.automatic.cluster_ratio},
@@ -118,7 +116,6 @@ std::vector<Field> fields(Config& c) {
         {"optimize.converged_area_distortion", &c.optimize.converged_area_distortion},
         {"optimize.stall_relative_decrease", &c.optimize.stall_relative_decrease},
         {"optimize.gradient_tolerance", &c.optimize.gradient_tolerance},
-        {"optimize.time_budget", &c.optimize.time_budget},
         {"optimize.target_area_distortion", &c.optimize.target_area_distortion},
         {"optimize.area_bound", &c.optimize.area_bound},
         {"optimize.area_bound_iterations", &c.optimize.area_bound_iterations},
@@ -194,7 +191,37 @@ const Field* find_field(const std::vector<Field>& list, const std::string& key) 
     return nullptr;
 }
 
-void apply_table(Config& config, const toml::table& table, const std::string& where) {
+/// Keys that no longer exist, with what bounds that work now. A config file or `--set` naming
+/// one is an error that says so; the config a store keeps (parse_config) may still hold them,
+/// and there they are ignored, so that older stores stay readable.
+struct RetiredKey {
+    const char* key;
+    const char* instead;
+};
+constexpr RetiredKey kRetiredKeys[] = {
+    {"convex.refine_time_budget",
+     "the refinement counts rounds (convex.refine_rounds, convex.refine_vertex_rounds)"},
+    {"hierarchy.time_budget", "the hierarchy counts iterations (hierarchy.level_iterations)"},
+    {"optimize.time_budget", "the optimizer counts iterations (optimize.max_iterations)"},
+};
+
+const RetiredKey* find_retired(const std::string& key) {
+    for (const auto& r : kRetiredKeys)
+        if (key == r.key) return &r;
+    return nullptr;
+}
+
+[[noreturn]] void fail_unknown(const std::string& where, const std::string& key) {
+    if (const RetiredKey* r = find_retired(key))
+        fail(where, key,
+             std::string("retired: every default limit counts work, not time: ") + r->instead +
+                 "; auto.time_budget is the opt-in time limit");
+    fail(where, key, "unknown key");
+}
+
+/// `stored`: the text is a store's own config (retired keys are skipped).
+void apply_table(Config& config, const toml::table& table, const std::string& where,
+                 bool stored) {
     const auto list = fields(config);
     for (const auto& [section, node] : table) {
         const auto* sub = node.as_table();
@@ -203,7 +230,8 @@ void apply_table(Config& config, const toml::table& table, const std::string& wh
         for (const auto& [name, value] : *sub) {
             const std::string key = section_name + "." + std::string(name.str());
             const Field* f = find_field(list, key);
-            if (f == nullptr) fail(where, key, "unknown key");
+            if (f == nullptr && stored && find_retired(key) != nullptr) continue;
+            if (f == nullptr) fail_unknown(where, key);
             assign(*f, value, where);
         }
     }
@@ -221,7 +249,7 @@ Config load_config(const std::string& path) {
         msg << path << ": " << e.description() << " (line " << e.source().begin.line << ")";
         throw ConfigError(msg.str());
     }
-    apply_table(config, table, path);
+    apply_table(config, table, path, /*stored=*/false);
     validate(config);
     return config;
 }
@@ -236,7 +264,7 @@ Config parse_config(const std::string& toml_text, const std::string& where) {
         msg << where << ": " << e.description() << " (line " << e.source().begin.line << ")";
         throw ConfigError(msg.str());
     }
-    apply_table(config, table, where);
+    apply_table(config, table, where, /*stored=*/true);
     validate(config);
     return config;
 }
@@ -250,6 +278,7 @@ void apply_override(Config& config, const std::string& assignment) {
     Config updated = config;  // a rejected override leaves the config as it was
     const auto list = fields(updated);
     const Field* f = find_field(list, key);
+    if (f == nullptr && find_retired(key) != nullptr) fail_unknown(where, key);
     if (f == nullptr) throw ConfigError(where + ": unknown key '" + key + "'");
     toml::table parsed;
     try {
@@ -308,7 +337,6 @@ void validate(const Config& c) {
     if (h.level_iterations < 0) bad("hierarchy.level_iterations", "must be >= 0");
     if (!(h.level_target_area_distortion >= 0.0))
         bad("hierarchy.level_target_area_distortion", "must be >= 0");
-    if (!(h.time_budget > 0.0)) bad("hierarchy.time_budget", "must be positive");
     if (!(c.automatic.cluster_ratio >= 0.0 && c.automatic.cluster_ratio < 1.0))
         bad("auto.cluster_ratio", "must be in [0, 1)");
     if (!(c.automatic.area_bound > 0.0)) bad("auto.area_bound", "must be positive");
@@ -339,8 +367,6 @@ void validate(const Config& c) {
         bad("convex.refine_vertices_below", "must be in (0, 1]");
     if (!(c.convex.refine_exponent > 0.0 && c.convex.refine_exponent <= 2.0))
         bad("convex.refine_exponent", "must be in (0, 2]");
-    if (!(c.convex.refine_time_budget >= 0.0 && c.convex.refine_time_budget <= 1e9))
-        bad("convex.refine_time_budget", "must be in [0, 1e9] seconds");
     if (!(c.convex.resolve_trigger >= 0.0 && c.convex.resolve_trigger <= 1.0))
         bad("convex.resolve_trigger", "must be in [0, 1]");
     if (!(c.convex.resolve_probability > 0.0 && c.convex.resolve_probability < 1.0))
@@ -403,7 +429,6 @@ void validate(const Config& c) {
     if (!(o.stall_relative_decrease >= 0.0 && o.stall_relative_decrease < 1.0))
         bad("optimize.stall_relative_decrease", "must be in [0, 1)");
     if (!(o.gradient_tolerance >= 0.0)) bad("optimize.gradient_tolerance", "must be >= 0");
-    if (!(o.time_budget > 0.0)) bad("optimize.time_budget", "must be positive");
     if (!(o.target_area_distortion >= 0.0))
         bad("optimize.target_area_distortion", "must be >= 0");
     if (!(o.area_bound >= 0.0)) bad("optimize.area_bound", "must be >= 0");

@@ -70,7 +70,6 @@ struct Config {
         double refine_cap = 16.0;
         /// flips left in the final map: its tangled regions re-embedded (stages/untangle.h)
         bool reembed = true;
-        double refine_time_budget = 30.0;  ///< CPU seconds per refinement start (0: none)
         /// Paper II's T_v rounds (stages::resolve_clusters, clusters.* otherwise) on the final
         /// Paper III map while its min area ratio is below resolve_trigger (ours, session 16)
         bool resolve_after = true;
@@ -103,7 +102,6 @@ struct Config {
         std::string level_objective = "area";     ///< objective of M0 … MN−1
         int32_t level_iterations = 300;           ///< optimizer iterations per level
         double level_target_area_distortion = 0.05;  ///< a level stops once D_A ≤ this (0 = off)
-        double time_budget = 150.0;               ///< CPU seconds for M0 … MN−1
         /// flipped triangles after a reinsertion are re-embedded locally before the optimizer
         bool reembed_inserted = true;
         /// objective on M (optimize.* otherwise); combined: measured 3–9× faster than isometric
@@ -124,9 +122,12 @@ struct Config {
         /// max_iterations raised to these (0: off; README "auto"), the better result kept.
         int32_t retry_untangle_rounds = 10;
         int32_t retry_max_iterations = 3000;
-        /// CPU seconds per object: auto starts no candidate after the first once they are spent,
-        /// and a later candidate's optimizer and hierarchy get at most what is left (0: none).
-        double time_budget = 300.0;
+        /// Opt-in safety valve, CPU seconds per object (0, the default: none; every other limit
+        /// counts work): once spent, auto starts no candidate after the first, and a later
+        /// candidate's refinement, hierarchy and optimizer stop when it runs out. A result it
+        /// shaped depends on the machine's speed and load; its record says so (method_reason,
+        /// the optimizer's termination).
+        double time_budget = 0.0;
     } automatic;
     /// Optimization of the sphere map (stages/optimize.h; thesis §2.2.3, §3.2, §3.4).
     struct Optimize {
@@ -169,7 +170,6 @@ struct Config {
         double converged_area_distortion = 0.05;   ///< ... and D_A at most this (0: any)
         double stall_relative_decrease = 1e-6;     ///< any phase: per iteration, 5 in a row
         double gradient_tolerance = 0.0;     ///< stop at this max |gradient| (0 = off)
-        double time_budget = 60.0;           ///< CPU seconds per object
         double target_area_distortion = 0.0; ///< stop once D_A ≤ this (0 = off)
         double area_bound = 0.05;            ///< area objective after combined while D_A > this
         int32_t area_bound_iterations = 500;

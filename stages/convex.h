@@ -85,12 +85,11 @@ struct RefineOptions {
     double exponent = 0.5;
     double cap = 16.0;
     int32_t retries = 3;
-    /// Seconds for all rounds of one refine_convex_map call (both passes; 0: none): no round
-    /// starts that would end after it, by the duration of the pass's longest round so far.
-    /// Measured (session 14): a repaired 43k-vertex label with 394 flips in its harmonic map
-    /// spent 630 s in the refinement of its two starts; with "no round starts after it" alone
-    /// 293 s (rounds of sparse-LU solves and large re-embeddings overran it).
-    double time_budget = 60.0;
+    /// CPU seconds for all rounds of one refine_convex_map call (both passes; 0, the default:
+    /// none, the rounds alone bound the work): no round starts that would end after it, by the
+    /// duration of the pass's longest round so far. The pipeline sets it only for
+    /// auto.time_budget's later candidates.
+    double time_budget = 0.0;
 };
 
 /// The flips a weighted (θ, φ) map leaves: triangles positively oriented in the (θ, φ) plane

@@ -456,7 +456,7 @@ void map_hierarchy(std::span<const double> vertices, std::span<const int32_t> tr
     const auto elapsed = [&] {  // wall time: the report's level seconds
         return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     };
-    const engine::BudgetTimer budget;  // hierarchy.time_budget: CPU time (engine/budget_clock.h)
+    const engine::BudgetTimer budget;  // options.time_budget: CPU time (engine/budget_clock.h)
     report.ran = true;
     report.levels = hierarchy.level_count();
     const auto levels = static_cast<size_t>(hierarchy.level_count() - 1);  // above M0

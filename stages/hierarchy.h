@@ -22,6 +22,7 @@
 /// the sphere area it will need. (With each coarse triangle's own area the protrusion's share
 /// would have to grow level by level from almost nothing.)
 #include <cstdint>
+#include <limits>
 #include <span>
 #include <vector>
 
@@ -107,7 +108,9 @@ struct HierarchyMapOptions {
     /// MN = M; when the reinsertion left flips, `level` runs on M first (the isometric term
     /// alone untangles poorly: measured on the bar phantom).
     OptimizeOptions final;
-    double time_budget = 300.0;  ///< seconds for M0 … MN−1 together (M has final.time_budget)
+    /// CPU seconds for M0 … MN−1 together (M has final.time_budget); infinity, the default:
+    /// none, the levels' iterations bound the work.
+    double time_budget = std::numeric_limits<double>::infinity();
     /// Before a level is optimized, the triangles it has flipped (the reinsertion's, M0's
     /// harmonic map's) are re-embedded locally (stages/untangle.h, `level.reembed`); the
     /// optimizer's orientation constraints take what is left.

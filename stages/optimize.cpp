@@ -164,7 +164,6 @@ OptimizeOptions optimize_options(const engine::Config::Optimize& c) {
     o.converged_area_distortion = c.converged_area_distortion;
     o.stall_relative_decrease = c.stall_relative_decrease;
     o.gradient_tolerance = c.gradient_tolerance;
-    o.time_budget = c.time_budget;
     o.target_area_distortion = c.target_area_distortion;
     o.area_bound = c.area_bound;
     o.area_bound_iterations = c.area_bound_iterations;
@@ -1301,7 +1300,7 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
     const auto elapsed = [&] {  // wall time: the report's seconds
         return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     };
-    const engine::BudgetTimer budget;  // optimize.time_budget: CPU time (engine/budget_clock.h)
+    const engine::BudgetTimer budget;  // options.time_budget: CPU time (engine/budget_clock.h)
     OptimizeReport report;
     report.ran = true;
     report.objective = to_string(options.objective);

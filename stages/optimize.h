@@ -31,6 +31,7 @@
 /// flip along the direction, vertices of triangles that would flip almost at once are held for the
 /// step, and any trial with a flipped triangle is rejected, so no accepted step creates a flip).
 #include <cstdint>
+#include <limits>
 #include <span>
 #include <string>
 #include <vector>
@@ -108,7 +109,9 @@ struct OptimizeOptions {
     /// Any phase: stop when an iteration lowers it by less than this · f, 5 times running.
     double stall_relative_decrease = 1e-9;
     double gradient_tolerance = 0.0;  ///< stop when max |projected gradient| ≤ this (0 = off)
-    double time_budget = 120.0;       ///< seconds over both phases
+    /// CPU seconds over all phases (infinity, the default: none, the iterations alone bound
+    /// the work); the pipeline sets it only for auto.time_budget's later candidates.
+    double time_budget = std::numeric_limits<double>::infinity();
     double target_area_distortion = 0.0;  ///< stop once D_A ≤ this (0 = off)
     /// ... checked every this many iterations. 10 in the pipeline (the area-bound finish): a
     /// finish stopped at the first iterate with D_A ≤ 0.05 left min r at 0.13 on 40 ~5k-vertex

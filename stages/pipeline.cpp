@@ -179,7 +179,12 @@ bool try_starshaped(const engine::VoxelMask& mask, const engine::Config& config,
 
 namespace {
 
-RefineOptions refine_options(const engine::Config& config) {
+/// No CPU-time limit: every default limit counts work (iterations, rounds); auto.time_budget is
+/// the opt-in exception (AutoBudget).
+constexpr double kNoTimeLimit = std::numeric_limits<double>::infinity();
+
+/// `seconds`: CPU seconds the refinement may take (kNoTimeLimit: its rounds alone bound it).
+RefineOptions refine_options(const engine::Config& config, double seconds) {
     RefineOptions o;
     o.rounds = config.convex.refine_rounds;
     o.trigger = config.convex.refine_trigger;
@@ -187,7 +192,7 @@ RefineOptions refine_options(const engine::Config& config) {
     o.exponent = config.convex.refine_exponent;
     o.cap = config.convex.refine_cap;
     o.reembed = config.convex.reembed;
-    o.time_budget = config.convex.refine_time_budget;
+    o.time_budget = std::isfinite(seconds) ? seconds : 0.0;  // 0: none
     return o;
 }
 
@@ -269,10 +274,11 @@ void resolve_record_clusters(const engine::Adjacency& graph, const engine::Confi
 
 /// The initial map of the non-star-shaped methods after the poles: (Paper III weights),
 /// latitude, longitude, (Paper II cluster resolving). `convex` may hold the weights already
-/// (param.method=auto computed them).
+/// (param.method=auto computed them). `seconds`: CPU seconds of the refinement (auto.time_budget's
+/// later candidates).
 void initial_map(const engine::Adjacency& graph, const engine::Config& config,
                  const std::string& method, engine::ObjectRecord& record,
-                 ConvexWeights convex = {}) {
+                 ConvexWeights convex = {}, double seconds = kNoTimeLimit) {
     const auto& surface = record.surface;
     record.method = method;
     const HarmonicOptions solve = harmonic_options(config, surface.vertex_count());
@@ -371,7 +377,7 @@ void initial_map(const engine::Adjacency& graph, const engine::Config& config,
             // refinement (its last map, or each round's map in its second pass), else here.
             int64_t reembedded = 0;
             if (config.convex.refine_rounds > 0 && ratio < config.convex.refine_trigger) {
-                const RefineOptions o = refine_options(config);
+                const RefineOptions o = refine_options(config, seconds);
                 auto best = refine_convex_map(graph, surface.vertices, surface.triangles,
                                               record.north, record.south, solve, convex.weights,
                                               record.theta, record.phi, o);
@@ -442,18 +448,25 @@ void initial_map(const engine::Adjacency& graph, const engine::Config& config,
     if (record.method == "cluster_resolve") resolve_record_clusters(graph, config, record);
 }
 
-void optimize_stage(const engine::Config& config, engine::ObjectRecord& record) {
+/// The optimizer on the record's map; `seconds`: its CPU seconds (auto.time_budget's later
+/// candidates; else its iterations alone bound it).
+void optimize_stage(const engine::Config& config, engine::ObjectRecord& record,
+                    double seconds = kNoTimeLimit) {
     if (!config.optimize.enabled) return;
     timed(record, "optimize", [&] {
-        record.optimize = optimize_map(record.surface.vertices, record.surface.triangles,
-                                       record.sphere, optimize_options(config.optimize));
+        OptimizeOptions o = optimize_options(config.optimize);
+        o.time_budget = seconds;
+        record.optimize =
+            optimize_map(record.surface.vertices, record.surface.triangles, record.sphere, o);
         spherical_from_cartesian(record);
     });
 }
 
 /// Paper IV: pre-detected cluster vertices (no symmetry step), the hierarchy, its map.
+/// `seconds`: CPU seconds of its levels and of each optimizer run (auto.time_budget's later
+/// candidates; else their iterations alone bound them).
 void hierarchy_map(const engine::Adjacency& graph, const engine::Config& config,
-                   engine::ObjectRecord& record) {
+                   engine::ObjectRecord& record, double seconds = kNoTimeLimit) {
     const auto& surface = record.surface;
     const auto& hc = config.hierarchy;
     record.method = "hierarchy";
@@ -485,7 +498,9 @@ void hierarchy_map(const engine::Adjacency& graph, const engine::Config& config,
         o.level.area_bound = 0.0;  // levels: the level objective alone
         o.final = optimize_options(config.optimize);
         objective_from_string(hc.final_objective, o.final.objective);
-        o.time_budget = hc.time_budget;
+        o.level.time_budget = seconds;
+        o.final.time_budget = seconds;
+        o.time_budget = seconds;
         o.reembed_inserted = hc.reembed_inserted;
         const double build = record.hierarchy.build_seconds;
         map_hierarchy(surface.vertices, surface.triangles, hierarchy, record.north, record.south,
@@ -543,32 +558,24 @@ struct MapSnapshot {
     }
 };
 
-/// auto.time_budget of one object: the clock auto's later candidates are started against (CPU
-/// seconds of the object's thread, engine/budget_clock.h).
-/// A candidate starts only while time is left, and its optimizer and hierarchy get at most what
-/// is left (their own budgets otherwise); the first candidate always runs in full (no map
-/// otherwise). No budget (0): never spent.
+/// auto.time_budget of one object (opt-in; 0, the default: none): the clock auto's later
+/// candidates are started against (CPU seconds of the object's thread, engine/budget_clock.h).
+/// A candidate starts only while time is left, and its refinement, optimizer and hierarchy get
+/// at most what is left; the first candidate always runs in full (no map otherwise).
 class AutoBudget {
 public:
     explicit AutoBudget(double seconds) : seconds_(seconds) {}
 
     double left() const {
-        if (!(seconds_ > 0.0)) return std::numeric_limits<double>::infinity();
+        if (!(seconds_ > 0.0)) return kNoTimeLimit;
         return seconds_ - timer_.seconds();
     }
     bool spent() const { return !(left() > 0.0); }
-    /// `config` with the optimizer's, the hierarchy's and the convex refinement's time budgets
-    /// cut to what is left (the refinement's 0 means none: then what is left).
-    engine::Config clipped(const engine::Config& config) const {
-        engine::Config c = config;
-        const double left_now = left();
-        if (!std::isfinite(left_now)) return c;
-        const double l = std::max(left_now, 1e-3);  // > 0: a budget of 0 would mean none
-        c.optimize.time_budget = std::min(c.optimize.time_budget, l);
-        c.hierarchy.time_budget = std::min(c.hierarchy.time_budget, l);
-        auto& refine = c.convex.refine_time_budget;
-        refine = refine > 0.0 ? std::min(refine, l) : l;
-        return c;
+    /// The CPU seconds a later candidate's stages may take: what is left (> 0: a stage given 0
+    /// would do nothing), or kNoTimeLimit.
+    double limit() const {
+        const double l = left();
+        return std::isfinite(l) ? std::max(l, 1e-3) : l;
     }
     /// The reason's words for a candidate left out.
     std::string skipped(const std::string& candidate) const {
@@ -598,7 +605,8 @@ void area_finish(const engine::Config& config, const AutoBudget& budget,
         reason += "; " + budget.skipped("area finish");
         return;
     }
-    OptimizeOptions o = optimize_options(budget.clipped(config).optimize);
+    OptimizeOptions o = optimize_options(config.optimize);
+    o.time_budget = budget.limit();
     o.objective = Objective::area;
     o.max_iterations = config.automatic.finish_iterations;
     o.area_bound = 0.0;
@@ -627,26 +635,67 @@ void area_finish(const engine::Config& config, const AutoBudget& budget,
     r.seconds += finish.seconds;
 }
 
-/// param.method=auto (issue #5): Paper III weights when the pre-detection finds cluster
-/// regions, Paper II cluster resolving when the harmonic map has clusters anyway, the harmonic
-/// map otherwise; each optimized, and redone with the hierarchy when the result has flips or
-/// D_A above auto.area_bound (the better of the two is kept); after a convex start whose result
-/// still has flips or D_A above the bound, the harmonic map with cluster resolving (+ optimize)
-/// is tried last. Candidates after the first start only within auto.time_budget (`budget`).
+/// param.method=auto, selection by need. The cheap path first: the harmonic map, and when it is
+/// flip-free with min area ratio at least auto.cluster_ratio, the optimizer from it; a result
+/// with 0 flips and D_A ≤ auto.area_bound is kept. Otherwise (and when the harmonic map has
+/// flips or clusters) the pre-detection of cluster regions decides the start: Paper III weights
+/// when it finds regions, Paper II cluster resolving when the harmonic map has clusters anyway,
+/// the harmonic map otherwise; each optimized, and redone with the hierarchy when the result
+/// has flips or D_A above auto.area_bound (the better of the two is kept); after a convex start
+/// whose result still has flips or D_A above the bound, the harmonic map with cluster resolving
+/// (+ optimize) is tried last. Candidates after the first start only within auto.time_budget
+/// (`budget`); `first_seconds` bounds the first one's refinement and optimizer (auto's retry:
+/// what is left).
+///
+/// The pre-detection reads only the graph (dead-end branches of the distance layers from the
+/// south pole), so it also fires on blobs whose harmonic map is fine: flat, anisotropically
+/// sampled or lobed convex shapes. Their Paper III start costs the refinement rounds (seconds
+/// to minutes) for no better map; the harmonic map's own figures say whether it is needed.
 void auto_map(const engine::Adjacency& graph, const engine::Config& config,
-              const AutoBudget& budget, engine::ObjectRecord& record) {
+              const AutoBudget& budget, engine::ObjectRecord& record,
+              double first_seconds = kNoTimeLimit) {
     const auto& surface = record.surface;
+    initial_map(graph, config, "harmonic", record);
+    const auto harmonic = compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
+    std::string reason = "harmonic " + (harmonic.flips > 0
+                                            ? std::to_string(harmonic.flips) + " flips"
+                                            : "min area ratio " +
+                                                  short_number(harmonic.area_ratio_min));
+    // optimize.enabled = false asks for the initial map itself: the pre-detection chooses it.
+    const bool cheap = config.optimize.enabled && harmonic.flips == 0 &&
+                       harmonic.area_ratio_min >= config.automatic.cluster_ratio;
+    std::vector<double> harmonic_sphere;
+    if (cheap) {
+        harmonic_sphere = record.sphere;
+        optimize_stage(config, record, first_seconds);
+        const engine::MapMetrics m = result_metrics(record);
+        if (m.flips == 0 && m.area_distortion <= config.automatic.area_bound) {
+            record.method_reason = reason + ": harmonic";
+            return;
+        }
+    }
     ConvexWeights regions;
     timed(record, "predict", [&] {
         regions = convex_weights(graph, record.north, record.south,
                                  convex_options(config, config.convex.symmetry));
     });
-    std::string reason;
-    if (!regions.sizes.empty()) {
-        reason = std::to_string(regions.sizes.size()) + " cluster region" +
-                 (regions.sizes.size() == 1 ? "" : "s") + " pre-detected: convex";
+    // The cheap path's result is the first candidate where no region is pre-detected (the same
+    // start and optimizer would follow); before a Paper III start it is dropped.
+    const bool cheap_is_first = cheap && regions.sizes.empty();
+    if (cheap && !cheap_is_first) {
+        reason += ": harmonic + optimize gave " + outcome_of(result_metrics(record));
+        record.optimize = {};
+        record.sphere = std::move(harmonic_sphere);
+        spherical_from_cartesian(record);
+    }
+    reason += cheap_is_first ? ", " : "; ";
+    if (cheap_is_first) {
+        reason += "no cluster region pre-detected: harmonic";
+    } else if (!regions.sizes.empty()) {
+        reason += std::to_string(regions.sizes.size()) + " cluster region" +
+                  (regions.sizes.size() == 1 ? "" : "s") + " pre-detected: convex";
         try {
-            initial_map(graph, config, "convex", record, std::move(regions));
+            initial_map(graph, config, "convex", record, std::move(regions), first_seconds);
         } catch (const std::runtime_error& e) {
             // e.g. the weighted latitude left no θ-increasing date line (measured on one
             // ../shared/data object): the harmonic map instead.
@@ -654,22 +703,15 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
             record.clusters = {};
             initial_map(graph, config, "harmonic", record);
         }
-    } else {
-        initial_map(graph, config, "harmonic", record);
-        const auto m = compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
+    } else if (harmonic.flips == 0 && harmonic.area_ratio_min < config.automatic.cluster_ratio) {
         // Flipped triangles (min ratio ≤ 0) are the optimizer's to untangle, not clusters.
-        reason = "no cluster region pre-detected, harmonic " +
-                 (m.flips > 0 ? std::to_string(m.flips) + " flips"
-                              : "min area ratio " + short_number(m.area_ratio_min));
-        if (m.flips == 0 && m.area_ratio_min < config.automatic.cluster_ratio) {
-            reason += ": cluster_resolve";
-            record.method = "cluster_resolve";  // on the harmonic map just computed
-            resolve_record_clusters(graph, config, record);
-        } else {
-            reason += ": harmonic";
-        }
+        reason += "no cluster region pre-detected: cluster_resolve";
+        record.method = "cluster_resolve";  // on the harmonic map just computed
+        resolve_record_clusters(graph, config, record);
+    } else {
+        reason += "no cluster region pre-detected: harmonic";
     }
-    optimize_stage(config, record);
+    if (!cheap_is_first) optimize_stage(config, record, first_seconds);
     const engine::MapMetrics first = result_metrics(record);
     // optimize.enabled = false asks for the initial map itself: no hierarchy then.
     if (!config.optimize.enabled ||
@@ -689,7 +731,7 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
     bool better = false;
     std::string outcome;
     try {
-        hierarchy_map(graph, budget.clipped(config), record);
+        hierarchy_map(graph, config, record, budget.limit());
         const engine::MapMetrics second = result_metrics(record);
         better = second.flips < first.flips ||
                  (second.flips == first.flips && second.area_distortion <= first.area_distortion);
@@ -721,7 +763,7 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
         try {
             record.clusters = {};
             initial_map(graph, config, "cluster_resolve", record);
-            optimize_stage(budget.clipped(config), record);
+            optimize_stage(config, record, budget.limit());
             const engine::MapMetrics third = result_metrics(record);
             third_better = fewer_flips_or_lower_area_distortion(third, kept);
             outcome = outcome_of(third);
@@ -756,7 +798,7 @@ void auto_retry(const engine::Adjacency& graph, const engine::Config& config,
         return;
     }
     // The retry's candidates are all later ones: the first too gets only what is left.
-    engine::Config stronger = budget.clipped(config);
+    engine::Config stronger = config;
     stronger.optimize.untangle_rounds = a.retry_untangle_rounds;
     stronger.optimize.max_iterations =
         std::max(config.optimize.max_iterations, a.retry_max_iterations);
@@ -766,7 +808,7 @@ void auto_retry(const engine::Adjacency& graph, const engine::Config& config,
     bool better = false;
     std::string outcome;
     try {
-        auto_map(graph, stronger, budget, record);
+        auto_map(graph, stronger, budget, record, budget.limit());
         const engine::MapMetrics second = result_metrics(record);
         better = fewer_flips_or_lower_area_distortion(second, first);
         outcome = outcome_of(second);

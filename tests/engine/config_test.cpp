@@ -90,3 +90,37 @@ TEST(ConfigTest, file_errors_name_file_and_key) {
     EXPECT_NE(expect_config_error([&] { (void)load_config(wrong_type); }).find("true or false"),
               std::string::npos);
 }
+
+// Retired keys: a file or --set naming one is an error that names the key and says what bounds
+// the work now; the config a store keeps may still hold them (older stores stay readable), and
+// there they are skipped.
+TEST(ConfigTest, retired_keys_are_errors_in_files_and_skipped_in_stored_configs) {
+    for (const char* key :
+         {"optimize.time_budget", "hierarchy.time_budget", "convex.refine_time_budget"}) {
+        SCOPED_TRACE(key);
+        Config c;
+        const auto msg = expect_config_error([&] { apply_override(c, std::string(key) + "=30"); });
+        EXPECT_NE(msg.find(key), std::string::npos) << msg;
+        EXPECT_NE(msg.find("retired"), std::string::npos) << msg;
+        const std::string section(key, std::string(key).find('.'));
+        const std::string name(std::string(key).substr(section.size() + 1));
+        const std::string text = "[" + section + "]\n" + name + " = 30.0\n";
+        const auto file = write_temp("retired.toml", text);
+        const auto file_msg = expect_config_error([&] { (void)load_config(file); });
+        EXPECT_NE(file_msg.find("retired"), std::string::npos) << file_msg;
+        EXPECT_NE(file_msg.find(file), std::string::npos) << file_msg;
+        const Config stored = parse_config(text + "[sh]\ndegree = 24\n", "store: config");
+        Config expected;
+        expected.sh.degree = 24;
+        EXPECT_EQ(to_toml(stored), to_toml(expected));
+    }
+}
+
+// Every default limit counts work: the one time limit, auto.time_budget, is off by default.
+TEST(ConfigTest, no_default_limit_is_measured_in_time) {
+    const Config c;
+    EXPECT_EQ(c.automatic.time_budget, 0.0);
+    const std::string text = to_toml(c);
+    EXPECT_EQ(text.find("time_budget"), text.find("time_budget = 0"));
+    EXPECT_EQ(text.find("time_budget"), text.rfind("time_budget"));  // one key
+}

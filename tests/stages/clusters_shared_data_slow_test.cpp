@@ -85,10 +85,6 @@ engine::ObjectRecord map_of(const engine::LabelImage& image, int64_t label,
     config.sh.degree = 1;
     config.sh.error_degrees = {1};
     config.descriptors.enabled = false;
-    // Iteration limits only: the results must not depend on the machine's load (measured: under
-    // load the optimizer's 120 s budget cut colin27 hires label 9 at D_A 0.76 instead of 0.07).
-    config.optimize.time_budget = 1e9;
-    config.convex.refine_time_budget = 0.0;
     engine::ObjectRecord r;
     try {
         stages::run_pipeline(image, label, config, r);

@@ -371,10 +371,9 @@ TEST(ConvexTest, flips_left_in_the_convex_map_are_re_embedded) {
     ASSERT_EQ(again.size(), on.sphere.size());
     for (size_t i = 0; i < again.size(); ++i) EXPECT_NEAR(again[i], on.sphere[i], 1e-12) << i;
 
-    // A spent refinement budget: no round starts (the budget counts the longest round so far
-    // too), the flips left are still re-embedded.
+    // No refinement round: the flips left are still re-embedded.
     engine::Config spent = config;
-    spent.convex.refine_time_budget = 1e-9;
+    spent.convex.refine_rounds = 0;
     engine::ObjectRecord bounded;
     ASSERT_NO_THROW(stages::run_pipeline(arms.image, 0, spent, bounded));
     EXPECT_EQ(bounded.clusters.transforms, 0);

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <cstdio>
 
@@ -152,7 +153,8 @@ TEST(PipelineTest, auto_chooses_by_the_predictors_and_says_why) {
     config.automatic.starshaped = false;
     stages::run_pipeline(engine::demo_phantom("bar").image, 0, config, bar);
     EXPECT_EQ(bar.method, "harmonic");
-    EXPECT_NE(bar.method_reason.find("no cluster region pre-detected"), std::string::npos);
+    EXPECT_EQ(bar.method_reason.rfind("harmonic min area ratio ", 0), 0u) << bar.method_reason;
+    EXPECT_EQ(bar.method_reason.find("pre-detected"), std::string::npos) << bar.method_reason;
     // An area bound no optimized map meets sends the object to the hierarchy, and the better
     // result of the two is kept with the reason.
     config.automatic.area_bound = 1e-6;
@@ -219,4 +221,53 @@ TEST(PipelineTest, auto_finishes_a_result_above_the_bound_with_the_area_objectiv
     std::printf("bar: D_A %.4f -> %.4f with the finish (%d -> %d iterations)\n",
                 plain.metrics.area_distortion, finished.metrics.area_distortion,
                 plain.optimize.iterations, finished.optimize.iterations);
+}
+
+// Selection by need: an ellipsoidal blob of semi-axes 20 × 14 × 9 mm, sampled at 1 mm and at
+// 0.6 × 0.6 × 3 mm (few thick slices, as prostate MRI), has a dead-end branch in its distance
+// layers, so the pre-detection finds a cluster region, yet its harmonic map is flip-free with
+// no cluster: auto takes the cheap path (harmonic + optimize) and the reason says why. Paper
+// III with its refinement rounds was the start before.
+TEST(PipelineTest, auto_maps_a_convex_blob_by_the_cheap_path_despite_a_pre_detected_region) {
+    for (const std::array<double, 3> spacing : {std::array<double, 3>{1.0, 1.0, 1.0},
+                                                std::array<double, 3>{0.6, 0.6, 3.0}}) {
+        SCOPED_TRACE(spacing[2]);
+        engine::LabelImage image;
+        const auto n = [&](double extent, int axis) {
+            return static_cast<int64_t>(extent / spacing[static_cast<size_t>(axis)]);
+        };
+        image.frame.size = {n(40, 0) + 8, n(40, 1) + 8, n(42, 2) + 6};
+        image.frame.spacing = spacing;
+        const auto& size = image.frame.size;
+        image.labels.assign(static_cast<size_t>(image.frame.voxel_count()), 0);
+        for (int64_t z = 0; z < size[2]; ++z)
+            for (int64_t y = 0; y < size[1]; ++y)
+                for (int64_t x = 0; x < size[0]; ++x) {
+                    const double u = (x - 0.5 * static_cast<double>(size[0])) * spacing[0] / 20.0;
+                    const double v = (y - 0.5 * static_cast<double>(size[1])) * spacing[1] / 14.0;
+                    const double w = (z - 0.5 * static_cast<double>(size[2])) * spacing[2] / 9.0;
+                    if (u * u + v * v + w * w <= 1.0)
+                        image.labels[static_cast<size_t>(image.frame.linear(x, y, z))] = 1;
+                }
+        engine::Config config;
+        config.descriptors.enabled = false;
+        engine::ObjectRecord convex, automatic;
+        config.param.method = "convex";
+        stages::run_pipeline(image, 0, config, convex);
+        ASSERT_GT(convex.clusters.clusters, 0) << "the pre-detection finds no region here";
+        config.param.method = "auto";
+        stages::run_pipeline(image, 0, config, automatic);
+        EXPECT_EQ(automatic.method, "harmonic") << automatic.method_reason;
+        EXPECT_EQ(automatic.method_reason.rfind("harmonic min area ratio ", 0), 0u)
+            << automatic.method_reason;
+        EXPECT_EQ(automatic.method_reason.find("pre-detected"), std::string::npos);
+        EXPECT_EQ(automatic.metrics.flips, 0);
+        EXPECT_LE(automatic.metrics.area_distortion, config.automatic.area_bound);
+        EXPECT_FALSE(automatic.clusters.ran);
+        std::printf("[ blob     ] %lld vertices, %d region(s) pre-detected; auto: %s, D_A %.3f "
+                    "(convex + optimize: D_A %.3f)\n",
+                    static_cast<long long>(automatic.surface.vertex_count()),
+                    convex.clusters.clusters, automatic.method_reason.c_str(),
+                    automatic.metrics.area_distortion, convex.metrics.area_distortion);
+    }
 }

@@ -309,7 +309,6 @@ TEST(RelaxTest, joint_moves_unflip_the_coarse_inia19_label_87) {
             config.sh.degree = 1;
             config.sh.error_degrees = {1};
             config.descriptors.enabled = false;
-            config.convex.refine_time_budget = 0.0;  // iteration limits only
             engine::ObjectRecord r;
             try {
                 run_pipeline(image, 87, config, r);
