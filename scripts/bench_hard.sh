@@ -11,6 +11,9 @@
 #   clustered37  the 37 objects whose harmonic map has min area ratio < 1e-6
 #                (benchmarks/sets/clustered37.csv, as clusters_shared_data_slow_test)
 #   repair626    every non-genus-0 atlas label (the whole repaired set; hours)
+#   glands16     16 synthetic gland-like convex blobs (ellipsoids of 20-36 mm with a shallow lobe),
+#                sampled at 0.6 x 0.6 x 4, x 3, x 1.5 mm and at 1 mm, as MetaImage files written
+#                into DIR/glands16/: convex shapes whose graph the pre-detection may misread
 #
 # Usage: scripts/bench_hard.sh [--bin VOXSPHERE] [--out DIR] [--threads N] [--set KEY=VALUE]...
 #                              [SET...]
@@ -71,12 +74,33 @@ elif name in ("repair97", "repair626"):
                 small += 1
                 if keep:
                     rows.append((f, label))
+elif name == "glands16":
+    import os
+    import numpy as np
+    folder = os.path.join(os.path.dirname(manifest), "glands16")
+    os.makedirs(folder, exist_ok=True)
+    for a, b, c in [(20, 14, 9), (25, 18, 14), (30, 22, 18), (36, 26, 20)]:
+        for sp in [(0.6, 0.6, 4.0), (0.6, 0.6, 3.0), (0.6, 0.6, 1.5), (1.0, 1.0, 1.0)]:
+            nx, ny = int(2 * a / sp[0]) + 8, int(2 * a / sp[1]) + 8
+            nz = int(2 * max(b, c) * 1.5 / sp[2]) + 6
+            z, y, x = np.mgrid[0:nz, 0:ny, 0:nx].astype(float)
+            X, Y, Z = (x - nx / 2) * sp[0], (y - ny / 2) * sp[1], (z - nz / 2) * sp[2]
+            lobe = 0.15 * np.exp(-((X - 0.5 * a) ** 2 + (Z - 0.3 * c) ** 2) / (0.2 * a * a))
+            mask = (X / a) ** 2 + (Y / b) ** 2 + (Z / c) ** 2 <= 1 + lobe
+            path = os.path.join(folder, f"gland_{a}x{b}x{c}mm_at_{sp[0]}x{sp[2]}.mha")
+            with open(path, "wb") as f:
+                f.write((f"ObjectType = Image\nNDims = 3\nDimSize = {nx} {ny} {nz}\n"
+                         f"ElementSpacing = {sp[0]} {sp[1]} {sp[2]}\nElementType = MET_UCHAR\n"
+                         "ElementDataFile = LOCAL\n").encode())
+                f.write(mask.astype(np.uint8).tobytes())
+            rows.append((os.path.abspath(path), 1))
+    data = ""
 else:
-    sys.exit(f"bench_hard: unknown set {name} (repair97, clustered37, repair626)")
+    sys.exit(f"bench_hard: unknown set {name} (repair97, clustered37, repair626, glands16)")
 with open(manifest, "w") as m:
     m.write("path,label\n")
     for path, label in rows:
-        m.write(f"{data}/{path},{label}\n")
+        m.write(f"{data}/{path},{label}\n" if data else f"{path},{label}\n")
 PY
   store="$out/$set.h5"
   start=$SECONDS
