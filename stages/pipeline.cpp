@@ -635,10 +635,10 @@ void area_finish(const engine::Config& config, const AutoBudget& budget,
     r.seconds += finish.seconds;
 }
 
-/// param.method=auto, selection by need. The cheap path first: the harmonic map, and when it is
-/// flip-free with min area ratio at least auto.cluster_ratio, the optimizer from it; a result
-/// with 0 flips and D_A ≤ auto.area_bound is kept. Otherwise (and when the harmonic map has
-/// flips or clusters) the pre-detection of cluster regions decides the start: Paper III weights
+/// param.method=auto, selection by need. The cheap path first: the harmonic map, and when its min
+/// area ratio is at least auto.cluster_ratio (no cluster; flipped triangles are the optimizer's
+/// to untangle), the optimizer from it; a result with 0 flips and D_A ≤ auto.area_bound is kept.
+/// Otherwise the pre-detection of cluster regions decides the start: Paper III weights
 /// when it finds regions, Paper II cluster resolving when the harmonic map has clusters anyway,
 /// the harmonic map otherwise; each optimized, and redone with the hierarchy when the result
 /// has flips or D_A above auto.area_bound (the better of the two is kept); after a convex start
@@ -657,13 +657,14 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
     const auto& surface = record.surface;
     initial_map(graph, config, "harmonic", record);
     const auto harmonic = compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
-    std::string reason = "harmonic " + (harmonic.flips > 0
-                                            ? std::to_string(harmonic.flips) + " flips"
-                                            : "min area ratio " +
-                                                  short_number(harmonic.area_ratio_min));
+    std::string reason =
+        "harmonic " +
+        (harmonic.flips > 0 ? std::to_string(harmonic.flips) + " flips, " : std::string()) +
+        "min area ratio " + short_number(harmonic.area_ratio_min);
     // optimize.enabled = false asks for the initial map itself: the pre-detection chooses it.
-    const bool cheap = config.optimize.enabled && harmonic.flips == 0 &&
-                       harmonic.area_ratio_min >= config.automatic.cluster_ratio;
+    // Flipped triangles without a cluster are the optimizer's to untangle.
+    const bool cheap =
+        config.optimize.enabled && harmonic.area_ratio_min >= config.automatic.cluster_ratio;
     std::vector<double> harmonic_sphere;
     if (cheap) {
         harmonic_sphere = record.sphere;
