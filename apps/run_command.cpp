@@ -111,6 +111,14 @@ private:
             add(make_task(nullptr, 0, stem, file.path, e.what()));
             return;
         }
+        const size_t first = pending_.size();
+        add_objects(file, stem, image);
+        crop_tasks(image, first);
+    }
+
+    /// The tasks of the objects of `image`, read from `file`.
+    void add_objects(const InputFile& file, const std::string& stem,
+                     const std::shared_ptr<engine::LabelImage>& image) {
         const auto counts = stages::label_boxes(*image);
         auto id_for = [&](int64_t label, bool label_map) {
             return label_map ? stem + "_label" + std::to_string(label) : stem;
@@ -159,6 +167,39 @@ private:
                 task.box_hi = where->hi;
             }
             add(std::move(task));
+        }
+    }
+
+    /// The tasks pending_[first...] of `image` keep their objects' voxels (stages::crop_label:
+    /// one bit per voxel of each box) and the image's frame, not its labels, so that the image
+    /// is freed once it is cropped, before the next file is read, and an object in flight holds
+    /// its box and its own arrays only. When the crops together would outweigh the labels
+    /// (many labels with large overlapping boxes), the tasks share the image instead.
+    void crop_tasks(const std::shared_ptr<engine::LabelImage>& image, size_t first) {
+        auto known = [](const engine::ObjectTask& t) { return t.box_hi[0] >= t.box_lo[0]; };
+        int64_t bits = 0;
+        for (size_t i = first; i < pending_.size(); ++i) {
+            const auto& t = pending_[i];
+            if (!known(t)) continue;
+            int64_t n = 1;
+            for (int a = 0; a < 3; ++a) n *= t.box_hi[a] - t.box_lo[a] + 1;
+            bits += n;
+        }
+        if (bits / 8 > static_cast<int64_t>(image->labels.size() * sizeof(int32_t))) return;
+        auto frame = std::make_shared<engine::LabelImage>();
+        frame->frame = image->frame;
+        frame->source = image->source;
+        for (size_t i = first; i < pending_.size(); ++i) {
+            auto& t = pending_[i];
+            if (t.image != image) continue;
+            if (t.error.empty()) {  // a task with an error fails at "load", without its voxels
+                if (!known(t)) continue;
+                stages::LabelBox box;
+                box.lo = t.box_lo;
+                box.hi = t.box_hi;
+                t.box_voxels = stages::crop_label(*image, t.label, box);
+            }
+            t.image = frame;
         }
     }
 
@@ -253,6 +294,7 @@ int run_command(const RunRequest& request) {
             stages::LabelBox box;
             box.lo = task.box_lo;
             box.hi = task.box_hi;
+            box.selected = task.box_voxels;
             const bool known = task.box_hi[0] >= task.box_lo[0];
             stages::run_pipeline(*task.image, task.label, request.config, record,
                                  known ? &box : nullptr);

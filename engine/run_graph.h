@@ -8,6 +8,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "engine/image.h"
 #include "engine/object_record.h"
@@ -17,6 +18,7 @@ namespace voxsphere::engine {
 /// One unit of work: an object of an image (shared between the labels of one file), or an
 /// input that already failed (unreadable file): then `image` is null and `error` says why.
 struct ObjectTask {
+    /// The image, or only its frame and source (no labels) when `box_voxels` holds the object.
     std::shared_ptr<const LabelImage> image;
     int64_t label = 0;      ///< 0 = all non-zero voxels
     std::string id;
@@ -26,6 +28,9 @@ struct ObjectTask {
     std::string metadata;   ///< copied to ObjectRecord::metadata
     /// Bounding box of the object's voxels in the image (inclusive), when known; hi < lo: unknown.
     std::array<int64_t, 3> box_lo{0, 0, 0}, box_hi{-1, -1, -1};
+    /// Empty, or the object's voxels in its box, one bit per voxel (stages::crop_label): then
+    /// the task holds these instead of the image's labels.
+    std::vector<uint64_t> box_voxels;
 };
 
 struct RunCallbacks {

@@ -644,12 +644,39 @@ private:
     bool big_ = false;
 };
 
+// Reads the voxels into the labels' own array, which is then the only full-size one: values
+// of up to 4 bytes are read into its first n·sizeof(T) bytes and widened in place (from the
+// last voxel down, so that no value is overwritten before it is read; 4-byte values in
+// increasing order, so that the first offending voxel is the one to_labels names). 8-byte
+// values go through an array of their own.
 template <typename T>
 void read_and_convert(itk::ImageIOBase& io, int64_t buffer_voxels, const engine::ImageFrame& fr,
                       const std::string& path, std::vector<int32_t>& out) {
-    std::vector<T> buf(static_cast<size_t>(buffer_voxels));
-    io.Read(buf.data());
-    detail::to_labels(buf.data(), fr, path, out);
+    const auto n = static_cast<size_t>(buffer_voxels);
+    if constexpr (sizeof(T) <= sizeof(int32_t)) {
+        out.assign(n, 0);
+        io.Read(out.data());
+        const auto* bytes = reinterpret_cast<const unsigned char*>(out.data());
+        if constexpr (sizeof(T) == sizeof(int32_t)) {
+            for (size_t i = 0; i < n; ++i) {
+                T v;
+                std::memcpy(&v, bytes + i * sizeof(T), sizeof(T));
+                if (!detail::is_label_value(v))
+                    detail::throw_not_label(v, fr, path, static_cast<int64_t>(i));
+                out[i] = static_cast<int32_t>(v);
+            }
+        } else {
+            for (size_t i = n; i-- > 0;) {
+                T v;
+                std::memcpy(&v, bytes + i * sizeof(T), sizeof(T));
+                out[i] = static_cast<int32_t>(v);
+            }
+        }
+    } else {
+        std::vector<T> buf(n);
+        io.Read(buf.data());
+        detail::to_labels(buf.data(), fr, path, out);
+    }
 }
 
 engine::LabelImage read_with_itk(const std::string& path, const std::string& ext,
@@ -725,16 +752,16 @@ engine::LabelImage read_with_itk(const std::string& path, const std::string& ext
     using C = itk::IOComponentEnum;
     if ((ext == ".tif" || ext == ".tiff") &&
         (io->GetComponentType() == C::INT || io->GetComponentType() == C::UINT)) {
-        std::vector<uint32_t> words(static_cast<size_t>(n));
-        TiffFile(path).read_int32_pages(words.data(), static_cast<uint64_t>(fr.size[0]),
+        // The pages are read into the labels' own array (int32 and uint32 may alias).
+        image.labels.assign(static_cast<size_t>(n), 0);
+        auto* words = reinterpret_cast<uint32_t*>(image.labels.data());
+        TiffFile(path).read_int32_pages(words, static_cast<uint64_t>(fr.size[0]),
                                         static_cast<uint64_t>(fr.size[1]),
                                         static_cast<uint64_t>(fr.size[2]));
-        if (io->GetComponentType() == C::INT) {
-            std::vector<int32_t> v(words.size());
-            std::memcpy(v.data(), words.data(), v.size() * 4);
-            detail::to_labels(v.data(), fr, path, image.labels);
-        } else {
-            detail::to_labels(words.data(), fr, path, image.labels);
+        if (io->GetComponentType() == C::UINT) {
+            for (int64_t i = 0; i < n; ++i)
+                if (!detail::is_label_value(words[i]))
+                    detail::throw_not_label(words[i], fr, path, i);
         }
         return image;
     }

@@ -58,24 +58,27 @@ bool read_exact(gzFile f, unsigned char* dst, size_t n) {
     return true;
 }
 
+// Big-endian values straight to labels (no array of T between the bytes and the labels).
 template <typename T>
 void convert_be(const std::vector<unsigned char>& raw, const engine::ImageFrame& frame,
                 const std::string& path, std::vector<int32_t>& out) {
     const size_t n = static_cast<size_t>(frame.voxel_count());
-    std::vector<T> values(n);
+    out.resize(n);
     for (size_t i = 0; i < n; ++i) {
         const unsigned char* p = raw.data() + i * sizeof(T);
+        T v;
         if constexpr (sizeof(T) == 1) {
-            values[i] = static_cast<T>(p[0]);
+            v = static_cast<T>(p[0]);
         } else if constexpr (sizeof(T) == 2) {
-            values[i] = static_cast<T>(be_i16(p));
+            v = static_cast<T>(be_i16(p));
         } else if constexpr (std::is_floating_point_v<T>) {
-            values[i] = be_f32(p);
+            v = be_f32(p);
         } else {
-            values[i] = be_i32(p);
+            v = be_i32(p);
         }
+        if (!is_label_value(v)) throw_not_label(v, frame, path, static_cast<int64_t>(i));
+        out[i] = static_cast<int32_t>(v);
     }
-    to_labels(values.data(), frame, path, out);
 }
 
 }  // namespace

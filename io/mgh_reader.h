@@ -25,40 +25,50 @@ void check_frame(const engine::ImageFrame& frame, const std::string& path,
 /// "(x,y,z)" of linear voxel index i in frame.
 [[nodiscard]] std::string voxel_string(const engine::ImageFrame& frame, int64_t i);
 
+/// Whether to_labels accepts the value: a finite integer within int32's range.
+template <typename T>
+[[nodiscard]] bool is_label_value(T v) {
+    if constexpr (std::is_floating_point_v<T>) {
+        return std::isfinite(v) && std::trunc(v) == v &&
+               static_cast<double>(v) >= std::numeric_limits<int32_t>::min() &&
+               static_cast<double>(v) <= std::numeric_limits<int32_t>::max();
+    } else if constexpr (sizeof(T) >= 4) {
+        return std::in_range<int32_t>(v);
+    } else {
+        return true;
+    }
+}
+
+/// The error of to_labels for the value v (not is_label_value) at linear voxel index i.
+template <typename T>
+[[noreturn]] void throw_not_label(T v, const engine::ImageFrame& frame, const std::string& path,
+                                  int64_t i) {
+    std::ostringstream s;
+    if constexpr (std::is_floating_point_v<T>) {
+        if (!std::isfinite(v) || std::trunc(v) != v) {
+            s << path << ": float image has non-integer value " << v << " at voxel "
+              << voxel_string(frame, i) << "; not a label image";
+            throw engine::InvalidInput(s.str());
+        }
+    }
+    s << path << ": value " << +v << " at voxel " << voxel_string(frame, i)
+      << " outside the int32 label range";
+    throw engine::InvalidInput(s.str());
+}
+
 /// Converts #voxels values of type T (x fastest) to int32 labels. Floating-point values must be
 /// finite integers; every value must fit in int32.
 /// \throws engine::InvalidInput "<path>: float image has non-integer value 0.5 at voxel (x,y,z);
-///         not a label image" or "<path>: value ... outside the int32 label range".
+///         not a label image" or "<path>: value ... outside the int32 label range" for the
+///         first such voxel.
 template <typename T>
 void to_labels(const T* src, const engine::ImageFrame& frame, const std::string& path,
                std::vector<int32_t>& out) {
     const int64_t n = frame.voxel_count();
     out.resize(static_cast<size_t>(n));
-    constexpr int32_t lo = std::numeric_limits<int32_t>::min();
-    constexpr int32_t hi = std::numeric_limits<int32_t>::max();
     for (int64_t i = 0; i < n; ++i) {
         const T v = src[i];
-        if constexpr (std::is_floating_point_v<T>) {
-            if (!std::isfinite(v) || std::trunc(v) != v) {
-                std::ostringstream s;
-                s << path << ": float image has non-integer value " << v << " at voxel "
-                  << voxel_string(frame, i) << "; not a label image";
-                throw engine::InvalidInput(s.str());
-            }
-            if (static_cast<double>(v) < lo || static_cast<double>(v) > hi) {
-                std::ostringstream s;
-                s << path << ": value " << v << " at voxel " << voxel_string(frame, i)
-                  << " outside the int32 label range";
-                throw engine::InvalidInput(s.str());
-            }
-        } else if constexpr (sizeof(T) >= 4) {
-            if (!std::in_range<int32_t>(v)) {
-                std::ostringstream s;
-                s << path << ": value " << +v << " at voxel " << voxel_string(frame, i)
-                  << " outside the int32 label range";
-                throw engine::InvalidInput(s.str());
-            }
-        }
+        if (!is_label_value(v)) throw_not_label(v, frame, path, i);
         out[static_cast<size_t>(i)] = static_cast<int32_t>(v);
     }
 }

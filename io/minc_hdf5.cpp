@@ -110,63 +110,122 @@ std::optional<double> scalar_dataset(hid_t file, const char* name) {
     return v;
 }
 
-// Reorders a file-order volume (HDF5 dims d, last fastest) to x, y, z axes (x fastest):
-// axis a of the output is file dimension fd[a].
-template <typename T>
-std::vector<T> to_xyz(const std::vector<T>& src, const std::array<hsize_t, 3>& d,
-                      const std::array<int, 3>& fd) {
+// Bytes of the image data read at a time: the labels are the image's one full-size array.
+constexpr hsize_t kSlabBytes = hsize_t{16} << 20;
+
+// Planes of the file's slowest dimension read at a time: whole chunks along it (each chunk is
+// then decompressed once), at least 16 planes (whole cache lines of labels along x when x is
+// the slowest dimension) and about kSlabBytes.
+hsize_t slab_planes(hid_t ds, const std::array<hsize_t, 3>& d, size_t value_bytes) {
+    hsize_t step = 1;
+    const Hid plist(H5Dget_create_plist(ds), H5Pclose);
+    if (plist.ok() && H5Pget_layout(plist.get()) == H5D_CHUNKED) {
+        std::array<hsize_t, 3> chunk{};
+        if (H5Pget_chunk(plist.get(), 3, chunk.data()) == 3 && chunk[0] > 0) step = chunk[0];
+    }
+    const hsize_t plane = std::max<hsize_t>(1, d[1] * d[2] * value_bytes);
+    hsize_t planes = std::max<hsize_t>(16, kSlabBytes / plane);
+    planes = (planes + step - 1) / step * step;
+    return std::min(planes, d[0]);
+}
+
+// Calls put(value, i) for every voxel of a slab of the file-order volume (HDF5 dims d, last
+// fastest; the slab holds planes [f0, f0 + planes) of dimension 0), i = the voxel's linear index
+// in x, y, z order (x fastest): axis a of the output is file dimension fd[a]. Tiled over (x, z)
+// so that both the strided reads and the writes stay in cache when the file has x slowest
+// (dimorder xspace,...), a full 3D transpose.
+template <typename T, typename Put>
+void scatter_slab(const T* slab, hsize_t f0, hsize_t planes, const std::array<hsize_t, 3>& d,
+                  const std::array<int, 3>& fd, Put&& put) {
     const std::array<size_t, 3> file_stride{static_cast<size_t>(d[1] * d[2]),
                                             static_cast<size_t>(d[2]), 1};
-    const std::array<size_t, 3> n{static_cast<size_t>(d[static_cast<size_t>(fd[0])]),
-                                  static_cast<size_t>(d[static_cast<size_t>(fd[1])]),
-                                  static_cast<size_t>(d[static_cast<size_t>(fd[2])])};
-    const size_t sx = file_stride[static_cast<size_t>(fd[0])];
-    const size_t sy = file_stride[static_cast<size_t>(fd[1])];
-    const size_t sz = file_stride[static_cast<size_t>(fd[2])];
-    if (sx == 1 && sy == n[0] && sz == n[0] * n[1]) return src;
-    // Tiled over (x, z) so that both the strided reads and the writes stay in cache when the
-    // file has x slowest (dimorder xspace,...), a full 3D transpose.
-    std::vector<T> out(src.size());
+    std::array<size_t, 3> n{}, stride{}, lo{}, hi{};
+    for (size_t a = 0; a < 3; ++a) {
+        const auto f = static_cast<size_t>(fd[a]);
+        n[a] = static_cast<size_t>(d[f]);
+        stride[a] = file_stride[f];
+        lo[a] = f == 0 ? static_cast<size_t>(f0) : 0;
+        hi[a] = f == 0 ? static_cast<size_t>(f0 + planes) : n[a];
+    }
     constexpr size_t tile = 32;
-    for (size_t z0 = 0; z0 < n[2]; z0 += tile) {
-        const size_t z1 = std::min(n[2], z0 + tile);
-        for (size_t y = 0; y < n[1]; ++y) {
-            for (size_t x0 = 0; x0 < n[0]; x0 += tile) {
-                const size_t x1 = std::min(n[0], x0 + tile);
+    for (size_t z0 = lo[2]; z0 < hi[2]; z0 += tile) {
+        const size_t z1 = std::min(hi[2], z0 + tile);
+        for (size_t y = lo[1]; y < hi[1]; ++y) {
+            for (size_t x0 = lo[0]; x0 < hi[0]; x0 += tile) {
+                const size_t x1 = std::min(hi[0], x0 + tile);
                 for (size_t z = z0; z < z1; ++z) {
-                    const T* row = src.data() + z * sz + y * sy;
-                    T* dst = out.data() + (z * n[1] + y) * n[0];
-                    for (size_t x = x0; x < x1; ++x) dst[x] = row[x * sx];
+                    const T* row = slab + (z - lo[2]) * stride[2] + (y - lo[1]) * stride[1];
+                    const size_t dst = (z * n[1] + y) * n[0];
+                    for (size_t x = x0; x < x1; ++x) put(row[(x - lo[0]) * stride[0]], dst + x);
                 }
             }
         }
     }
-    return out;
 }
 
+// Reads the image data slab by slab (slab_planes) straight into the labels `out` (x, y, z order),
+// so that the labels are the only full-size array. The checks are those of to_labels on the
+// whole volume, with the same message: the first offending voxel in x, y, z order is kept and
+// reported once every slab is read.
 template <typename T>
 void read_convert(hid_t ds, hid_t mem_type, const std::array<hsize_t, 3>& d,
                   const std::array<int, 3>& fd, const engine::ImageFrame& frame,
                   const std::string& path, const std::optional<std::array<double, 4>>& scale,
                   std::vector<int32_t>& out) {
-    std::vector<T> buf(static_cast<size_t>(d[0] * d[1] * d[2]));
-    if (H5Dread(ds, mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf.data()) < 0) {
-        throw engine::IoError(path + ": cannot read the MINC image data (truncated or corrupt)");
+    out.assign(static_cast<size_t>(frame.voxel_count()), 0);
+    const hsize_t planes = slab_planes(ds, d, sizeof(T));
+    std::vector<T> slab(static_cast<size_t>(planes * d[1] * d[2]));
+    const Hid file_space(H5Dget_space(ds), H5Sclose);
+    // real = imin + (v − vmin)·(imax − imin)/(vmax − vmin). MINC tools store label volumes
+    // quantized this way (e.g. labels 0..106 in bytes 0..255, the CoBrALab hippocampus model),
+    // so the label is the real value rounded to the nearest integer, provided no two stored
+    // values round to the same label.
+    // Plain names, not a structured binding: clang 14 (the fuzz build) cannot capture those.
+    const double vmin = scale ? (*scale)[0] : 0.0, vmax = scale ? (*scale)[1] : 1.0;
+    const double imin = scale ? (*scale)[2] : 0.0, imax = scale ? (*scale)[3] : 1.0;
+    const double f = (imax - imin) / (vmax - vmin);
+    auto real = [&](double v) { return std::round(imin + (v - vmin) * f); };
+    constexpr bool kSmallIntegers = sizeof(T) <= 2 && std::is_integral_v<T>;
+    std::vector<uint8_t> present(scale && kSmallIntegers ? 65536 : 0, 0);
+    size_t bad = out.size();  // the first voxel that is not a label, if any
+    T bad_value{};
+    double bad_real = 0.0;
+    auto put_scaled = [&](T v, size_t i) {
+        if constexpr (kSmallIntegers) present[static_cast<uint16_t>(v)] = 1;
+        const double r = real(static_cast<double>(v));
+        if (is_label_value(r)) {
+            out[i] = static_cast<int32_t>(r);
+        } else if (i < bad) {
+            bad = i;
+            bad_real = r;
+        }
+    };
+    auto put = [&](T v, size_t i) {
+        if (is_label_value(v)) {
+            out[i] = static_cast<int32_t>(v);
+        } else if (i < bad) {
+            bad = i;
+            bad_value = v;
+        }
+    };
+    for (hsize_t f0 = 0; f0 < d[0]; f0 += planes) {
+        const std::array<hsize_t, 3> start{f0, 0, 0};
+        const std::array<hsize_t, 3> count{std::min(planes, d[0] - f0), d[1], d[2]};
+        const Hid mem_space(H5Screate_simple(3, count.data(), nullptr), H5Sclose);
+        if (H5Sselect_hyperslab(file_space.get(), H5S_SELECT_SET, start.data(), nullptr,
+                                count.data(), nullptr) < 0 ||
+            H5Dread(ds, mem_type, mem_space.get(), file_space.get(), H5P_DEFAULT,
+                    slab.data()) < 0) {
+            throw engine::IoError(path +
+                                  ": cannot read the MINC image data (truncated or corrupt)");
+        }
+        if (scale)
+            scatter_slab(slab.data(), f0, count[0], d, fd, put_scaled);
+        else
+            scatter_slab(slab.data(), f0, count[0], d, fd, put);
     }
-    const std::vector<T> xyz = to_xyz(buf, d, fd);
-    buf = {};
-    if (scale) {
-        // real = imin + (v − vmin)·(imax − imin)/(vmax − vmin). MINC tools store label volumes
-        // quantized this way (e.g. labels 0..106 in bytes 0..255, the CoBrALab hippocampus
-        // model), so the label is the real value rounded to the nearest integer, provided no
-        // two stored values round to the same label.
-        // Plain names, not a structured binding: clang 14 (the fuzz build) cannot capture those.
-        const double vmin = (*scale)[0], vmax = (*scale)[1], imin = (*scale)[2], imax = (*scale)[3];
-        const double f = (imax - imin) / (vmax - vmin);
-        auto real = [&](double v) { return std::round(imin + (v - vmin) * f); };
-        if constexpr (sizeof(T) <= 2 && std::is_integral_v<T>) {
-            std::vector<uint8_t> present(65536, 0);
-            for (const T v : xyz) present[static_cast<uint16_t>(v)] = 1;
+    if constexpr (kSmallIntegers) {
+        if (scale) {
             std::vector<std::pair<double, T>> used;
             for (size_t u = 0; u < present.size(); ++u) {
                 if (present[u] != 0) {
@@ -185,11 +244,10 @@ void read_convert(hid_t ds, hid_t mem_type, const std::array<hsize_t, 3>& d,
                 }
             }
         }
-        std::vector<double> labels(xyz.size());
-        for (size_t i = 0; i < xyz.size(); ++i) labels[i] = real(static_cast<double>(xyz[i]));
-        to_labels(labels.data(), frame, path, out);
-    } else {
-        to_labels(xyz.data(), frame, path, out);
+    }
+    if (bad < out.size()) {
+        if (scale) throw_not_label(bad_real, frame, path, static_cast<int64_t>(bad));
+        throw_not_label(bad_value, frame, path, static_cast<int64_t>(bad));
     }
 }
 

@@ -167,9 +167,10 @@ uint32_t adjacency_bits(int32_t connectivity) {
 
 /// Flood over voxels with (flags & mask) == want, marking kSeen; returns the voxel count.
 /// Never reaches the grid's outer layer when it is marked seen or does not match (callers
-/// make sure of it), so no bounds checks.
-int64_t flood(Grid& g, int64_t start, uint8_t mask, uint8_t want, int32_t connectivity,
-              std::vector<int64_t>& stack, std::vector<int64_t>* out = nullptr) {
+/// make sure of it), so no bounds checks. `out`, if given, receives the voxels in the order
+/// they are reached (depth first, voxel by voxel).
+int64_t flood_voxels(Grid& g, int64_t start, uint8_t mask, uint8_t want, int32_t connectivity,
+                     std::vector<int64_t>& stack, std::vector<int64_t>* out) {
     const uint32_t adj = adjacency_bits(connectivity);
     int64_t n = 0;
     g.flags[static_cast<size_t>(start)] |= kSeen;
@@ -187,6 +188,48 @@ int64_t flood(Grid& g, int64_t start, uint8_t mask, uint8_t want, int32_t connec
                 stack.push_back(w);
             }
         }
+    }
+    return n;
+}
+
+/// flood_voxels without the voxel list, by runs along x: a popped seed is extended to its run,
+/// which is marked, and each neighbour row (the four face rows for 6, with the run's x range;
+/// all eight rows for 26, the range widened by one) pushes one seed per run beside it. The same
+/// voxels are marked; the stack holds seeds of runs, not voxels: a voxel-wise fill of the
+/// background holds much of it on its stack at once, 8 bytes a voxel (50 MB at the peak for the
+/// 3.8 M-voxel box of label 1 of the CoBrALab cerebellum atlas, brain 1), more than the grid.
+int64_t flood(Grid& g, int64_t start, uint8_t mask, uint8_t want, int32_t connectivity,
+              std::vector<int64_t>& stack, std::vector<int64_t>* out = nullptr) {
+    if (out != nullptr) return flood_voxels(g, start, mask, want, connectivity, stack, out);
+    auto& flags = g.flags;
+    auto open = [&](int64_t v) {
+        const uint8_t f = flags[static_cast<size_t>(v)];
+        return (f & kSeen) == 0 && (f & mask) == want;
+    };
+    const int64_t sx = g.size[0], sxy = g.size[0] * g.size[1];
+    const int reach = connectivity == 6 ? 0 : 1;
+    int64_t n = 0;
+    stack.assign(1, start);
+    while (!stack.empty()) {
+        const int64_t v = stack.back();
+        stack.pop_back();
+        if (!open(v)) continue;  // reached from another run meanwhile
+        int64_t first = v, last = v;
+        while (open(first - 1)) --first;
+        while (open(last + 1)) ++last;
+        for (int64_t w = first; w <= last; ++w) flags[static_cast<size_t>(w)] |= kSeen;
+        n += last - first + 1;
+        for (int dz = -1; dz <= 1; ++dz)
+            for (int dy = -1; dy <= 1; ++dy) {
+                if ((dy == 0 && dz == 0) || (reach == 0 && dy != 0 && dz != 0)) continue;
+                const int64_t shift = dy * sx + dz * sxy;
+                const int64_t hi = last + shift + reach;
+                for (int64_t w = first + shift - reach; w <= hi; ++w) {
+                    if (!open(w)) continue;
+                    stack.push_back(w);
+                    while (w + 1 <= hi && open(w + 1)) ++w;
+                }
+            }
     }
     return n;
 }
@@ -275,29 +318,31 @@ VoxelTopology topology_of(Grid& g, uint8_t flag, int32_t connectivity) {
 }
 
 /// Chamfer 3-4-5 distance of every voxel to the nearest voxel of the other class (object vs
-/// background, by `flag`); the grid's outer layer is left at the maximum.
+/// background, by `flag`); the grid's outer layer is left at the maximum. One array for both
+/// classes (2 bytes a voxel, not 4): the passes of a class change only its own voxels and read
+/// the other class's voxels as 0 (their distance to the other class).
 std::vector<uint16_t> chamfer_distance(const Grid& g, uint8_t flag) {
     constexpr uint16_t kFar = std::numeric_limits<uint16_t>::max();
     const auto n = static_cast<size_t>(g.count());
-    std::vector<uint16_t> in(n, kFar), out(n, kFar);
+    std::vector<uint16_t> d(n, kFar);
     int weight[27];
     for (int b = 0; b < 27; ++b) {
         const int l1 = std::abs(b % 3 - 1) + std::abs((b / 3) % 3 - 1) + std::abs(b / 9 - 1);
         weight[b] = l1 == 1 ? 3 : l1 == 2 ? 4 : 5;
     }
-    for (size_t v = 0; v < n; ++v) {
-        if ((g.flags[v] & flag) != 0)
-            out[v] = 0;
-        else
-            in[v] = 0;
-    }
     const auto& s = g.size;
-    auto pass = [&](std::vector<uint16_t>& d, int b_lo, int b_hi, bool forward) {
+    auto pass = [&](bool object, int b_lo, int b_hi, bool forward) {
+        auto mine = [&](int64_t v) {
+            return ((g.flags[static_cast<size_t>(v)] & flag) != 0) == object;
+        };
         auto relax = [&](int64_t v) {
+            if (!mine(v)) return;
             uint32_t best = d[static_cast<size_t>(v)];
-            if (best == 0) return;
-            for (int b = b_lo; b < b_hi; ++b)
-                best = std::min<uint32_t>(best, d[static_cast<size_t>(v + g.off[b])] + weight[b]);
+            for (int b = b_lo; b < b_hi; ++b) {
+                const int64_t w = v + g.off[b];
+                const uint32_t dw = mine(w) ? d[static_cast<size_t>(w)] : 0;
+                best = std::min<uint32_t>(best, dw + weight[b]);
+            }
             d[static_cast<size_t>(v)] = static_cast<uint16_t>(std::min<uint32_t>(best, kFar));
         };
         if (forward) {
@@ -310,18 +355,19 @@ std::vector<uint16_t> chamfer_distance(const Grid& g, uint8_t flag) {
                     for (int64_t x = s[0] - 2; x >= 1; --x) relax(g.index(x, y, z));
         }
     };
-    for (auto* d : {&in, &out}) {
-        pass(*d, 0, kCentre, true);
-        pass(*d, kCentre + 1, 27, false);
+    for (const bool object : {true, false}) {
+        pass(object, 0, kCentre, true);
+        pass(object, kCentre + 1, 27, false);
     }
-    for (size_t v = 0; v < n; ++v) {
-        if ((g.flags[v] & flag) == 0) in[v] = out[v];  // background: distance to the object
-        if (in[v] == kFar) in[v] = 0;                   // the outer layer, never queued
-    }
-    return in;
+    for (auto& v : d)
+        if (v == kFar) v = 0;  // the outer layer, never queued
+    return d;
 }
 
-/// Bucket queue, highest priority first, FIFO within a priority.
+/// Bucket queue, highest priority first, FIFO within a priority. A bucket that runs empty gives
+/// its memory back when it held more than kKeptEntries: a growth pushes nearly every voxel of
+/// its domain once, so buckets that kept their capacity would hold 4 bytes per voxel of the box
+/// (21 MB of a box of 3.8 M voxels) instead of the front.
 class BucketQueue {
 public:
     explicit BucketQueue(size_t levels) : buckets_(levels), heads_(levels, 0) {}
@@ -350,7 +396,10 @@ public:
                 v = b[h++];
                 return true;
             }
-            b.clear();
+            if (b.capacity() > kKeptEntries)
+                std::vector<uint32_t>().swap(b);
+            else
+                b.clear();
             h = 0;
             --top_;
         }
@@ -358,6 +407,7 @@ public:
     }
 
 private:
+    static constexpr size_t kKeptEntries = 1024;
     std::vector<std::vector<uint32_t>> buckets_;
     std::vector<size_t> heads_;
     int64_t top_ = -1;

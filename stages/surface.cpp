@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <bit>
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -87,9 +88,12 @@ engine::Surface build_surface(const engine::VoxelMask& mask, const SurfaceOption
                m[frame.linear(x, y, z)] != 0;
     };
 
-    // Faces: per voxel, a 6-bit set of boundary directions and the index of its first face.
-    std::vector<uint8_t> face_bits(m.size(), 0);
-    std::vector<int32_t> face_first(m.size(), 0);
+    // Faces: per voxel, a 6-bit set of boundary directions; faces are numbered in voxel order,
+    // and the index of the first face of every kFaceBlock-th voxel is kept (1.5 bytes a voxel of
+    // the box in all; an index per voxel would take 5).
+    constexpr int64_t kFaceBlock = 8;  // the bytes of one uint64_t: one popcount per block
+    std::vector<uint8_t> face_bits((m.size() + kFaceBlock - 1) / kFaceBlock * kFaceBlock, 0);
+    std::vector<int32_t> block_first((m.size() + kFaceBlock - 1) / kFaceBlock, 0);
     std::vector<int64_t> face_voxel;
     std::vector<int8_t> face_dir;
     int64_t face_count = 0;
@@ -97,6 +101,9 @@ engine::Surface build_surface(const engine::VoxelMask& mask, const SurfaceOption
         for (int64_t y = 0; y < ny; ++y)
             for (int64_t x = 0; x < nx; ++x) {
                 const int64_t v = frame.linear(x, y, z);
+                if (v % kFaceBlock == 0)
+                    block_first[static_cast<size_t>(v / kFaceBlock)] =
+                        static_cast<int32_t>(face_count);
                 if (m[v] == 0) continue;
                 if (x == 0 || y == 0 || z == 0 || x == nx - 1 || y == ny - 1 || z == nz - 1)
                     throw engine::InvalidInput("surface: object touches the mask border "
@@ -106,7 +113,6 @@ engine::Surface build_surface(const engine::VoxelMask& mask, const SurfaceOption
                     if (!at(x + kNormal[d][0], y + kNormal[d][1], z + kNormal[d][2]))
                         bits = static_cast<uint8_t>(bits | (1u << d));
                 face_bits[v] = bits;
-                face_first[v] = static_cast<int32_t>(face_count);
                 for (int d = 0; d < 6; ++d)
                     if (bits >> d & 1) {
                         face_voxel.push_back(v);
@@ -117,7 +123,16 @@ engine::Surface build_surface(const engine::VoxelMask& mask, const SurfaceOption
                     throw engine::InvalidInput("surface: too many faces");
             }
     auto face_index = [&](int64_t voxel, int dir) {
-        return face_first[voxel] +
+        const int64_t block = voxel / kFaceBlock, before = voxel % kFaceBlock;
+        uint64_t word = 0;  // the block's bytes, those of the voxels before `voxel` kept
+        std::memcpy(&word, &face_bits[static_cast<size_t>(block * kFaceBlock)], sizeof word);
+        if (before == 0)
+            word = 0;
+        else if constexpr (std::endian::native == std::endian::little)
+            word &= (uint64_t{1} << (8 * before)) - 1;
+        else
+            word &= ~uint64_t{0} << (8 * (kFaceBlock - before));
+        return block_first[static_cast<size_t>(block)] + std::popcount(word) +
                std::popcount(static_cast<unsigned>(face_bits[voxel] & ((1u << dir) - 1u)));
     };
 

@@ -5,6 +5,11 @@
 #include "tests/helpers.h"
 #include <unistd.h>
 #include <zlib.h>
+#if __has_include(<hdf5.h>)
+#include <hdf5.h>
+#else
+#include <hdf5/serial/hdf5.h>
+#endif
 
 #include <array>
 #include <bit>
@@ -503,6 +508,84 @@ TEST(ImageIoTest, real_nrrd_spharm_input) {
     EXPECT_EQ(img.frame.size, (std::array<int64_t, 3>{140, 107, 124}));
     const auto h = histogram(img);
     EXPECT_EQ(img.frame.voxel_count() - h.at(0), 65264);  // STATS.tsv / SOURCES.md
+}
+
+namespace {
+
+// A MINC2 file of float voxels stored with x slowest (dimorder xspace,zspace,yspace; HDF5 shape
+// nx × nz × ny), voxel (x, y, z) = value(x, y, z); no dimension variables (MINC's defaults).
+void write_minc_x_slowest(const std::string& path, std::array<hsize_t, 3> n,
+                          const std::function<float(hsize_t, hsize_t, hsize_t)>& value) {
+    const hsize_t nx = n[0], ny = n[1], nz = n[2];
+    std::vector<float> data(static_cast<size_t>(nx * ny * nz));
+    for (hsize_t x = 0; x < nx; ++x)
+        for (hsize_t z = 0; z < nz; ++z)
+            for (hsize_t y = 0; y < ny; ++y)
+                data[static_cast<size_t>((x * nz + z) * ny + y)] = value(x, y, z);
+    const hid_t f = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+    ASSERT_GE(f, 0);
+    for (const char* g : {"/minc-2.0", "/minc-2.0/image", "/minc-2.0/image/0"})
+        H5Gclose(H5Gcreate2(f, g, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT));
+    const hsize_t dims[3] = {nx, nz, ny};
+    const hid_t space = H5Screate_simple(3, dims, nullptr);
+    const hid_t ds = H5Dcreate2(f, "/minc-2.0/image/0/image", H5T_NATIVE_FLOAT, space,
+                                H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    ASSERT_GE(ds, 0);
+    ASSERT_GE(H5Dwrite(ds, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()), 0);
+    const std::string order = "xspace,zspace,yspace";
+    const hid_t type = H5Tcopy(H5T_C_S1);
+    H5Tset_size(type, order.size() + 1);
+    const hid_t scalar = H5Screate(H5S_SCALAR);
+    const hid_t attr = H5Acreate2(ds, "dimorder", type, scalar, H5P_DEFAULT, H5P_DEFAULT);
+    H5Awrite(attr, type, order.c_str());
+    H5Aclose(attr);
+    H5Sclose(scalar);
+    H5Tclose(type);
+    H5Dclose(ds);
+    H5Sclose(space);
+    H5Fclose(f);
+}
+
+}  // namespace
+
+// MINC data is read in slabs of the file's slowest axis (here x: 40 planes of 512 × 512 floats,
+// 1 MiB each, read 16 planes at a time) straight into the labels: every voxel lands at its
+// x, y, z place, and of two non-integer voxels the one named is the first in x, y, z order
+// (as a conversion of the whole volume names it), though its slab is read last.
+TEST(ImageIoTest, minc_read_by_slabs_transposes_and_names_the_first_bad_voxel) {
+    const std::string path = (temp_dir() / "x_slowest.mnc").string();
+    const std::array<hsize_t, 3> n{40, 512, 512};
+    auto label = [](hsize_t x, hsize_t y, hsize_t z) {
+        return static_cast<float>((x + 3 * y + 7 * z) % 50);
+    };
+    write_minc_x_slowest(path, n, label);
+    LabelImage img = read_label_image(path);
+    ASSERT_EQ(img.frame.size, (std::array<int64_t, 3>{40, 512, 512}));
+    int64_t wrong = 0;
+    for (hsize_t z = 0; z < n[2]; ++z)
+        for (hsize_t y = 0; y < n[1]; ++y)
+            for (hsize_t x = 0; x < n[0]; ++x) {
+                const auto i = static_cast<size_t>(img.frame.linear(static_cast<int64_t>(x),
+                                                                    static_cast<int64_t>(y),
+                                                                    static_cast<int64_t>(z)));
+                wrong += img.labels[i] != static_cast<int32_t>(label(x, y, z)) ? 1 : 0;
+            }
+    EXPECT_EQ(wrong, 0);
+    img = {};
+
+    write_minc_x_slowest(path, n, [&](hsize_t x, hsize_t y, hsize_t z) {
+        if (x == 39 && y == 0 && z == 0) return 0.5f;  // linear index 39: slab 3 of 3
+        if (x == 0 && y == 5 && z == 5) return 0.25f;  // linear index 102600: slab 1
+        return label(x, y, z);
+    });
+    try {
+        (void)read_label_image(path);
+        FAIL() << "no error";
+    } catch (const InvalidInput& e) {
+        EXPECT_EQ(std::string(e.what()),
+                  path + ": float image has non-integer value 0.5 at voxel (39,0,0); not a "
+                         "label image");
+    }
 }
 
 TEST(ImageIoTest, real_minc_colin27_and_cobralab_atlas) {
