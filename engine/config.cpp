@@ -199,8 +199,7 @@ struct RetiredKey {
     const char* instead;
 };
 constexpr RetiredKey kRetiredKeys[] = {
-    {"convex.refine_time_budget",
-     "the refinement counts rounds (convex.refine_rounds, convex.refine_vertex_rounds)"},
+    {"convex.refine_time_budget", "the refinement counts rounds (convex.refine_rounds)"},
     {"hierarchy.time_budget", "the hierarchy counts iterations (hierarchy.level_iterations)"},
     {"optimize.time_budget", "the optimizer counts iterations (optimize.max_iterations)"},
 };
