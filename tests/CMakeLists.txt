@@ -27,7 +27,10 @@ file(GLOB_RECURSE VOXSPHERE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURC
 #     descriptor code runs in pipeline_test and search_test.
 #   store_resume_test: kills and resumes runs on timers and starts mpirun (OpenMPI's own
 #     allocations are reported as leaks); the store code runs in store_test and bad_input_test.
-set(VOXSPHERE_ASAN_SKIP cli_test descriptors_test store_resume_test)
+#   scale_memory_test: measures the peak RSS of a run; under ASan freed memory stays resident in
+#     the allocator's quarantine and every allocation has redzones, so the figure is not the
+#     program's (measured: 328,124 KiB growth against 160 MB in the normal build).
+set(VOXSPHERE_ASAN_SKIP cli_test descriptors_test store_resume_test scale_memory_test)
 
 # ctest -j runs tests in descending COST order; a clean clone (CI) has no measured costs
 # (Testing/Temporary/CTestCostData.txt), so without these the longest slow tests started last
