@@ -53,15 +53,11 @@ if name == "clustered37":
             path, label = line.strip().rsplit(",", 1)
             rows.append((path, int(label)))
 elif name in ("repair97", "repair626"):
+    sys.path.insert(0, "scripts")
+    from stats_tsv import non_genus0_atlas_labels
     by_file = {}
-    with open(f"{data}/STATS.tsv") as stats:
-        head = stats.readline().rstrip("\n").split("\t")
-        col = {c: i for i, c in enumerate(head)}
-        for line in stats:
-            c = line.rstrip("\n").split("\t")
-            f = c[col["file"]]
-            if (f.startswith("cobralab-atlases/") or f == "debian-mricron-data/aal.nii.gz") and c[col["g0"]] == "0":
-                by_file.setdefault(f, []).append((int(c[col["label"]]), int(c[col["chi6"]]), int(c[col["filled"]])))
+    for f, label, chi6, filled in non_genus0_atlas_labels(data):
+        by_file.setdefault(f, []).append((label, chi6, filled))
     small = 0
     for f in sorted(by_file):
         witness = "hippocampus-whitematter_labels_brain1_" in f

@@ -27,16 +27,10 @@ cp build/voxsphere "$out/voxsphere"
 # Files with fewer target voxels first, labels by size within a file (early progress).
 /usr/bin/python3 - "$data" "$manifest" <<'PY'
 import collections, sys
+sys.path.insert(0, "scripts")
+from stats_tsv import non_genus0_atlas_labels
 data, manifest = sys.argv[1], sys.argv[2]
-rows = []
-with open(f"{data}/STATS.tsv") as stats:
-    head = stats.readline().rstrip("\n").split("\t")
-    col = {name: i for i, name in enumerate(head)}
-    for line in stats:
-        c = line.rstrip("\n").split("\t")
-        f = c[col["file"]]
-        if (f.startswith("cobralab-atlases/") or f == "debian-mricron-data/aal.nii.gz") and c[col["g0"]] == "0":
-            rows.append((f, int(c[col["label"]]), int(c[col["filled"]])))
+rows = [(f, label, filled) for f, label, _, filled in non_genus0_atlas_labels(data)]
 total = collections.Counter()
 for f, _, v in rows:
     total[f] += v
