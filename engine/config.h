@@ -110,9 +110,12 @@ struct Config {
     } hierarchy;
     /// param.method=auto: predictors and the bound that sends an object to the hierarchy.
     struct Auto {
-        /// A flip-free harmonic map with min area ratio below this (and no pre-detected region):
-        /// Paper II cluster resolving before the optimizer.
-        double cluster_ratio = 1e-6;
+        /// A harmonic map with min area ratio at least this gets the cheap path first (harmonic +
+        /// optimize, kept at 0 flips and D_A ≤ area_bound); a flip-free one below it without a
+        /// pre-detected region gets Paper II cluster resolving before the optimizer. 1e-8:
+        /// measured on the repair sample and the 37 clustered objects, the cheap path succeeds
+        /// on 20 and 24 of them more than at 1e-6, none with D_A worse by 0.005 (README "auto").
+        double cluster_ratio = 1e-8;
         double area_bound = 0.1;       ///< a result with D_A above this goes to the hierarchy
         bool starshaped = false;       ///< try the star-shaped path first (needs the kernel)
         /// The best flip-free result still above area_bound after every candidate: the area
