@@ -29,15 +29,14 @@ struct Object {
 // Chosen from the repair sample (scripts/bench_hard.sh repair97) and the clustered objects.
 const Object kObjects[] = {
     {"cobralab-atlases/colin27-subcortical_labels_striatum-subdivisions.mnc", 105,
-     "repaired; harmonic map with flips: Paper III with refinement"},
+     "repaired; harmonic map with 3 flips: the cheap path, the optimizer untangles them"},
     {"cobralab-atlases/colin27-subcortical_FSL_HistThal_HistThal-labels-1mm.nii.gz", 3,
-     "repaired; Paper III, then the hierarchy"},
+     "repaired; the cheap path gives D_A 0.21: Paper III, then the hierarchy"},
     {"cobralab-atlases/mni_models_nifti_PD25-T1MPRAGE-template-1mm_labels.nii.gz", 92,
      "repaired lace-like label; harmonic map with 399 flips: Paper III, the hierarchy, the area finish"},
-    {"cobralab-atlases/hippocampus-subfields_labels_brain1_labels.mnc", 105,
-     "repaired; Paper III with refinement"},
-    {"debian-mricron-data/inia19-NeuroMaps.nii.gz", 87,
-     "clustered: Paper III with the relaxation's joint moves"},
+    {"cobralab-atlases/hippocampus-subfields_labels_brain5_labels.mnc", 104,
+     "clustered (harmonic min ratio 1e-14): Paper III with refinement and relaxation"},
+    {"niivue-demo-images/torsoLabel.nii.gz", 9, "clustered: Paper III with refinement"},
 };
 
 template <class T>
