@@ -705,7 +705,7 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
             initial_map(graph, config, "harmonic", record);
         }
     } else if (harmonic.flips == 0 && harmonic.area_ratio_min < config.automatic.cluster_ratio) {
-        // Flipped triangles (min ratio ≤ 0) are the optimizer's to untangle, not clusters.
+        // A map with flipped triangles is the optimizer's to untangle, not Paper II's.
         reason += "no cluster region pre-detected: cluster_resolve";
         record.method = "cluster_resolve";  // on the harmonic map just computed
         resolve_record_clusters(graph, config, record);
