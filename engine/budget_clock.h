@@ -1,13 +1,13 @@
 #pragma once
 // The clock of the opt-in time limit auto.time_budget (and of the stages' time_budget options it
-// sets: RefineOptions, OptimizeOptions, HierarchyMapOptions): CPU time of the calling thread.
+// sets: OptimizeOptions, HierarchyMapOptions): CPU time of the calling thread.
 // Every default limit counts work (iterations, rounds) instead, so that the same input, config
 // and binary give the same store on any machine, under any load and at any --threads.
 //
 // Wall-clock budgets made results depend on the machine's load: the same object, mapped beside
-// a test suite or niced under another run, got fewer optimizer iterations or refinement rounds
-// and ended with other figures (session 15: repaired HistThal-1mm labels failed with 2,461-14,317
-// flips when starved, and mapped when the machine was free). The CPU time of the thread that
+// a test suite or niced under another run, got fewer optimizer iterations or rounds and ended
+// with other figures (repaired HistThal-1mm labels failed with 2,461-14,317 flips when starved,
+// and mapped when the machine was free). The CPU time of the thread that
 // maps the object counts only the work done for it. With --threads 1 that is all the object's
 // work; with more threads the stages' parallel loops also run on helpers, and the object's
 // thread is busy (or waiting on them) for about the loop's wall time, so a budget is then about

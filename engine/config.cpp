@@ -53,11 +53,6 @@ std::vector<Field> fields(Config& c) {
         {"convex.symmetry", &c.convex.symmetry},
         {"convex.min_decades", &c.convex.min_decades},
         {"convex.backoff_rounds", &c.convex.backoff_rounds},
-        {"convex.refine_rounds", &c.convex.refine_rounds},
-        {"convex.refine_trigger", &c.convex.refine_trigger},
-        {"convex.refine_vertices_below", &c.convex.refine_vertices_below},
-        {"convex.refine_exponent", &c.convex.refine_exponent},
-        {"convex.refine_cap", &c.convex.refine_cap},
         {"convex.reembed", &c.convex.reembed},
         {"convex.resolve_after", &c.convex.resolve_after},
         {"convex.resolve_trigger", &c.convex.resolve_trigger},
@@ -191,17 +186,29 @@ const Field* find_field(const std::vector<Field>& list, const std::string& key) 
     return nullptr;
 }
 
-/// Keys that no longer exist, with what bounds that work now. A config file or `--set` naming
-/// one is an error that says so; the config a store keeps (parse_config) may still hold them,
-/// and there they are ignored, so that older stores stay readable.
+/// Keys that no longer exist, with why. A config file or `--set` naming one is an error that
+/// says so; the config a store keeps (parse_config) may still hold them, and there they are
+/// ignored, so that older stores stay readable.
 struct RetiredKey {
     const char* key;
-    const char* instead;
+    const char* why;
 };
+constexpr const char* kNoRefinement =
+    "Paper III's weights are no longer refined: the optimizer opens the clusters of the "
+    "unrefined map (README \"auto\")";
 constexpr RetiredKey kRetiredKeys[] = {
-    {"convex.refine_time_budget", "the refinement counts rounds (convex.refine_rounds)"},
-    {"hierarchy.time_budget", "the hierarchy counts iterations (hierarchy.level_iterations)"},
-    {"optimize.time_budget", "the optimizer counts iterations (optimize.max_iterations)"},
+    {"convex.refine_cap", kNoRefinement},
+    {"convex.refine_exponent", kNoRefinement},
+    {"convex.refine_rounds", kNoRefinement},
+    {"convex.refine_time_budget", kNoRefinement},
+    {"convex.refine_trigger", kNoRefinement},
+    {"convex.refine_vertices_below", kNoRefinement},
+    {"hierarchy.time_budget",
+     "every default limit counts work, not time: the hierarchy counts iterations "
+     "(hierarchy.level_iterations); auto.time_budget is the opt-in time limit"},
+    {"optimize.time_budget",
+     "every default limit counts work, not time: the optimizer counts iterations "
+     "(optimize.max_iterations); auto.time_budget is the opt-in time limit"},
 };
 
 const RetiredKey* find_retired(const std::string& key) {
@@ -211,10 +218,7 @@ const RetiredKey* find_retired(const std::string& key) {
 }
 
 [[noreturn]] void fail_unknown(const std::string& where, const std::string& key) {
-    if (const RetiredKey* r = find_retired(key))
-        fail(where, key,
-             std::string("retired: every default limit counts work, not time: ") + r->instead +
-                 "; auto.time_budget is the opt-in time limit");
+    if (const RetiredKey* r = find_retired(key)) fail(where, key, std::string("retired: ") + r->why);
     fail(where, key, "unknown key");
 }
 
@@ -359,13 +363,6 @@ void validate(const Config& c) {
         bad("convex.tipward_weight", "must be in (0, 1]");
     if (!(c.convex.min_decades >= 0.0)) bad("convex.min_decades", "must be >= 0");
     if (c.convex.backoff_rounds < 0) bad("convex.backoff_rounds", "must be >= 0");
-    if (c.convex.refine_rounds < 0) bad("convex.refine_rounds", "must be >= 0");
-    if (!(c.convex.refine_trigger >= 0.0 && c.convex.refine_trigger <= 1.0))
-        bad("convex.refine_trigger", "must be in [0, 1]");
-    if (!(c.convex.refine_vertices_below > 0.0 && c.convex.refine_vertices_below <= 1.0))
-        bad("convex.refine_vertices_below", "must be in (0, 1]");
-    if (!(c.convex.refine_exponent > 0.0 && c.convex.refine_exponent <= 2.0))
-        bad("convex.refine_exponent", "must be in (0, 2]");
     if (!(c.convex.resolve_trigger >= 0.0 && c.convex.resolve_trigger <= 1.0))
         bad("convex.resolve_trigger", "must be in [0, 1]");
     if (!(c.convex.resolve_probability > 0.0 && c.convex.resolve_probability < 1.0))
@@ -385,8 +382,6 @@ void validate(const Config& c) {
     if (c.relax.joint_rings < 0 || c.relax.joint_rings > 10)
         bad("relax.joint_rings", "must be in [0, 10]");
     if (c.convex.resolve_patience < 1) bad("convex.resolve_patience", "must be >= 1");
-    if (!(c.convex.refine_cap > 1.0 && c.convex.refine_cap <= 1e6))
-        bad("convex.refine_cap", "must be in (1, 1e6]");
     if (c.param.graph != "triangles" && c.param.graph != "quads")
         bad("param.graph", "must be triangles or quads");
     if (c.param.solver != "auto" && c.param.solver != "cholesky" && c.param.solver != "cholmod" &&

@@ -62,12 +62,6 @@ struct Config {
         bool symmetry = true;          ///< the rotational-symmetry search (Fig. 3.6)
         double min_decades = 1.0;      ///< branches predicted to shrink less (decades) are no regions
         int32_t backoff_rounds = 0;    ///< softening rounds of regions on flips (0: off)
-        /// area-driven refinement of the weights (stages::RefineOptions; 0 rounds: off)
-        int32_t refine_rounds = 60;
-        double refine_trigger = 1e-4;   ///< maps with a larger min area ratio are left alone
-        double refine_vertices_below = 0.3;  ///< rows of vertices with ρ_v below this change
-        double refine_exponent = 0.5;
-        double refine_cap = 16.0;
         /// flips left in the final map: its tangled regions re-embedded (stages/untangle.h)
         bool reembed = true;
         /// Paper II's T_v rounds (stages::resolve_clusters, clusters.* otherwise) on the final
@@ -127,7 +121,7 @@ struct Config {
         int32_t retry_max_iterations = 3000;
         /// Opt-in safety valve, CPU seconds per object (0, the default: none; every other limit
         /// counts work): once spent, auto starts no candidate after the first, and a later
-        /// candidate's refinement, hierarchy and optimizer stop when it runs out. A result it
+        /// candidate's hierarchy and optimizer stop when it runs out. A result it
         /// shaped depends on the machine's speed and load; its record says so (method_reason,
         /// the optimizer's termination).
         double time_budget = 0.0;

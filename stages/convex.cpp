@@ -1,18 +1,14 @@
 #include "stages/convex.h"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <limits>
 #include <numbers>
 #include <string>
 
-#include "engine/budget_clock.h"
 #include "engine/errors.h"
 #include "engine/graph_util.h"
 #include "engine/vec3.h"
-#include "stages/latitude.h"
-#include "stages/longitude.h"
 #include "stages/metrics.h"
 #include "stages/untangle.h"
 
@@ -276,199 +272,11 @@ void soften_region(const engine::Adjacency& graph, ConvexWeights& weights, int32
     }
 }
 
-constexpr double kMinWeight = 1e-12;
-
-int32_t reweight_by_area(const engine::Adjacency& graph, std::span<const double> vertices,
-                         std::span<const int32_t> triangles, std::span<const double> sphere,
-                         int32_t north, int32_t south, const RefineOptions& options,
-                         std::vector<double>& weights) {
-    const int32_t n = graph.vertex_count();
-    if (weights.size() != graph.neighbors.size() || sphere.size() != 3 * static_cast<size_t>(n) ||
-        vertices.size() != sphere.size())
-        throw engine::InvalidInput("reweight_by_area: sizes do not match the graph");
-    const auto r = area_ratios(vertices, triangles, sphere);
-    // log ρ_v: the mean of log r_t over v's triangles (r_t floored: a degenerate triangle is the
-    // most compressed, not undefined; one without surface area counts as r_t = 1).
-    std::vector<double> log_rho(static_cast<size_t>(n), 0.0);
-    std::vector<int32_t> count(static_cast<size_t>(n), 0);
-    for (size_t t = 0; t < r.size(); ++t) {
-        const double lr = std::isnan(r[t]) ? 0.0 : std::log(std::max(r[t], 1e-300));
-        for (int k = 0; k < 3; ++k) {
-            const auto v = static_cast<size_t>(triangles[3 * t + k]);
-            log_rho[v] += lr;
-            ++count[v];
-        }
-    }
-    for (int32_t v = 0; v < n; ++v)
-        if (count[v] > 0) log_rho[v] /= count[v];
-    const double below = std::log(options.vertices_below);
-    const double cap = std::log(options.cap);
-    int32_t changed = 0;
-    for (int32_t v = 0; v < n; ++v) {
-        if (count[v] == 0 || !(log_rho[v] < below) || v == north || v == south) continue;
-        ++changed;
-        double top = 0.0;
-        for (int32_t k = graph.offsets[v]; k < graph.offsets[v + 1]; ++k) {
-            const double d = std::clamp(log_rho[graph.neighbors[k]] - log_rho[v], -cap, cap);
-            weights[k] *= std::exp(options.exponent * d);
-            top = std::max(top, weights[k]);
-        }
-        // Only a row's ratios matter (λ_vu = w_vu/Σ w): the largest is kept at 1 and none below
-        // kMinWeight of it, so repeated rounds neither overflow nor reach a zero weight.
-        for (int32_t k = graph.offsets[v]; k < graph.offsets[v + 1]; ++k)
-            weights[k] = std::max(weights[k] / top, kMinWeight);
-    }
-    return changed;
-}
-
 int64_t reembed_flips(std::span<const double> vertices, std::span<const int32_t> triangles,
                       std::vector<double>& sphere) {
     ReembedOptions o;
     o.weights = ReembedWeights::layout;
     return reembed_tangled_regions(vertices, triangles, sphere, o).patch_triangles;
-}
-
-namespace {
-
-/// reembed_flips on a map with flips (`m` its metrics, updated); \returns its triangles.
-int64_t reembed_scored(std::span<const double> vertices, std::span<const int32_t> triangles,
-                       std::vector<double>& sphere, engine::MapMetrics& m) {
-    if (m.flips == 0) return 0;
-    const int64_t reembedded = reembed_flips(vertices, triangles, sphere);
-    m = compute_map_metrics(vertices, triangles, sphere);
-    return reembedded;
-}
-
-using Clock = engine::BudgetClock;  // CPU time of this thread (engine/budget_clock.h)
-
-/// The refinement rounds of refine_convex_map; with `each_round`, every map (the start too) is
-/// re-embedded where it has flips before it is scored and reweighted. No round starts that would
-/// end after `deadline` by `longest`, the longest round so far (in: an estimate; out: updated).
-RefinedMap refine_pass(const engine::Adjacency& graph, std::span<const double> vertices,
-                       std::span<const int32_t> triangles, int32_t north, int32_t south,
-                       const HarmonicOptions& solve, std::vector<double> weights,
-                       std::vector<double> theta, std::vector<double> phi,
-                       const RefineOptions& options, bool each_round, Clock::time_point deadline,
-                       Clock::duration& longest) {
-    RefinedMap out;
-    out.weights = std::move(weights);
-    out.theta = std::move(theta);
-    out.phi = std::move(phi);
-    out.sphere = spherical_to_cartesian(out.theta, out.phi);
-    auto m = compute_map_metrics(vertices, triangles, out.sphere);
-    const auto untangle = [&](std::vector<double>& sphere) {
-        return each_round ? reembed_scored(vertices, triangles, sphere, m) : int64_t{0};
-    };
-    out.reembedded = untangle(out.sphere);
-    out.flips = m.flips;
-    out.area_ratio_min = m.area_ratio_min;
-    if (options.rounds <= 0 || !(out.area_ratio_min < options.trigger)) return out;
-    RefineOptions step = options;
-    int32_t retries = 0;
-    for (int32_t round = 0; round < options.rounds && retries <= options.retries; ++round) {
-        const auto round_start = Clock::now();
-        if (options.time_budget > 0.0 && round_start + longest >= deadline) break;
-        struct RoundClock {  // longest = max(longest, this round's duration) however it ends
-            Clock::time_point start;
-            Clock::duration& longest;
-            ~RoundClock() { longest = std::max(longest, Clock::now() - start); }
-        } clock{round_start, longest};
-        auto trial = out.weights;
-        if (reweight_by_area(graph, vertices, triangles, out.sphere, north, south, step,
-                             trial) == 0)
-            break;  // no vertex below the bound
-        auto reject = [&] {
-            ++out.rejected;
-            ++retries;
-            step.exponent *= 0.5;
-        };
-        LatitudeResult lat;
-        LongitudeResult lon;
-        try {
-            // The kept map as the Krylov solver's start (solve_convex_system's guess): a round
-            // reweights some rows, most of the map is close to the new solution already.
-            lat = solve_latitude(graph, north, south, solve, trial, out.theta);
-            if (lat.report.converged)
-                lon = solve_longitude(graph, lat.theta, north, south, solve, trial, out.phi);
-        } catch (const engine::NumericalError&) {
-            // Weights spread over many decades can leave a vertex at a pole's latitude (no
-            // θ-increasing date line): the round is dropped like one that flips.
-            reject();
-            continue;
-        }
-        if (!lat.report.converged || !lon.report.converged) {
-            reject();
-            continue;
-        }
-        auto sphere = spherical_to_cartesian(lat.theta, lon.phi);
-        m = compute_map_metrics(vertices, triangles, sphere);
-        const int64_t reembedded = untangle(sphere);
-        if (m.flips > out.flips ||
-            (m.flips == out.flips && !(m.area_ratio_min > out.area_ratio_min))) {
-            reject();
-            continue;
-        }
-        ++out.accepted;
-        retries = 0;
-        step.exponent = std::min(2.0 * step.exponent, options.exponent);
-        out.weights = std::move(trial);
-        out.theta = std::move(lat.theta);
-        out.phi = std::move(lon.phi);
-        out.sphere = std::move(sphere);
-        out.latitude_report = lat.report;
-        out.longitude_report = lon.report;
-        out.flips = m.flips;
-        out.area_ratio_min = m.area_ratio_min;
-        out.reembedded = reembedded;
-    }
-    return out;
-}
-
-}  // namespace
-
-RefinedMap refine_convex_map(const engine::Adjacency& graph, std::span<const double> vertices,
-                             std::span<const int32_t> triangles, int32_t north, int32_t south,
-                             const HarmonicOptions& solve, std::vector<double> weights,
-                             std::vector<double> theta, std::vector<double> phi,
-                             const RefineOptions& options) {
-    const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
-                                             std::chrono::duration<double>(
-                                                 std::max(0.0, options.time_budget)));
-    Clock::duration longest{0};
-    if (!options.reembed)
-        return refine_pass(graph, vertices, triangles, north, south, solve, std::move(weights),
-                           std::move(theta), std::move(phi), options, false, deadline, longest);
-    // Two passes where flips are left (measured on the 10 clustered ../shared/data objects whose
-    // harmonic map has flips, neither pass is better on all): rounds scored on the raw maps and
-    // the last one re-embedded, and rounds scored after each map is re-embedded.
-    RefinedMap raw = refine_pass(graph, vertices, triangles, north, south, solve, weights, theta,
-                                 phi, options, false, deadline, longest);
-    if (raw.flips == 0) return raw;
-    engine::MapMetrics m;  // reembed_scored recomputes it after the re-embedding
-    m.flips = raw.flips;
-    const auto reembed_start = Clock::now();
-    raw.reembedded = reembed_scored(vertices, triangles, raw.sphere, m);
-    const auto reembed = Clock::now() - reembed_start;
-    raw.flips = m.flips;
-    raw.area_ratio_min = m.area_ratio_min;
-    // The second pass re-embeds its start and then every round's map: it starts only if that
-    // and one such round (estimated by the raw pass's longest round and this re-embedding) fit
-    // in the budget. Measured (session 15) on the repaired HistThal-1mm label 2 (43k vertices,
-    // 2,269 flips in the convex start): rounds of 1-3 s, the re-embedding 25 s, and the second
-    // pass's first round 104 s, past a budget that it then overran by 100 s.
-    longest += reembed;
-    if (options.time_budget > 0.0 && Clock::now() + reembed + longest >= deadline) return raw;
-    RefinedMap each = refine_pass(graph, vertices, triangles, north, south, solve,
-                                  std::move(weights), std::move(theta), std::move(phi), options,
-                                  true, deadline, longest);
-    const int32_t accepted = raw.accepted + each.accepted;
-    const int32_t rejected = raw.rejected + each.rejected;
-    RefinedMap out = each.flips < raw.flips || (each.flips == raw.flips &&
-                                                each.area_ratio_min > raw.area_ratio_min)
-                         ? std::move(each)
-                         : std::move(raw);
-    out.rejected = rejected + (accepted - out.accepted);  // the other pass's kept rounds too
-    return out;
 }
 
 }  // namespace voxsphere::stages

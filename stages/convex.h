@@ -5,14 +5,13 @@
 /// out of the regions (ConvexOptions::min_decades), and helpers with which the pipeline softens
 /// the weights of regions that leave flips or a smaller min area ratio than the harmonic map
 /// (regions_on_flips, regions_below, soften_region; config convex.backoff_rounds), and the
-/// area-driven refinement of the weights that follows them (refine_convex_map; convex.refine_*).
+/// re-embedding of the flips a weighted map leaves (reembed_flips).
 #include <cstdint>
 #include <span>
 #include <vector>
 
 #include "engine/mesh.h"
 #include "engine/object_record.h"
-#include "stages/harmonic.h"
 
 namespace voxsphere::stages {
 
@@ -67,31 +66,6 @@ struct ConvexWeights {
 void soften_region(const engine::Adjacency& graph, ConvexWeights& weights, int32_t region,
                    double t);
 
-/// The area-driven refinement of the convex-combination weights (ours; the thesis chooses the
-/// weights from distance functions alone, §3.3, Fig. 3.7). A round gives every vertex v whose
-/// area ratio ρ_v (geometric mean of r_t = (E_t/4π)/(A_t/A) over its triangles) is below
-/// `vertices_below` new weights w_vu ← w_vu·(ρ_u/ρ_v)^exponent, the factor clamped to
-/// [1/cap, cap]: a vertex is pulled towards neighbours whose triangles are less compressed, so
-/// a cluster opens from its rim inwards (a fixed point has ρ locally uniform). The weights stay
-/// positive, so each row is a convex combination and the maximum principle holds. The latitude
-/// and longitude systems are solved again with them; a round is kept if the map has fewer flips,
-/// or as many and a larger min area ratio, else the exponent is halved and the round retried (up
-/// to `retries` times in a row; a kept round doubles it back, up to `exponent`).
-struct RefineOptions {
-    int32_t rounds = 60;          ///< 0: off
-    bool reembed = true;          ///< maps with flips re-embedded (reembed_flips) before scoring
-    double trigger = 1e-4;        ///< maps whose min area ratio is at least this are left alone
-    double vertices_below = 0.3;  ///< rows of vertices with ρ_v below this are reweighted
-    double exponent = 0.5;
-    double cap = 16.0;
-    int32_t retries = 3;
-    /// CPU seconds for all rounds of one refine_convex_map call (both passes; 0, the default:
-    /// none, the rounds alone bound the work): no round starts that would end after it, by the
-    /// duration of the pass's longest round so far. The pipeline sets it only for
-    /// auto.time_budget's later candidates.
-    double time_budget = 0.0;
-};
-
 /// The flips a weighted (θ, φ) map leaves: triangles positively oriented in the (θ, φ) plane
 /// whose geodesic triangle on the sphere is not (slivers wide in φ: the great-circle arc between
 /// two corners leaves their band of latitude). Measured on the 10 of the 37 clustered objects of
@@ -102,35 +76,6 @@ struct RefineOptions {
 /// \returns the triangles of the re-embedded patches.
 int64_t reembed_flips(std::span<const double> vertices, std::span<const int32_t> triangles,
                       std::vector<double>& sphere);
-
-struct RefinedMap {
-    std::vector<double> weights;  ///< aligned with graph.neighbors
-    std::vector<double> theta, phi, sphere;
-    engine::SolveReport latitude_report, longitude_report;
-    int64_t flips = 0;
-    double area_ratio_min = 0.0;
-    int32_t accepted = 0;  ///< rounds kept
-    int32_t rejected = 0;  ///< trial rounds dropped (more flips, no gain, or a failed solve)
-    int64_t reembedded = 0;  ///< triangles of the kept map's re-embedded patches (reembed)
-};
-
-/// Rows of vertices with ρ_v < `vertices_below` reweighted once (RefineOptions; poles and
-/// vertices without a triangle are left). \returns the number of rows changed.
-/// \throws engine::InvalidInput if `weights`, `sphere` or `vertices` do not match the graph.
-int32_t reweight_by_area(const engine::Adjacency& graph, std::span<const double> vertices,
-                         std::span<const int32_t> triangles, std::span<const double> sphere,
-                         int32_t north, int32_t south, const RefineOptions& options,
-                         std::vector<double>& weights);
-
-/// Refinement rounds from the map (θ, φ) that `weights` gave (RefineOptions); the result is the
-/// last kept map (the start itself if no round was kept).
-[[nodiscard]] RefinedMap refine_convex_map(const engine::Adjacency& graph,
-                                           std::span<const double> vertices,
-                                           std::span<const int32_t> triangles, int32_t north,
-                                           int32_t south, const HarmonicOptions& solve,
-                                           std::vector<double> weights, std::vector<double> theta,
-                                           std::vector<double> phi,
-                                           const RefineOptions& options = {});
 
 /// Pre-detection (thesis §3.3): graph distance to the south pole; the connected components of
 /// each distance layer; a component whose layers upward never reach the north pole is a dead

@@ -294,15 +294,10 @@ std::vector<double> solve_convex_system(const engine::Adjacency& graph,
                                         std::span<const double> values,
                                         std::span<const uint8_t> removed,
                                         std::span<const double> rhs, const HarmonicOptions& options,
-                                        engine::SolveReport* report,
-                                        std::span<const double> guess) {
+                                        engine::SolveReport* report) {
     if (weights.size() != graph.neighbors.size())
         throw engine::InvalidInput("convex: " + std::to_string(weights.size()) + " weights for " +
                                    std::to_string(graph.neighbors.size()) + " adjacency entries");
-    if (!guess.empty() && guess.size() != graph.offsets.size() - 1)
-        throw engine::InvalidInput("convex: a guess of " + std::to_string(guess.size()) +
-                                   " values for " + std::to_string(graph.offsets.size() - 1) +
-                                   " vertices");
     for (const double w : weights)
         if (!(w > 0.0 && std::isfinite(w)))
             throw engine::InvalidInput("convex: weights must be positive and finite");
@@ -348,26 +343,6 @@ std::vector<double> solve_convex_system(const engine::Adjacency& graph,
     RowMatrix a(nf, nf);
     a.setFromTriplets(triplets.begin(), triplets.end());
     Vector x;
-    Vector x0;
-    if (!guess.empty()) {
-        x0.resize(nf);
-        for (int32_t i = 0; i < nf; ++i) x0[i] = guess[free_vertices[i]];
-        // From a guess near the solution (the refinement's kept map: a round reweights a few
-        // rows) the diagonal preconditioner is enough and costs no factorization, which took
-        // 21-42 % of the refinement with the incomplete LU below (perf, two ../shared/data
-        // objects); measured in the README (Paper III refinement).
-        constexpr int32_t kWarmIterations = 1000;
-        Eigen::BiCGSTAB<RowMatrix, Eigen::DiagonalPreconditioner<double>> warm;
-        warm.setTolerance(options.tolerance);
-        warm.setMaxIterations(std::min(options.max_iterations, kWarmIterations));
-        warm.compute(a);
-        x = warm.solveWithGuess(b, x0);
-        if (warm.info() == Eigen::Success) {
-            local.solver = "bicgstab_jacobi";
-            local.iterations = static_cast<int32_t>(warm.iterations());
-            local.converged = true;
-        }
-    }
     Eigen::BiCGSTAB<RowMatrix, Eigen::IncompleteLUT<double, int>> bicg;
     bicg.preconditioner().setDroptol(1e-4);
     bicg.preconditioner().setFillfactor(10);
@@ -375,13 +350,13 @@ std::vector<double> solve_convex_system(const engine::Adjacency& graph,
     // Converging solves take 1-33 iterations (the final solves of the 37 clustered objects and
     // of 278 repaired atlas labels, session 14); one that has not converged by
     // kBicgstabIterations stagnates (rows whose weights span many decades) and goes to the
-    // sparse LU below at once. Before, it ran param.max_iterations (20,000, meant for CG):
-    // measured, the refinement of the repaired CoBrALab HistThal-1mm label 2 sat in such solves.
+    // sparse LU below at once (param.max_iterations, 20,000, is meant for CG: solves of the
+    // repaired CoBrALab HistThal-1mm label 2 sat in such stagnation).
     constexpr int32_t kBicgstabIterations = 300;
     bicg.setMaxIterations(std::min(options.max_iterations, kBicgstabIterations));
-    if (!local.converged) bicg.compute(a);
-    if (!local.converged && bicg.info() == Eigen::Success) {
-        x = guess.empty() ? Vector(bicg.solve(b)) : Vector(bicg.solveWithGuess(b, x0));
+    bicg.compute(a);
+    if (bicg.info() == Eigen::Success) {
+        x = bicg.solve(b);
         local.iterations = static_cast<int32_t>(bicg.iterations());
         local.converged = bicg.info() == Eigen::Success;
     }

@@ -57,9 +57,6 @@ struct HarmonicOptions {
 /// v's list) and positive; w_vu ≠ w_uv in general, so the system is not symmetric: BiCGSTAB with
 /// an incomplete-LU preconditioner (options.tolerance, options.max_iterations), falling back to
 /// a sparse LU when it does not converge. Uniform weights give solve_laplace_system's solution.
-/// With `guess` (#V values, e.g. the map of the previous weights) BiCGSTAB starts from it with
-/// the diagonal preconditioner first (no factorization), the incomplete LU only if that does not
-/// converge.
 /// 	hrows engine::InvalidInput on bad sizes, ids, non-positive weights, or a free component
 /// without a fixed vertex; engine::NumericalError if the LU fallback fails.
 [[nodiscard]] std::vector<double> solve_convex_system(const engine::Adjacency& graph,
@@ -69,8 +66,7 @@ struct HarmonicOptions {
                                                       std::span<const uint8_t> removed,
                                                       std::span<const double> rhs,
                                                       const HarmonicOptions& options,
-                                                      engine::SolveReport* report = nullptr,
-                                                      std::span<const double> guess = {});
+                                                      engine::SolveReport* report = nullptr);
 
 /// Name of a solver as written into SolveReport::solver ("cholesky", "cholmod", "cg").
 [[nodiscard]] const char* to_string(LinearSolver solver);

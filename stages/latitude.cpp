@@ -10,8 +10,7 @@
 namespace voxsphere::stages {
 
 LatitudeResult solve_latitude(const engine::Adjacency& graph, int32_t north, int32_t south,
-                              const HarmonicOptions& options, std::span<const double> weights,
-                              std::span<const double> guess) {
+                              const HarmonicOptions& options, std::span<const double> weights) {
     const int32_t n = graph.vertex_count();
     if (north < 0 || north >= n || south < 0 || south >= n)
         throw engine::InvalidInput("latitude: pole " + std::to_string(north) + " or " +
@@ -26,7 +25,7 @@ LatitudeResult solve_latitude(const engine::Adjacency& graph, int32_t north, int
     result.theta = weights.empty()
                        ? solve_harmonic(graph, fixed, values, options, &result.report)
                        : solve_convex_system(graph, weights, fixed, values, {}, {}, options,
-                                             &result.report, guess);
+                                             &result.report);
     // The maximum principle puts θ in [0, π]; clip the rounding.
     for (double& t : result.theta) t = std::clamp(t, 0.0, std::numbers::pi);
     return result;

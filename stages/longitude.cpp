@@ -49,7 +49,7 @@ double weight_of(const engine::Adjacency& graph, std::span<const double> weights
 
 LongitudeResult solve_longitude(const engine::Adjacency& graph, std::span<const double> theta,
                                 int32_t north, int32_t south, const HarmonicOptions& options,
-                                std::span<const double> weights, std::span<const double> guess) {
+                                std::span<const double> weights) {
     const int32_t n = graph.vertex_count();
     if (theta.size() != static_cast<size_t>(n))
         throw engine::InvalidInput("longitude: θ has " + std::to_string(theta.size()) +
@@ -109,7 +109,7 @@ LongitudeResult solve_longitude(const engine::Adjacency& graph, std::span<const 
         weights.empty()
             ? solve_laplace_system(graph, fixed, values, removed, rhs, options, &result.report)
             : solve_convex_system(graph, weights, fixed, values, removed, rhs, options,
-                                  &result.report, guess);
+                                  &result.report);
     for (double& p : result.phi) {
         p = std::fmod(p, kTwoPi);
         if (p < 0.0) p += kTwoPi;

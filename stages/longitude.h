@@ -21,13 +21,11 @@ struct LongitudeResult {
 /// \param theta the latitude of solve_latitude.
 /// \throws engine::NumericalError if no θ-increasing date line exists.
 /// With `weights` (aligned with graph.neighbors, Paper III) φ is the convex-combination
-/// solution (solve_convex_system; `guess`, #V values in [0, 2π), starts its Krylov solver); the
-/// 2π jump enters each row with that row's weight.
+/// solution (solve_convex_system); the 2π jump enters each row with that row's weight.
 [[nodiscard]] LongitudeResult solve_longitude(const engine::Adjacency& graph,
                                               std::span<const double> theta, int32_t north,
                                               int32_t south, const HarmonicOptions& options = {},
-                                              std::span<const double> weights = {},
-                                              std::span<const double> guess = {});
+                                              std::span<const double> weights = {});
 
 /// Unit vectors from spherical coordinates: (sin θ cos φ, sin θ sin φ, cos θ), #V×3.
 [[nodiscard]] std::vector<double> spherical_to_cartesian(std::span<const double> theta,

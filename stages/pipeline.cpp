@@ -183,19 +183,6 @@ namespace {
 /// the opt-in exception (AutoBudget).
 constexpr double kNoTimeLimit = std::numeric_limits<double>::infinity();
 
-/// `seconds`: CPU seconds the refinement may take (kNoTimeLimit: its rounds alone bound it).
-RefineOptions refine_options(const engine::Config& config, double seconds) {
-    RefineOptions o;
-    o.rounds = config.convex.refine_rounds;
-    o.trigger = config.convex.refine_trigger;
-    o.vertices_below = config.convex.refine_vertices_below;
-    o.exponent = config.convex.refine_exponent;
-    o.cap = config.convex.refine_cap;
-    o.reembed = config.convex.reembed;
-    o.time_budget = std::isfinite(seconds) ? seconds : 0.0;  // 0: none
-    return o;
-}
-
 ConvexOptions convex_options(const engine::Config& config, bool symmetry) {
     ConvexOptions o;
     o.min_depth = config.convex.min_depth;
@@ -273,17 +260,15 @@ void resolve_record_clusters(const engine::Adjacency& graph, const engine::Confi
 }
 
 /// The initial map of the non-star-shaped methods after the poles: (Paper III weights),
-/// latitude, longitude, (Paper II cluster resolving). `convex` may hold the weights already
-/// (param.method=auto computed them). `seconds`: CPU seconds of the refinement (auto.time_budget's
-/// later candidates).
+/// latitude, longitude, (Paper II cluster resolving). `convex` may hold the weights already and
+/// `harmonic` the figures of the harmonic map the weights replace (param.method=auto computed
+/// both); else they are computed here.
 void initial_map(const engine::Adjacency& graph, const engine::Config& config,
                  const std::string& method, engine::ObjectRecord& record,
-                 ConvexWeights convex = {}, double seconds = kNoTimeLimit) {
+                 ConvexWeights convex = {}, const engine::MapMetrics* harmonic = nullptr) {
     const auto& surface = record.surface;
     record.method = method;
     const HarmonicOptions solve = harmonic_options(config, surface.vertex_count());
-    std::vector<double> harmonic_theta, harmonic_phi;
-    engine::SolveReport harmonic_latitude, harmonic_longitude;
     if (record.method == "convex") {
         timed(record, "clusters", [&] {
             if (convex.weights.empty())
@@ -294,16 +279,17 @@ void initial_map(const engine::Adjacency& graph, const engine::Config& config,
             c.method = "convex";
             c.clusters = static_cast<int32_t>(convex.sizes.size());
             c.sizes = convex.sizes;
-            // "before": the harmonic map the weights replace (for the comparison, and the
-            // refinement's second start).
-            auto lat = solve_latitude(graph, record.north, record.south, solve);
-            auto lon = solve_longitude(graph, lat.theta, record.north, record.south, solve);
-            const auto m = compute_map_metrics(surface.vertices, surface.triangles,
-                                               spherical_to_cartesian(lat.theta, lon.phi));
-            harmonic_theta = std::move(lat.theta);
-            harmonic_phi = std::move(lon.phi);
-            harmonic_latitude = lat.report;
-            harmonic_longitude = lon.report;
+            // "before": the harmonic map the weights replace (for the comparison and the
+            // softening rounds).
+            engine::MapMetrics m;
+            if (harmonic != nullptr) {
+                m = *harmonic;
+            } else {
+                auto lat = solve_latitude(graph, record.north, record.south, solve);
+                auto lon = solve_longitude(graph, lat.theta, record.north, record.south, solve);
+                m = compute_map_metrics(surface.vertices, surface.triangles,
+                                        spherical_to_cartesian(lat.theta, lon.phi));
+            }
             c.flips_before = m.flips;
             c.area_ratio_min_before = m.area_ratio_min;
             c.area_ratio_max_before = m.area_ratio_max;
@@ -370,57 +356,15 @@ void initial_map(const engine::Adjacency& graph, const engine::Config& config,
                 record.longitude_report = lon.report;
                 record.sphere = std::move(sphere);
             }
-            // The area-driven refinement (stages::refine_convex_map) of a map still clustered:
-            // from the Paper III map and from the harmonic map (where the regions' weights made
-            // it worse, e.g. torsoLabel label 2, the harmonic start wins), the better kept.
-            // Flips left are re-embedded (convex.reembed; stages::reembed_flips): by the
-            // refinement (its last map, or each round's map in its second pass), else here.
+            // Flips left (geodesic slivers of a valid (θ, φ) map) are re-embedded
+            // (convex.reembed; stages::reembed_flips).
             int64_t reembedded = 0;
-            if (config.convex.refine_rounds > 0 && ratio < config.convex.refine_trigger) {
-                const RefineOptions o = refine_options(config, seconds);
-                auto best = refine_convex_map(graph, surface.vertices, surface.triangles,
-                                              record.north, record.south, solve, convex.weights,
-                                              record.theta, record.phi, o);
-                int32_t rejected = best.rejected;
-                if (!convex.sizes.empty()) {  // else the weights are uniform: the same start
-                    auto h = refine_convex_map(
-                        graph, surface.vertices, surface.triangles, record.north, record.south,
-                        solve, std::vector<double>(graph.neighbors.size(), 1.0),
-                        std::move(harmonic_theta), std::move(harmonic_phi), o);
-                    rejected += h.rejected;
-                    if (h.flips < best.flips ||
-                        (h.flips == best.flips && h.area_ratio_min > best.area_ratio_min)) {
-                        if (h.accepted == 0) {  // the harmonic map itself: its solves' reports
-                            h.latitude_report = harmonic_latitude;
-                            h.longitude_report = harmonic_longitude;
-                        }
-                        best = std::move(h);
-                    }
-                }
-                record.clusters.transforms = best.accepted;
-                record.clusters.rejected = rejected;
-                if (!best.latitude_report.solver.empty()) {
-                    record.latitude_report = best.latitude_report;
-                    record.longitude_report = best.longitude_report;
-                }
-                convex.weights = std::move(best.weights);
-                record.theta = std::move(best.theta);
-                record.phi = std::move(best.phi);
-                record.sphere = std::move(best.sphere);
-                reembedded = best.reembedded;
-            } else if (flips > 0 && config.convex.reembed) {
+            if (flips > 0 && config.convex.reembed)
                 reembedded = reembed_flips(surface.vertices, surface.triangles, record.sphere);
-            }
             record.clusters.reembedded = reembedded;
-            // Paper II's T_v rounds on the map still clustered (convex.resolve_after; ours):
-            // the refinement stalls once its smallest triangles sit in compressed patches that
-            // reweighting rows cannot open (README "Clusters"), which a T_v towards them
-            // magnifies, inside the kernel of the map's polyhedron (no flip added). Measured on
-            // issue #4's 37 objects (session 16, denser cluster edges p = 0.1 than
-            // clusters.probability's 0.01: the refined maps' dense spots are mild): the
-            // criterion holds on 28 instead of 24 (AICHA 83 gain 4.1e3 -> 3.2e4, aal 59 2.1e3 ->
-            // 2.3e4, hippocampus-whitematter brain2 11 3.4e3 -> 7.0e4; torsoLabel 2's optimizer
-            // D_A 0.144 -> 0.046 from its better start).
+            // Paper II's T_v rounds on the map still clustered (convex.resolve_after; ours): a
+            // T_v towards a compressed patch magnifies it inside the kernel of the map's
+            // polyhedron (no flip added; README "Clusters").
             // The figures of the map the weights gave (the harmonic map is not computed); the
             // T_v rounds report those of their final map.
             const auto m = compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
@@ -560,8 +504,8 @@ struct MapSnapshot {
 
 /// auto.time_budget of one object (opt-in; 0, the default: none): the clock auto's later
 /// candidates are started against (CPU seconds of the object's thread, engine/budget_clock.h).
-/// A candidate starts only while time is left, and its refinement, optimizer and hierarchy get
-/// at most what is left; the first candidate always runs in full (no map otherwise).
+/// A candidate starts only while time is left, and its optimizer and hierarchy get at most what
+/// is left; the first candidate always runs in full (no map otherwise).
 class AutoBudget {
 public:
     explicit AutoBudget(double seconds) : seconds_(seconds) {}
@@ -641,16 +585,15 @@ void area_finish(const engine::Config& config, const AutoBudget& budget,
 /// Otherwise the pre-detection of cluster regions decides the start: Paper III weights
 /// when it finds regions, Paper II cluster resolving when the harmonic map has clusters anyway,
 /// the harmonic map otherwise; each optimized, and redone with the hierarchy when the result
-/// has flips or D_A above auto.area_bound (the better of the two is kept); after a convex start
-/// whose result still has flips or D_A above the bound, the harmonic map with cluster resolving
-/// (+ optimize) is tried last. Candidates after the first start only within auto.time_budget
-/// (`budget`); `first_seconds` bounds the first one's refinement and optimizer (auto's retry:
-/// what is left).
+/// has flips or D_A above auto.area_bound (the better of the two is kept); the area finish
+/// follows. Candidates after the first start only within auto.time_budget
+/// (`budget`); `first_seconds` bounds the first one's optimizer (auto's retry: what is left).
 ///
 /// The pre-detection reads only the graph (dead-end branches of the distance layers from the
 /// south pole), so it also fires on blobs whose harmonic map is fine: flat, anisotropically
-/// sampled or lobed convex shapes. Their Paper III start costs the refinement rounds (seconds
-/// to minutes) for no better map; the harmonic map's own figures say whether it is needed.
+/// sampled or lobed convex shapes. Their Paper III start costs its solves and the optimizer's
+/// iterations from a worse start for no better map; the harmonic map's own figures say whether
+/// it is needed.
 void auto_map(const engine::Adjacency& graph, const engine::Config& config,
               const AutoBudget& budget, engine::ObjectRecord& record,
               double first_seconds = kNoTimeLimit) {
@@ -696,7 +639,7 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
         reason += std::to_string(regions.sizes.size()) + " cluster region" +
                   (regions.sizes.size() == 1 ? "" : "s") + " pre-detected: convex";
         try {
-            initial_map(graph, config, "convex", record, std::move(regions), first_seconds);
+            initial_map(graph, config, "convex", record, std::move(regions), &harmonic);
         } catch (const std::runtime_error& e) {
             // e.g. the weighted latitude left no θ-increasing date line (measured on one
             // ../shared/data object): the harmonic map instead.
@@ -745,38 +688,10 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
         reason += " (" + outcome + ": kept " + first_method + ")";
         std::move(first_map).restore(record);
     }
-    // Flips or D_A above the bound left after a convex start and the hierarchy: the harmonic
-    // map with Paper II's cluster resolving (+ optimize) is a third candidate, kept if it has
-    // fewer flips or as many and a lower D_A. Measured: it maps one of the 8 repaired atlas
-    // labels that failed with flips without a flip (README "Topology repair"), and the CoBrALab
-    // hippocampus white matter brain2 label 33 with D_A 0.050 in 5 s (convex + optimize 0.55,
-    // hierarchy 1.93).
-    const engine::MapMetrics kept = result_metrics(record);
-    const bool try_third =
-        (kept.flips > 0 || kept.area_distortion > config.automatic.area_bound) &&
-        first_method == "convex";
-    if (try_third && budget.spent()) {
-        reason += "; " + budget.skipped("cluster_resolve + optimize");
-    } else if (try_third) {
-        const std::string kept_method = record.method;
-        MapSnapshot kept_map(record);
-        bool third_better = false;
-        try {
-            record.clusters = {};
-            initial_map(graph, config, "cluster_resolve", record);
-            optimize_stage(config, record, budget.limit());
-            const engine::MapMetrics third = result_metrics(record);
-            third_better = fewer_flips_or_lower_area_distortion(third, kept);
-            outcome = outcome_of(third);
-        } catch (const std::runtime_error& e) {
-            outcome = std::string("failed: ") + e.what();
-        }
-        reason += "; cluster_resolve + optimize: " + outcome;
-        if (!third_better) {
-            reason += " (kept " + kept_method + ")";
-            std::move(kept_map).restore(record);
-        }
-    }
+    // No third candidate (Paper II's cluster resolving of the harmonic map + optimize): on the
+    // hard objects of bench_hard.sh's repair97 and clustered37 it was kept on 2 of 39, both
+    // above D_A 0.1, and without it the area finish took one of them from the convex result to
+    // 0.049 (README "auto").
     area_finish(config, budget, record, reason);
     record.method_reason = reason;
 }

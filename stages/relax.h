@@ -1,8 +1,7 @@
 #pragma once
 /// Max-min relaxation of a sphere map's smallest area ratios (ours; thesis §3.2–3.3 leave the
-/// last slivers to the optimizer). The area-driven refinement of Paper III's weights
-/// (stages/convex) and Paper II's T_v rounds (stages/clusters) move whole rows or the whole
-/// sphere; once the smallest triangles are slivers (one corner near the opposite edge) or sit in
+/// last slivers to the optimizer). Paper III's weights (stages/convex) and Paper II's T_v rounds
+/// (stages/clusters) move whole rows or the whole sphere; once the smallest triangles are slivers (one corner near the opposite edge) or sit in
 /// a few-vertex dense spot, neither moves them. This step moves single vertices: each corner of
 /// a triangle whose area ratio r_t = (E_t/4π)/(A_t/A) is within `below` × the map's min (and
 /// under `ceiling`) is put where the smallest r_t of its star is largest, in sweeps that stop

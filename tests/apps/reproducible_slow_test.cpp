@@ -1,6 +1,6 @@
 // Same input, same config, same binary: the same store, at any --threads and under any load.
-// Real objects of ../shared/data that take the hard path (Paper III weights with the refinement,
-// the hierarchy, auto's later candidates) are mapped by `voxsphere run` with --threads 1, with
+// Real objects of ../shared/data that take the hard path (Paper III weights, the hierarchy,
+// auto's later candidates) are mapped by `voxsphere run` with --threads 1, with
 // --threads 2, and with --threads 2 beside two processes that keep both cores busy; the stored
 // surfaces, maps, coefficients, descriptors, metrics and reasons must be identical bit for bit.
 // Every default limit counts work (iterations, rounds), so nothing may differ; a limit in
@@ -35,8 +35,8 @@ const Object kObjects[] = {
     {"cobralab-atlases/mni_models_nifti_PD25-T1MPRAGE-template-1mm_labels.nii.gz", 92,
      "repaired lace-like label; harmonic map with 399 flips: Paper III, the hierarchy, the area finish"},
     {"cobralab-atlases/hippocampus-subfields_labels_brain5_labels.mnc", 104,
-     "clustered (harmonic min ratio 1e-14): Paper III with refinement and relaxation"},
-    {"niivue-demo-images/torsoLabel.nii.gz", 9, "clustered: Paper III with refinement"},
+     "clustered (harmonic min ratio 1e-14): Paper III with relaxation"},
+    {"niivue-demo-images/torsoLabel.nii.gz", 9, "clustered: Paper III"},
 };
 
 template <class T>

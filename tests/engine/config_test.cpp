@@ -91,12 +91,12 @@ TEST(ConfigTest, file_errors_name_file_and_key) {
               std::string::npos);
 }
 
-// Retired keys: a file or --set naming one is an error that names the key and says what bounds
-// the work now; the config a store keeps may still hold them (older stores stay readable), and
-// there they are skipped.
+// Retired keys: a file or --set naming one is an error that names the key and says why; the
+// config a store keeps may still hold them (older stores stay readable), and there they are
+// skipped.
 TEST(ConfigTest, retired_keys_are_errors_in_files_and_skipped_in_stored_configs) {
-    for (const char* key :
-         {"optimize.time_budget", "hierarchy.time_budget", "convex.refine_time_budget"}) {
+    for (const char* key : {"optimize.time_budget", "hierarchy.time_budget",
+                            "convex.refine_time_budget", "convex.refine_rounds"}) {
         SCOPED_TRACE(key);
         Config c;
         const auto msg = expect_config_error([&] { apply_override(c, std::string(key) + "=30"); });

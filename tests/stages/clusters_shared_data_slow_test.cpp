@@ -1,19 +1,14 @@
-// Issue #4 on real data: the objects of ../shared/data whose harmonic map has min area ratio
-// < 1e-6 (connectivity 6, default config; the list below was selected by running the harmonic
-// method over the whole data and is checked again here). The issue's criterion per object:
-// after Paper II (cluster_resolve) or Paper III (convex) the min area ratio is at least 10⁴×
-// the harmonic map's, the map has 0 flips, and the optimizer from it reaches 0 flips with
-// D_A ≤ 0.1. It is met on all 37 since session 20 (Paper III with the area-driven refinement
-// of its weights, the re-embedding of the flips left, warm-started solves, Paper II's T_v
-// rounds on the refined map, convex.resolve_after, and the max-min relaxation of the smallest
-// ratios, relax.*, which also lifts Paper II's maps; since session 19 the optimizer's free
-// start, optimize.free_iterations, takes the three maps it had crawled on to D_A ≤ 0.05; since
-// session 20 the relaxation's joint moves, relax.joint_vertices, unflip inia19 87's coarse
-// Paper II and Paper III maps; session 19: 36, sessions 17 and 18: 33, session 16: 28, session
-// 15: 24, session 14: 23, session 13: 22, before: 2). The results depend on the code only (no
-// time budget, thread-count independent), so the test demands every object; README issue #4
-// has the per-object table (which method wins). It also holds what Paper II guarantees on
-// every object (the min ratio never falls, no flip where the harmonic map had none).
+// The clustered objects of ../shared/data: those whose harmonic map has min area ratio < 1e-6
+// (connectivity 6, default config; the list below was selected by running the harmonic method
+// over the whole data and is checked again here). The criterion per object: after Paper II
+// (cluster_resolve) or Paper III (convex) the min area ratio is at least 10⁴× the harmonic
+// map's, the map has 0 flips, and the optimizer from it reaches 0 flips with D_A ≤ 0.1. An
+// object whose harmonic map is not clustered in auto's sense (min ratio ≥ auto.cluster_ratio)
+// needs neither: auto maps it by the cheap path (harmonic + optimize), which must then reach
+// 0 flips with D_A ≤ 0.1. The results depend on the code only (no time budget, thread-count
+// independent), so the test demands every object; the README has the per-object table. It
+// also holds what Paper II guarantees on every object (the min ratio never falls, no flip where
+// the harmonic map had none).
 #include <gtest/gtest.h>
 
 #include <cstdio>
@@ -125,6 +120,18 @@ TEST(ClustersSharedDataSlowTest, paper_ii_or_iii_resolve_the_clustered_real_obje
                       static_cast<long long>(hm.flips));
         std::string line = name + head;
         bool ok = false;
+        if (r0 >= engine::Config{}.automatic.cluster_ratio) {
+            const auto cheap = map_of(image, o.label, "auto", true);
+            char buffer[128];
+            std::snprintf(buffer, sizeof buffer, " | auto's cheap path: D_A %.3f, %lld flips",
+                          cheap.metrics.area_distortion,
+                          static_cast<long long>(cheap.metrics.flips));
+            line += buffer;
+            const std::string& why = cheap.method_reason;
+            ok = cheap.failed_stage.empty() && cheap.metrics.flips == 0 &&
+                 cheap.metrics.area_distortion <= 0.1 && why.size() >= 10 &&
+                 why.compare(why.size() - 10, 10, ": harmonic") == 0;
+        }
         for (const char* method : {"cluster_resolve", "convex"}) {
             const auto m = map_of(image, o.label, method, false);
             const auto& c = m.clusters;
@@ -152,7 +159,7 @@ TEST(ClustersSharedDataSlowTest, paper_ii_or_iii_resolve_the_clustered_real_obje
         if (ok) ++passed;
         else missed.push_back(name);
     }
-    std::printf("issue #4 criterion met on %d of %zu objects\n", passed, std::size(kObjects));
+    std::printf("criterion met on %d of %zu objects\n", passed, std::size(kObjects));
     std::string list;
     for (const auto& m : missed) list += "\n  " + m;
     EXPECT_EQ(missed.size(), 0u) << missed.size() << " objects miss the criterion:" << list;

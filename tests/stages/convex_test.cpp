@@ -93,37 +93,6 @@ TEST(ConvexTest, non_symmetric_weights_keep_the_maximum_principle) {
                  engine::InvalidInput);
 }
 
-TEST(ConvexTest, a_guess_starts_the_solver_and_gives_the_same_solution) {
-    // The refinement's warm start: the solution of nearby weights as the guess. The same
-    // solution (to the tolerance), from the diagonal preconditioner; a guess of the wrong size is
-    // refused.
-    const auto mesh = test::icosphere(4);
-    const auto n = static_cast<int32_t>(mesh.vertices.size() / 3);
-    const auto g = engine::adjacency_from_triangles(mesh.triangles, n);
-    const std::vector<double> w = random_weights(g, 11);
-    auto nearby = w;
-    for (size_t k = 0; k < nearby.size(); k += 17) nearby[k] *= 2.0;
-    const std::array<int32_t, 2> fixed{0, 11};
-    const std::array<double, 2> values{0.0, std::numbers::pi};
-    const auto start = stages::solve_convex_system(g, nearby, fixed, values, {}, {}, krylov());
-    engine::SolveReport cold, warm;
-    const auto a = stages::solve_convex_system(g, w, fixed, values, {}, {}, krylov(), &cold);
-    const auto b =
-        stages::solve_convex_system(g, w, fixed, values, {}, {}, krylov(), &warm, start);
-    EXPECT_EQ(cold.solver, "bicgstab_ilut");
-    EXPECT_EQ(warm.solver, "bicgstab_jacobi");
-    EXPECT_TRUE(warm.converged);
-    EXPECT_LT(warm.residual, 1e-10);
-    for (int32_t v = 0; v < n; ++v) EXPECT_NEAR(a[v], b[v], 1e-9) << v;
-    // The exact solution as the guess: nothing to do.
-    engine::SolveReport exact;
-    (void)stages::solve_convex_system(g, w, fixed, values, {}, {}, krylov(), &exact, a);
-    EXPECT_LE(exact.iterations, 1);
-    EXPECT_THROW((void)stages::solve_convex_system(g, w, fixed, values, {}, {}, krylov(), nullptr,
-                                                   std::span<const double>(a).first(5)),
-                 engine::InvalidInput);
-}
-
 TEST(ConvexTest, graph_distance_counts_edges) {
     const auto mesh = test::octahedron();
     const auto g = engine::adjacency_from_triangles(mesh.triangles, 6);
@@ -273,79 +242,11 @@ TEST(ConvexTest, softening_a_region_moves_its_weights_to_uniform) {
               std::vector<int32_t>{1});
 }
 
-TEST(ConvexTest, area_refinement_opens_the_protrusions_clusters_with_convex_combinations) {
-    // From the harmonic map of the protrusions (min ratio ~6e-15 in the two clusters), the
-    // area-driven rounds lift the min ratio by far more than 10⁴ without a flip, and what they
-    // solve stays a convex combination: positive weights, every free θ_v the λ-average of its
-    // neighbours and within their range (the maximum principle).
-    const auto h = voxsphere::testing::map_record("protrusions", "harmonic", false);
-    ASSERT_TRUE(h.failed_stage.empty()) << h.reason;
-    const auto n = h.surface.vertex_count();
-    const auto g = engine::adjacency_from_triangles(h.surface.triangles, n);
-    const std::vector<double> ones(g.neighbors.size(), 1.0);
-    const stages::RefineOptions options;
-    const auto r = stages::refine_convex_map(g, h.surface.vertices, h.surface.triangles, h.north,
-                                             h.south, krylov(), ones, h.theta, h.phi, options);
-    EXPECT_GT(r.accepted, 0);
-    EXPECT_EQ(r.flips, 0);
-    ASSERT_LT(h.metrics.area_ratio_min, 1e-12);
-    EXPECT_GE(r.area_ratio_min, 1e4 * h.metrics.area_ratio_min)
-        << h.metrics.area_ratio_min << " -> " << r.area_ratio_min;
-    const auto m = stages::compute_map_metrics(h.surface.vertices, h.surface.triangles, r.sphere);
-    EXPECT_EQ(m.flips, 0);
-    EXPECT_DOUBLE_EQ(m.area_ratio_min, r.area_ratio_min);
-    EXPECT_NEAR(m.spherical_area_sum, 4 * M_PI, 1e-9);
-    ASSERT_EQ(r.weights.size(), g.neighbors.size());
-    int32_t changed_rows = 0;
-    for (int32_t v = 0; v < n; ++v) {
-        double lo = 1e300, hi = -1e300, sum = 0.0, wsum = 0.0, top = 0.0;
-        bool changed = false;
-        for (int32_t k = g.offsets[v]; k < g.offsets[v + 1]; ++k) {
-            ASSERT_GT(r.weights[k], 0.0);
-            lo = std::min(lo, r.theta[g.neighbors[k]]);
-            hi = std::max(hi, r.theta[g.neighbors[k]]);
-            sum += r.weights[k] * r.theta[g.neighbors[k]];
-            wsum += r.weights[k];
-            top = std::max(top, r.weights[k]);
-            changed = changed || r.weights[k] != 1.0;
-        }
-        if (v == h.north || v == h.south) continue;
-        if (changed) {
-            ++changed_rows;
-            EXPECT_DOUBLE_EQ(top, 1.0) << v;  // rows are scaled to a largest weight of 1
-        }
-        EXPECT_GE(r.theta[v], lo - 1e-10) << v;
-        EXPECT_LE(r.theta[v], hi + 1e-10) << v;
-        EXPECT_NEAR(r.theta[v], sum / wsum, 1e-9) << v;
-    }
-    EXPECT_GT(changed_rows, 0);
-    EXPECT_EQ(r.theta[h.north], 0.0);
-    EXPECT_EQ(r.theta[h.south], std::numbers::pi);
-
-    // Off (0 rounds), or a map already above the trigger: the start comes back unchanged.
-    stages::RefineOptions off = options;
-    off.rounds = 0;
-    const auto a = stages::refine_convex_map(g, h.surface.vertices, h.surface.triangles, h.north,
-                                             h.south, krylov(), ones, h.theta, h.phi, off);
-    stages::RefineOptions above = options;
-    above.trigger = h.metrics.area_ratio_min;
-    const auto b = stages::refine_convex_map(g, h.surface.vertices, h.surface.triangles, h.north,
-                                             h.south, krylov(), ones, h.theta, h.phi, above);
-    for (const auto* x : {&a, &b}) {
-        EXPECT_EQ(x->accepted, 0);
-        EXPECT_EQ(x->rejected, 0);
-        EXPECT_EQ(x->theta, h.theta);
-        EXPECT_EQ(x->phi, h.phi);
-        EXPECT_EQ(x->weights, ones);
-        EXPECT_DOUBLE_EQ(x->area_ratio_min, h.metrics.area_ratio_min);
-    }
-}
-
 TEST(ConvexTest, flips_left_in_the_convex_map_are_re_embedded) {
     // The stress set's eight_arms (eight thin arms in one plane): its convex initial map keeps
-    // the harmonic map's 30 flipped triangles through the refinement (convex.reembed off); with
+    // the harmonic map's 30 flipped triangles (convex.reembed off); with
     // the re-embedding (stages::reembed_flips, layout weights) it is flip-free and its min area
-    // ratio far above the harmonic map's (measured: 3.8e-14 -> 9.4e-4; 5.8e-6 without).
+    // ratio at least 10⁴ × the harmonic map's.
     engine::Phantom arms;
     for (auto& p : engine::stress_phantoms())
         if (p.id == "eight_arms") arms = std::move(p);
@@ -371,16 +272,6 @@ TEST(ConvexTest, flips_left_in_the_convex_map_are_re_embedded) {
     ASSERT_EQ(again.size(), on.sphere.size());
     for (size_t i = 0; i < again.size(); ++i) EXPECT_NEAR(again[i], on.sphere[i], 1e-12) << i;
 
-    // No refinement round: the flips left are still re-embedded.
-    engine::Config spent = config;
-    spent.convex.refine_rounds = 0;
-    engine::ObjectRecord bounded;
-    ASSERT_NO_THROW(stages::run_pipeline(arms.image, 0, spent, bounded));
-    EXPECT_EQ(bounded.clusters.transforms, 0);
-    EXPECT_GT(on.clusters.transforms, 0);
-    EXPECT_EQ(bounded.clusters.flips_after, 0);
-    EXPECT_GT(bounded.clusters.reembedded, 0);
-
     // The max-min relaxation (relax.*, on by default) took the re-embedded map further up, and
     // from a flip-free map adds no flip.
     engine::Config unrelaxed = config;
@@ -404,58 +295,3 @@ TEST(ConvexTest, flips_left_in_the_convex_map_are_re_embedded) {
     EXPECT_EQ(off.clusters.reembedded, 0);
 }
 
-TEST(ConvexTest, reweighting_follows_the_neighbours_area_ratios) {
-    // One round on the protrusions' harmonic map: rows of vertices whose area ratio ρ_v is at
-    // or above the bound keep their weights; in a changed row the weights' ratios are the
-    // neighbours' ρ ratios to the exponent (clamped to the cap), so the weight towards a less
-    // compressed neighbour is the larger.
-    const auto h = voxsphere::testing::map_record("protrusions", "harmonic", false);
-    ASSERT_TRUE(h.failed_stage.empty()) << h.reason;
-    const auto n = h.surface.vertex_count();
-    const auto g = engine::adjacency_from_triangles(h.surface.triangles, n);
-    stages::RefineOptions o;
-    o.vertices_below = 1e-3;
-    o.exponent = 0.5;
-    o.cap = 16.0;
-    std::vector<double> w(g.neighbors.size(), 1.0);
-    const int32_t changed = stages::reweight_by_area(g, h.surface.vertices, h.surface.triangles,
-                                                     h.sphere, h.north, h.south, o, w);
-    EXPECT_GT(changed, 0);
-    // ρ_v as the function defines it (geometric mean of r_t over v's triangles).
-    const auto area = stages::surface_areas(h.surface.vertices, h.surface.triangles);
-    double total = 0.0;
-    for (const double x : area) total += x;
-    const auto sph = stages::spherical_areas(h.sphere, h.surface.triangles);
-    std::vector<double> log_rho(static_cast<size_t>(n), 0.0);
-    std::vector<int32_t> count(static_cast<size_t>(n), 0);
-    for (size_t t = 0; t < area.size(); ++t)
-        for (int k = 0; k < 3; ++k) {
-            const auto v = static_cast<size_t>(h.surface.triangles[3 * t + k]);
-            log_rho[v] += std::log(std::max((sph[t] / (4 * M_PI)) / (area[t] / total), 1e-300));
-            ++count[v];
-        }
-    int32_t rows = 0;
-    for (int32_t v = 0; v < n; ++v) {
-        const double lr = log_rho[v] / count[v];
-        const bool below = lr < std::log(o.vertices_below) && v != h.north && v != h.south;
-        rows += below;
-        for (int32_t k = g.offsets[v]; k < g.offsets[v + 1]; ++k) {
-            if (!below) {
-                EXPECT_EQ(w[k], 1.0) << v;
-                continue;
-            }
-            const int32_t u0 = g.neighbors[g.offsets[v]], u = g.neighbors[k];
-            auto factor = [&](int32_t x) {
-                return std::exp(o.exponent * std::clamp(log_rho[x] / count[x] - lr,
-                                                        -std::log(o.cap), std::log(o.cap)));
-            };
-            EXPECT_NEAR(w[k] / w[g.offsets[v]], factor(u) / factor(u0),
-                        1e-9 * factor(u) / factor(u0)) << v;
-        }
-    }
-    EXPECT_EQ(rows, changed);
-    std::vector<double> short_w(3, 1.0);
-    EXPECT_THROW((void)stages::reweight_by_area(g, h.surface.vertices, h.surface.triangles,
-                                                h.sphere, h.north, h.south, o, short_w),
-                 engine::InvalidInput);
-}

@@ -68,30 +68,27 @@ TEST(PipelineTest, harmonic_map_of_compact_phantoms_is_bijective) {
 TEST(PipelineTest, elongated_phantom_clusters_and_says_so) {
     // Paper II: the harmonic map packs the protrusions into clusters; the report must show it
     // (auto takes the convex path, whose "before" is the harmonic map), the convex weights and
-    // their area-driven refinement must open them (measured 5.6e-15 -> 4.0e-2 before the
-    // optimizer), and the optimizer must end without a flip.
+    // Paper II's T_v rounds after them must open them by at least 10^4 before the optimizer
+    // (measured 6.3e-15 -> 5.3e-5), and the optimizer must end without a flip.
     engine::ObjectRecord r;
     stages::run_pipeline(engine::demo_phantom("protrusions").image, 0, engine::Config{}, r);
     EXPECT_EQ(r.method, "convex");
     EXPECT_LT(r.clusters.area_ratio_min_before, 1e-8);
-    EXPECT_GT(r.clusters.transforms, 0);  // refinement rounds kept
     EXPECT_GE(r.optimize.before.area_ratio_min, 1e4 * r.clusters.area_ratio_min_before);
     EXPECT_EQ(r.optimize.before.flips, 0);
     EXPECT_EQ(r.metrics.flips, 0);
-    // the final map (measured D_A 0.041 after 164 optimizer iterations; 682 from the unrefined
-    // convex map)
+    // the final map (measured D_A 0.045 after 220 optimizer iterations)
     EXPECT_LT(r.metrics.area_distortion, 0.5);
     EXPECT_GT(r.metrics.area_ratio_min, 0.1);
 }
 
 // convex.resolve_after: Paper II's T_v rounds on the Paper III map while it is still clustered.
-// Without the refinement the protrusions' distance-weighted map keeps its clusters (min ratio
-// far below convex.resolve_trigger): the rounds must raise its min area ratio, add no flip, and
+// The protrusions' distance-weighted map keeps its clusters (min ratio far below
+// convex.resolve_trigger): the rounds must raise its min area ratio, add no flip, and
 // the report must give the final map's figures (measured 2.8e-10 -> 2.1e-7 with 317 T_v).
 TEST(PipelineTest, paper_ii_rounds_after_paper_iii_raise_the_min_ratio_without_flips) {
     engine::Config config;
     config.param.method = "convex";
-    config.convex.refine_rounds = 0;
     config.optimize.enabled = false;
     config.descriptors.enabled = false;
     config.sh.degree = 2;
@@ -226,8 +223,7 @@ TEST(PipelineTest, auto_finishes_a_result_above_the_bound_with_the_area_objectiv
 // Selection by need: an ellipsoidal blob of semi-axes 20 × 14 × 9 mm, sampled at 1 mm and at
 // 0.6 × 0.6 × 3 mm (few thick slices, as prostate MRI), has a dead-end branch in its distance
 // layers, so the pre-detection finds a cluster region, yet its harmonic map is flip-free with
-// no cluster: auto takes the cheap path (harmonic + optimize) and the reason says why. Paper
-// III with its refinement rounds was the start before.
+// no cluster: auto takes the cheap path (harmonic + optimize) and the reason says why.
 TEST(PipelineTest, auto_maps_a_convex_blob_by_the_cheap_path_despite_a_pre_detected_region) {
     for (const std::array<double, 3> spacing : {std::array<double, 3>{1.0, 1.0, 1.0},
                                                 std::array<double, 3>{0.6, 0.6, 3.0}}) {
