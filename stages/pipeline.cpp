@@ -365,8 +365,8 @@ void initial_map(const engine::Adjacency& graph, const engine::Config& config,
             // Paper II's T_v rounds on the map still clustered (convex.resolve_after; ours): a
             // T_v towards a compressed patch magnifies it inside the kernel of the map's
             // polyhedron (no flip added; README "Clusters").
-            // The figures of the map the weights gave (the harmonic map is not computed); the
-            // T_v rounds report those of their final map.
+            // The figures of the map the weights gave (after the re-embedding); the T_v rounds
+            // report those of their final map.
             const auto m = compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
             record.clusters.flips_after = m.flips;
             record.clusters.area_ratio_min_after = m.area_ratio_min;
