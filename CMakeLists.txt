@@ -109,6 +109,21 @@ execute_process(COMMAND git rev-parse --short HEAD WORKING_DIRECTORY ${CMAKE_SOU
 if(VOXSPHERE_GIT)
   set(VOXSPHERE_VERSION_STRING "${PROJECT_VERSION}+${VOXSPHERE_GIT}")
 endif()
+# A commit moves HEAD's ref: configure again then, so that the version names the commit built
+# (else an incremental build keeps the hash of the last configure).
+if(EXISTS ${CMAKE_SOURCE_DIR}/.git/HEAD)
+  set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/.git/HEAD)
+  file(READ ${CMAKE_SOURCE_DIR}/.git/HEAD VOXSPHERE_GIT_HEAD)
+  if(VOXSPHERE_GIT_HEAD MATCHES "^ref: ([^\n]*)")
+    if(EXISTS ${CMAKE_SOURCE_DIR}/.git/${CMAKE_MATCH_1})
+      set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
+        ${CMAKE_SOURCE_DIR}/.git/${CMAKE_MATCH_1})
+    elseif(EXISTS ${CMAKE_SOURCE_DIR}/.git/packed-refs)
+      set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
+        ${CMAKE_SOURCE_DIR}/.git/packed-refs)
+    endif()
+  endif()
+endif()
 
 # --- engine: records, config, graph, errors ---------------------------------------------------
 file(GLOB VOXSPHERE_ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/engine/*.cpp)
