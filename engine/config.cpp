@@ -54,11 +54,6 @@ std::vector<Field> fields(Config& c) {
         {"convex.min_decades", &c.convex.min_decades},
         {"convex.backoff_rounds", &c.convex.backoff_rounds},
         {"convex.reembed", &c.convex.reembed},
-        {"convex.resolve_after", &c.convex.resolve_after},
-        {"convex.resolve_trigger", &c.convex.resolve_trigger},
-        {"convex.resolve_probability", &c.convex.resolve_probability},
-        {"convex.resolve_min_gain", &c.convex.resolve_min_gain},
-        {"convex.resolve_patience", &c.convex.resolve_patience},
         {"relax.enabled", &c.relax.enabled},
         {"relax.trigger", &c.relax.trigger},
         {"relax.sweeps", &c.relax.sweeps},
@@ -196,6 +191,9 @@ struct RetiredKey {
 constexpr const char* kNoRefinement =
     "Paper III's weights are no longer refined: the optimizer opens the clusters of the "
     "unrefined map (README \"auto\")";
+constexpr const char* kNoResolveAfter =
+    "Paper III's map no longer gets Paper II's T_v rounds: the optimizer opens its clusters "
+    "(README \"auto\")";
 constexpr RetiredKey kRetiredKeys[] = {
     {"convex.refine_cap", kNoRefinement},
     {"convex.refine_exponent", kNoRefinement},
@@ -203,6 +201,11 @@ constexpr RetiredKey kRetiredKeys[] = {
     {"convex.refine_time_budget", kNoRefinement},
     {"convex.refine_trigger", kNoRefinement},
     {"convex.refine_vertices_below", kNoRefinement},
+    {"convex.resolve_after", kNoResolveAfter},
+    {"convex.resolve_min_gain", kNoResolveAfter},
+    {"convex.resolve_patience", kNoResolveAfter},
+    {"convex.resolve_probability", kNoResolveAfter},
+    {"convex.resolve_trigger", kNoResolveAfter},
     {"hierarchy.time_budget",
      "every default limit counts work, not time: the hierarchy counts iterations "
      "(hierarchy.level_iterations); auto.time_budget is the opt-in time limit"},
@@ -363,11 +366,6 @@ void validate(const Config& c) {
         bad("convex.tipward_weight", "must be in (0, 1]");
     if (!(c.convex.min_decades >= 0.0)) bad("convex.min_decades", "must be >= 0");
     if (c.convex.backoff_rounds < 0) bad("convex.backoff_rounds", "must be >= 0");
-    if (!(c.convex.resolve_trigger >= 0.0 && c.convex.resolve_trigger <= 1.0))
-        bad("convex.resolve_trigger", "must be in [0, 1]");
-    if (!(c.convex.resolve_probability > 0.0 && c.convex.resolve_probability < 1.0))
-        bad("convex.resolve_probability", "must be in (0, 1)");
-    if (!(c.convex.resolve_min_gain >= 1.0)) bad("convex.resolve_min_gain", "must be >= 1");
     if (!(c.relax.trigger >= 0.0 && c.relax.trigger <= 1.0))
         bad("relax.trigger", "must be in [0, 1]");
     if (c.relax.sweeps < 0) bad("relax.sweeps", "must be >= 0");
@@ -381,7 +379,6 @@ void validate(const Config& c) {
         bad("relax.joint_vertices", "must be in [0, 1000]");
     if (c.relax.joint_rings < 0 || c.relax.joint_rings > 10)
         bad("relax.joint_rings", "must be in [0, 10]");
-    if (c.convex.resolve_patience < 1) bad("convex.resolve_patience", "must be >= 1");
     if (c.param.graph != "triangles" && c.param.graph != "quads")
         bad("param.graph", "must be triangles or quads");
     if (c.param.solver != "auto" && c.param.solver != "cholesky" && c.param.solver != "cholmod" &&

@@ -64,13 +64,6 @@ struct Config {
         int32_t backoff_rounds = 0;    ///< softening rounds of regions on flips (0: off)
         /// flips left in the final map: its tangled regions re-embedded (stages/untangle.h)
         bool reembed = true;
-        /// Paper II's T_v rounds (stages::resolve_clusters, clusters.* otherwise) on the final
-        /// Paper III map while its min area ratio is below resolve_trigger (ours, session 16)
-        bool resolve_after = true;
-        double resolve_trigger = 1e-2;
-        double resolve_probability = 0.1;  ///< its cluster edges (clusters.probability: 0.01)
-        double resolve_min_gain = 1.01;    ///< its stopping rule (clusters.min_gain) …
-        int32_t resolve_patience = 5;      ///< … and patience
     } convex;
     /// Max-min relaxation of the smallest area ratios of the Paper II and Paper III initial
     /// maps whose min area ratio is below `trigger` (stages/relax.h; ours, session 17)

@@ -102,7 +102,7 @@ struct ClusterReport {
     int32_t transforms = 0;             ///< T_v applied
     int32_t rejected = 0;               ///< T_v rejected because it created flips
     int64_t reembedded = 0;             ///< Paper III: triangles of re-embedded flipped regions
-    int32_t resolved = 0;               ///< Paper III: T_v applied after it (convex.resolve_after)
+    int32_t resolved = 0;               ///< 0 (stores before: Paper II's T_v after Paper III)
     int64_t relaxed = 0;                ///< vertex moves of the max-min relaxation (relax.*)
     int64_t flips_before = 0;
     int64_t flips_after = 0;

@@ -362,30 +362,16 @@ void initial_map(const engine::Adjacency& graph, const engine::Config& config,
             if (flips > 0 && config.convex.reembed)
                 reembedded = reembed_flips(surface.vertices, surface.triangles, record.sphere);
             record.clusters.reembedded = reembedded;
-            // Paper II's T_v rounds on the map still clustered (convex.resolve_after; ours): a
-            // T_v towards a compressed patch magnifies it inside the kernel of the map's
-            // polyhedron (no flip added; README "Clusters").
-            // The figures of the map the weights gave (after the re-embedding); the T_v rounds
-            // report those of their final map.
+            // The figures of the map the weights gave (after the re-embedding). No Paper II T_v
+            // rounds follow: the optimizer opens the clusters (README "The hard path").
             const auto m = compute_map_metrics(surface.vertices, surface.triangles, record.sphere);
             record.clusters.flips_after = m.flips;
             record.clusters.area_ratio_min_after = m.area_ratio_min;
             record.clusters.area_ratio_max_after = m.area_ratio_max;
-            if (config.convex.resolve_after && m.area_ratio_min < config.convex.resolve_trigger) {
-                ClusterOptions o = cluster_options(config);
-                o.probability = config.convex.resolve_probability;
-                o.min_gain = config.convex.resolve_min_gain;
-                o.patience = config.convex.resolve_patience;
-                const auto rep = resolve_on_triangles(graph, config, o, record);
-                record.clusters.resolved = rep.transforms;
-                record.clusters.flips_after = rep.flips_after;
-                record.clusters.area_ratio_min_after = rep.area_ratio_min_after;
-                record.clusters.area_ratio_max_after = rep.area_ratio_max_after;
-            }
             // The last slivers and dense spots: single vertices moved to the max-min of their
-            // stars' area ratios (relax.*; ours, session 17: README "Clusters").
+            // stars' area ratios (relax.*; ours: README "Clusters").
             const bool relaxed = relax_record_map(config, record);
-            if (reembedded > 0 || record.clusters.resolved > 0 || relaxed)
+            if (reembedded > 0 || relaxed)
                 spherical_from_cartesian(record);  // θ, φ of the sphere map
         });
     }

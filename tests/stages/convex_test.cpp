@@ -104,12 +104,10 @@ TEST(ConvexTest, graph_distance_counts_edges) {
 
 TEST(ConvexTest, objects_without_dead_ends_have_no_regions) {
     // The 6×6×60 bar too: with the poles at its ends it has no dead end (harmonic min r 0.081).
-    // Without regions the weights are uniform: the harmonic map, unless Paper II's T_v rounds
-    // (convex.resolve_after) take a map below convex.resolve_trigger (cube_concavity: 6.2e-3),
-    // which may only raise its min ratio (measured 6.2e-3 -> 2.5e-2) and add no flip, and the
-    // max-min relaxation (relax.*, the same trigger) likewise.
+    // Without regions the weights are uniform: the harmonic map, unless the max-min relaxation
+    // (relax.*) takes a map below relax.trigger (cube_concavity: 6.2e-3), which may only raise
+    // its min ratio and add no flip.
     engine::Config plain;
-    plain.convex.resolve_after = false;
     plain.relax.enabled = false;
     for (const char* id : {"ellipsoid", "cube_concavity", "bar"}) {
         SCOPED_TRACE(id);
@@ -123,9 +121,7 @@ TEST(ConvexTest, objects_without_dead_ends_have_no_regions) {
         EXPECT_EQ(t.clusters.clusters, 0);
         EXPECT_EQ(t.metrics.flips, 0);
         EXPECT_GE(t.metrics.area_ratio_min, (1.0 - 1e-6) * h.metrics.area_ratio_min);
-        if (h.metrics.area_ratio_min >= plain.convex.resolve_trigger) {
-            EXPECT_EQ(t.clusters.resolved, 0);  // not clustered: left alone
-        }
+        EXPECT_EQ(t.clusters.resolved, 0);
         if (h.metrics.area_ratio_min >= plain.relax.trigger) {
             EXPECT_EQ(t.clusters.relaxed, 0);
         }

@@ -68,8 +68,8 @@ TEST(PipelineTest, harmonic_map_of_compact_phantoms_is_bijective) {
 TEST(PipelineTest, elongated_phantom_clusters_and_says_so) {
     // Paper II: the harmonic map packs the protrusions into clusters; the report must show it
     // (auto takes the convex path, whose "before" is the harmonic map), the convex weights and
-    // Paper II's T_v rounds after them must open them by at least 10^4 before the optimizer
-    // (measured 6.3e-15 -> 5.3e-5), and the optimizer must end without a flip.
+    // the relaxation after them must open them by at least 10^4 before the optimizer
+    // (measured 6.3e-15 -> 7.0e-8), and the optimizer must end without a flip.
     engine::ObjectRecord r;
     stages::run_pipeline(engine::demo_phantom("protrusions").image, 0, engine::Config{}, r);
     EXPECT_EQ(r.method, "convex");
@@ -77,40 +77,9 @@ TEST(PipelineTest, elongated_phantom_clusters_and_says_so) {
     EXPECT_GE(r.optimize.before.area_ratio_min, 1e4 * r.clusters.area_ratio_min_before);
     EXPECT_EQ(r.optimize.before.flips, 0);
     EXPECT_EQ(r.metrics.flips, 0);
-    // the final map (measured D_A 0.045 after 220 optimizer iterations)
+    // the final map (measured D_A 0.045 after 227 optimizer iterations)
     EXPECT_LT(r.metrics.area_distortion, 0.5);
     EXPECT_GT(r.metrics.area_ratio_min, 0.1);
-}
-
-// convex.resolve_after: Paper II's T_v rounds on the Paper III map while it is still clustered.
-// The protrusions' distance-weighted map keeps its clusters (min ratio far below
-// convex.resolve_trigger): the rounds must raise its min area ratio, add no flip, and
-// the report must give the final map's figures (measured 2.8e-10 -> 2.1e-7 with 317 T_v).
-TEST(PipelineTest, paper_ii_rounds_after_paper_iii_raise_the_min_ratio_without_flips) {
-    engine::Config config;
-    config.param.method = "convex";
-    config.optimize.enabled = false;
-    config.descriptors.enabled = false;
-    config.sh.degree = 2;
-    config.sh.error_degrees = {2};
-    const auto image = engine::demo_phantom("protrusions").image;
-    config.convex.resolve_after = false;
-    engine::ObjectRecord off;
-    stages::run_pipeline(image, 0, config, off);
-    config.convex.resolve_after = true;
-    engine::ObjectRecord on;
-    stages::run_pipeline(image, 0, config, on);
-    std::printf("min ratio %.3g -> %.3g, %d T_v, flips %lld -> %lld\n",
-                off.clusters.area_ratio_min_after, on.clusters.area_ratio_min_after,
-                on.clusters.resolved, static_cast<long long>(off.clusters.flips_after),
-                static_cast<long long>(on.clusters.flips_after));
-    ASSERT_LT(off.clusters.area_ratio_min_after, config.convex.resolve_trigger);
-    EXPECT_EQ(off.clusters.resolved, 0);
-    EXPECT_GT(on.clusters.resolved, 0);
-    EXPECT_GT(on.clusters.area_ratio_min_after, 10.0 * off.clusters.area_ratio_min_after);
-    EXPECT_LE(on.clusters.flips_after, off.clusters.flips_after);
-    EXPECT_EQ(on.metrics.flips, on.clusters.flips_after);
-    EXPECT_DOUBLE_EQ(on.metrics.area_ratio_min, on.clusters.area_ratio_min_after);
 }
 
 TEST(PipelineTest, failures_name_their_stage) {
