@@ -190,10 +190,10 @@ struct RetiredKey {
 };
 constexpr const char* kNoRefinement =
     "Paper III's weights are no longer refined: the optimizer opens the clusters of the "
-    "unrefined map (README \"auto\")";
+    "unrefined map (README \"The hard path\")";
 constexpr const char* kNoResolveAfter =
     "Paper III's map no longer gets Paper II's T_v rounds: the optimizer opens its clusters "
-    "(README \"auto\")";
+    "(README \"The hard path\")";
 constexpr RetiredKey kRetiredKeys[] = {
     {"convex.refine_cap", kNoRefinement},
     {"convex.refine_exponent", kNoRefinement},

@@ -677,7 +677,7 @@ void auto_map(const engine::Adjacency& graph, const engine::Config& config,
     // No third candidate (Paper II's cluster resolving of the harmonic map + optimize): on the
     // hard objects of bench_hard.sh's repair97 and clustered37 it was kept on 2 of 39, both
     // above D_A 0.1, and without it the area finish took one of them from the convex result to
-    // 0.049 (README "auto").
+    // 0.049 (README "The hard path").
     area_finish(config, budget, record, reason);
     record.method_reason = reason;
 }

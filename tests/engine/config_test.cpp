@@ -96,7 +96,8 @@ TEST(ConfigTest, file_errors_name_file_and_key) {
 // skipped.
 TEST(ConfigTest, retired_keys_are_errors_in_files_and_skipped_in_stored_configs) {
     for (const char* key : {"optimize.time_budget", "hierarchy.time_budget",
-                            "convex.refine_time_budget", "convex.refine_rounds"}) {
+                            "convex.refine_time_budget", "convex.refine_rounds",
+                            "convex.resolve_after"}) {
         SCOPED_TRACE(key);
         Config c;
         const auto msg = expect_config_error([&] { apply_override(c, std::string(key) + "=30"); });
