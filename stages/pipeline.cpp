@@ -212,17 +212,18 @@ ClusterOptions cluster_options(const engine::Config& config) {
     return o;
 }
 
-/// Paper II's rounds on the record's map with the triangles' edge graph (the harmonic systems'
-/// graph `graph` unless param.graph=quads). \returns the report.
+/// Paper II's rounds (clusters.*) on the record's map with the triangles' edge graph (the
+/// harmonic systems' graph `graph` unless param.graph=quads). \returns the report.
 engine::ClusterReport resolve_on_triangles(const engine::Adjacency& graph,
                                            const engine::Config& config,
-                                           const ClusterOptions& o, engine::ObjectRecord& record) {
+                                           engine::ObjectRecord& record) {
     const auto& surface = record.surface;
     engine::Adjacency triangle_graph;
     if (config.param.graph != "triangles")
         triangle_graph = engine::adjacency_from_triangles(surface.triangles, surface.vertex_count());
     const engine::Adjacency& edges = config.param.graph == "triangles" ? graph : triangle_graph;
-    return resolve_clusters(edges, surface.vertices, surface.triangles, record.sphere, o);
+    return resolve_clusters(edges, surface.vertices, surface.triangles, record.sphere,
+                            cluster_options(config));
 }
 
 /// The max-min relaxation (stages/relax.h, relax.*) of the record's Paper II or Paper III map
@@ -253,7 +254,7 @@ bool relax_record_map(const engine::Config& config, engine::ObjectRecord& record
 void resolve_record_clusters(const engine::Adjacency& graph, const engine::Config& config,
                              engine::ObjectRecord& record) {
     timed(record, "clusters", [&] {
-        record.clusters = resolve_on_triangles(graph, config, cluster_options(config), record);
+        record.clusters = resolve_on_triangles(graph, config, record);
         relax_record_map(config, record);
         spherical_from_cartesian(record);
     });
