@@ -105,6 +105,11 @@ std::vector<LabelBox> label_boxes(const engine::LabelImage& image) {
     return out;
 }
 
+namespace {
+/// Whether a voxel of value `v` belongs to the object of `label` (label 0: every non-zero voxel).
+bool of_label(int32_t v, int64_t label) { return label == 0 ? v != 0 : v == label; }
+}  // namespace
+
 size_t crop_words(const LabelBox& box) {
     int64_t n = 1;
     for (int a = 0; a < 3; ++a) n *= std::max<int64_t>(0, box.hi[a] - box.lo[a] + 1);
@@ -120,8 +125,7 @@ std::vector<uint64_t> crop_label(const engine::LabelImage& image, int64_t label,
         for (int64_t y = box.lo[1]; y <= box.hi[1]; ++y) {
             const int32_t* row = &image.labels[static_cast<size_t>(f.linear(0, y, z))];
             for (int64_t x = box.lo[0]; x <= box.hi[0]; ++x, ++i) {
-                const int32_t v = row[x];
-                if (label == 0 ? v != 0 : v == label)
+                if (of_label(row[x], label))
                     bits[static_cast<size_t>(i >> 6)] |= uint64_t{1} << (i & 63);
             }
         }
@@ -152,8 +156,7 @@ ExtractResult extract_object(const engine::LabelImage& image, int64_t label,
                                                               crop_n[1] * (z - box->lo[2]));
             return (box->selected[static_cast<size_t>(i >> 6)] >> (i & 63) & 1) != 0;
         }
-        const int32_t v = image.labels[static_cast<size_t>(f.linear(x, y, z))];
-        return label == 0 ? v != 0 : v == label;
+        return of_label(image.labels[static_cast<size_t>(f.linear(x, y, z))], label);
     };
     for (int64_t z = scan_lo[2]; z <= scan_hi[2]; ++z)
         for (int64_t y = scan_lo[1]; y <= scan_hi[1]; ++y)
