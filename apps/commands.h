@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "engine/config.h"
+#include "engine/object_record.h"
 
 namespace voxsphere::apps {
 
@@ -103,6 +104,29 @@ int report_command(const ReportRequest& request);
 /// Degrees of the reconstructions shown for an object fitted up to `fitted`: 5, 10, 20, or
 /// fitted/4, fitted/2, fitted when it was fitted lower (distinct, ≥ 1).
 [[nodiscard]] std::vector<int32_t> report_degrees(int32_t fitted);
+
+/// A sphere map read from two mesh files, measured as the store measures its own.
+struct MapEvaluation {
+    int64_t vertices = 0, triangles = 0;
+    bool reversed = false;              ///< the triangles were inward and were reversed
+    double max_radius_deviation = 0.0;  ///< max | ‖u‖ − 1 | of the file's sphere points
+    double volume = 0.0;                ///< of the surface
+    std::vector<double> sphere;         ///< #V×3 unit vectors
+    std::vector<int32_t> surface_triangles;  ///< #F×3, outward
+    engine::MapMetrics metrics;
+    int32_t degree = 0;                 ///< of the SH fit
+    engine::ReconstructionError error;  ///< of the fit at its degree (volume: vs the surface's)
+};
+/// Reads SURFACE and SPHERE (ply, obj or vtk with the same points in the same order; the
+/// sphere's cells, if any, must be the surface's) and measures the map: flips, D_A, area
+/// ratios, D_L, and the SH fit error at `degree` (−1: sh.degree's default).
+/// \throws engine::IoError, engine::InvalidInput (mismatched meshes, a zero point),
+///         engine::TopologyError (a surface that is not a closed genus-0 manifold).
+[[nodiscard]] MapEvaluation evaluate_map(const std::string& surface_path,
+                                         const std::string& sphere_path, int32_t degree);
+/// `voxsphere evaluate SURFACE SPHERE [--degree L] [--json]`: prints evaluate_map's figures.
+int evaluate_command(const std::string& surface_path, const std::string& sphere_path,
+                     int32_t degree, bool json);
 
 /// Prints the per-object metrics table of a store (used by demo and inspect).
 void print_metrics_table(const std::string& store);

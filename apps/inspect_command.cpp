@@ -11,9 +11,24 @@ namespace voxsphere::apps {
 
 namespace {
 
-nlohmann::json number(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
+nlohmann::json number(double v) { return json_number(v); }
 
 }  // namespace
+
+nlohmann::json json_number(double v) {
+    return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json();
+}
+
+void put_map_metrics(nlohmann::json& j, const engine::MapMetrics& m) {
+    j["flips"] = m.flips;
+    j["spherical_area_sum"] = json_number(m.spherical_area_sum);
+    j["area_distortion"] = json_number(m.area_distortion);
+    j["area_ratio_min"] = json_number(m.area_ratio_min);
+    j["area_ratio_max"] = json_number(m.area_ratio_max);
+    j["area_ratio_outside"] = json_number(m.area_ratio_outside);
+    j["length_distortion"] = json_number(m.length_distortion);
+    j["surface_area"] = json_number(m.surface_area);
+}
 
 nlohmann::json row_json(const io::IndexRow& r,
                         const std::vector<engine::StageTiming>& timings) {
@@ -36,15 +51,7 @@ nlohmann::json row_json(const io::IndexRow& r,
     j["vertices"] = r.vertices;
     j["triangles"] = r.triangles;
     j["sh_degree"] = r.sh_degree;
-    const auto& m = r.metrics;
-    j["flips"] = m.flips;
-    j["spherical_area_sum"] = number(m.spherical_area_sum);
-    j["area_distortion"] = number(m.area_distortion);
-    j["area_ratio_min"] = number(m.area_ratio_min);
-    j["area_ratio_max"] = number(m.area_ratio_max);
-    j["area_ratio_outside"] = number(m.area_ratio_outside);
-    j["length_distortion"] = number(m.length_distortion);
-    j["surface_area"] = number(m.surface_area);
+    put_map_metrics(j, r.metrics);
     const auto& o = r.optimize;
     j["optimized"] = o.ran;
     if (o.ran) {

@@ -177,11 +177,30 @@ int main(int argc, char** argv) {
                            "Icosphere level of the reconstruction mesh (10*4^level+2 vertices; "
                            "default: the store's sh.reconstruction_level)")
         ->check(CLI::Range(0, 8));
-    export_cmd->add_option("--format", ex.format, "Mesh format: ply or obj")
+    export_cmd->add_option("--format", ex.format, "Mesh format: ply, obj or vtk (legacy ASCII)")
         ->capture_default_str()
-        ->check(CLI::IsMember({"ply", "obj"}));
+        ->check(CLI::IsMember({"ply", "obj", "vtk"}));
     export_cmd->add_option("--out-dir", ex.out_dir, "Output folder")->required();
     export_cmd->footer(kExitCodes);
+
+    std::string evaluate_surface, evaluate_sphere;
+    int32_t evaluate_degree = -1;
+    bool evaluate_json = false;
+    auto* evaluate_cmd = app.add_subcommand(
+        "evaluate", "Measure a sphere map made by any tool (e.g. SPHARM-PDM's _surf.vtk and "
+                    "_para.vtk): flips, D_A, area ratios, D_L and the SH fit error, as the store "
+                    "measures its own maps");
+    evaluate_cmd->add_option("surface", evaluate_surface, "Surface mesh (vtk, ply or obj)")
+        ->required();
+    evaluate_cmd->add_option("sphere", evaluate_sphere,
+                             "Its map: a mesh with the same points in the same order, on the "
+                             "unit sphere")
+        ->required();
+    evaluate_cmd->add_option("--degree", evaluate_degree,
+                             "SH degree of the fit (default: sh.degree's default, 20)")
+        ->check(CLI::Range(0, 200));
+    evaluate_cmd->add_flag("--json", evaluate_json, "One JSON object");
+    evaluate_cmd->footer(kExitCodes);
 
     apps::QueryRequest query;
     auto* query_cmd = app.add_subcommand(
@@ -305,6 +324,9 @@ int main(int argc, char** argv) {
         if (*stats_cmd) return apps::stats_command(stats);
         if (*compact_cmd) return apps::compact_command(compact_store, quiet);
         if (*index_cmd) return apps::index_command(index_store, index_nlist, quiet);
+        if (*evaluate_cmd)
+            return apps::evaluate_command(evaluate_surface, evaluate_sphere, evaluate_degree,
+                                          evaluate_json);
         if (*export_cmd) {
             ex.what.clear();
             std::stringstream ss(what);

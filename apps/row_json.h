@@ -14,4 +14,11 @@ namespace voxsphere::apps {
 [[nodiscard]] nlohmann::json row_json(const io::IndexRow& r,
                                       const std::vector<engine::StageTiming>& timings);
 
+/// A non-finite number as null.
+[[nodiscard]] nlohmann::json json_number(double v);
+
+/// The map metrics of DESIGN §6 into `j` under their --json names (flips, spherical_area_sum,
+/// area_distortion, area_ratio_min/max/outside, length_distortion, surface_area).
+void put_map_metrics(nlohmann::json& j, const engine::MapMetrics& m);
+
 }  // namespace voxsphere::apps

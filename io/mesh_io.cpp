@@ -79,6 +79,25 @@ void write_obj(const std::string& path, std::span<const double> v, std::span<con
     finish(out, path);
 }
 
+void write_vtk(const std::string& path, std::span<const double> v, std::span<const int32_t> t) {
+    std::ofstream out(path, std::ios::trunc);
+    if (!out) throw engine::IoError(path + ": cannot open for writing");
+    out << "# vtk DataFile Version 4.2\nwritten by voxsphere\nASCII\nDATASET POLYDATA\nPOINTS "
+        << v.size() / 3 << " double\n";
+    char line[128];
+    for (size_t i = 0; i < v.size(); i += 3) {
+        const int n = std::snprintf(line, sizeof line, "%.17g %.17g %.17g\n", v[i], v[i + 1],
+                                    v[i + 2]);
+        out.write(line, n);
+    }
+    out << "POLYGONS " << t.size() / 3 << ' ' << t.size() / 3 * 4 << '\n';
+    for (size_t i = 0; i < t.size(); i += 3) {
+        const int n = std::snprintf(line, sizeof line, "3 %d %d %d\n", t[i], t[i + 1], t[i + 2]);
+        out.write(line, n);
+    }
+    finish(out, path);
+}
+
 // --- PLY reading --------------------------------------------------------------------------
 
 enum class PlyType { i8, u8, i16, u16, i32, u32, f32, f64 };
@@ -361,6 +380,149 @@ MeshData read_obj(const std::string& path, const std::string& data) {
     return mesh;
 }
 
+// --- VTK reading ---------------------------------------------------------------------------
+
+/// Whitespace-separated tokens of a legacy VTK file, with the line number for messages.
+class VtkTokens {
+public:
+    VtkTokens(const std::string& data, size_t pos, const std::string& path)
+        : data_(data), pos_(pos), path_(path) {}
+
+    /// The next token; empty at the end of the file.
+    std::string_view next() {
+        while (pos_ < data_.size() && std::isspace(static_cast<unsigned char>(data_[pos_]))) ++pos_;
+        const size_t begin = pos_;
+        while (pos_ < data_.size() && !std::isspace(static_cast<unsigned char>(data_[pos_]))) ++pos_;
+        return {data_.data() + begin, pos_ - begin};
+    }
+
+    template <typename T>
+    T number(const char* what) {
+        const std::string_view s = next();
+        T v{};
+        const auto [ptr, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
+        if (s.empty() || ec != std::errc() || ptr != s.data() + s.size())
+            throw engine::IoError(path_ + ": malformed " + what + " in VTK data ('" +
+                                  std::string(s.substr(0, 32)) + "')");
+        return v;
+    }
+
+    /// Skips the rest of the current line.
+    void skip_line() {
+        const size_t eol = data_.find('\n', pos_);
+        pos_ = eol == std::string::npos ? data_.size() : eol + 1;
+    }
+
+private:
+    const std::string& data_;
+    size_t pos_;
+    const std::string& path_;
+};
+
+MeshData read_vtk(const std::string& path, const std::string& data) {
+    // Header: version line, title line, ASCII | BINARY, DATASET POLYDATA.
+    size_t pos = 0;
+    std::string lines[3];
+    for (auto& line : lines) {
+        const size_t eol = data.find('\n', pos);
+        if (eol == std::string::npos) throw engine::IoError(path + ": truncated VTK header");
+        line = data.substr(pos, eol - pos);
+        if (!line.empty() && line.back() == '\r') line.pop_back();
+        pos = eol + 1;
+    }
+    if (lines[2] != "ASCII")
+        throw engine::IoError(path + ": only ASCII legacy VTK is read (this file is '" +
+                              lines[2].substr(0, 16) + "')");
+    VtkTokens tok(data, pos, path);
+    if (tok.next() != "DATASET" || tok.next() != "POLYDATA")
+        throw engine::IoError(path + ": not a VTK POLYDATA dataset");
+    MeshData mesh;
+    int64_t points = -1;
+    bool polygons = false;
+    // One cell section: legacy "N SIZE" + N runs of "n i0 … i(n−1)", or 5.1's
+    // "N+1 SIZE OFFSETS type … CONNECTIVITY type …"; `keep` adds its polygons as triangle fans.
+    const auto cells = [&](const std::string& section, bool keep) {
+        const auto n = tok.number<int64_t>("cell count");
+        const auto size = tok.number<int64_t>("cell size");
+        if (n < 0 || size < 0 || size > static_cast<int64_t>(data.size()))
+            throw engine::IoError(path + ": bad " + section + " header");
+        std::vector<int64_t> poly;
+        const auto add = [&] {
+            if (!keep) return;
+            if (poly.size() < 3)
+                throw engine::IoError(path + ": a " + section + " cell with fewer than 3 points");
+            for (const int64_t i : poly)
+                if (i < 0 || i >= points)
+                    throw engine::IoError(path + ": " + section + " point index " +
+                                          std::to_string(i) + " outside [0, " +
+                                          std::to_string(points) + ")");
+            for (size_t k = 1; k + 1 < poly.size(); ++k)
+                mesh.triangles.insert(mesh.triangles.end(),
+                                      {static_cast<int32_t>(poly[0]), static_cast<int32_t>(poly[k]),
+                                       static_cast<int32_t>(poly[k + 1])});
+        };
+        std::string_view word = tok.next();
+        if (word == "OFFSETS") {  // file version 5.x
+            tok.next();  // the offsets' type
+            std::vector<int64_t> offsets(static_cast<size_t>(n));
+            for (auto& o : offsets) o = tok.number<int64_t>("cell offset");
+            if (tok.next() != "CONNECTIVITY")
+                throw engine::IoError(path + ": " + section + " without CONNECTIVITY");
+            tok.next();
+            for (size_t c = 0; c + 1 < offsets.size(); ++c) {
+                const int64_t count = offsets[c + 1] - offsets[c];
+                if (count < 0 || count > size)
+                    throw engine::IoError(path + ": bad " + section + " offsets");
+                poly.clear();
+                for (int64_t k = 0; k < count; ++k) poly.push_back(tok.number<int64_t>("cell index"));
+                add();
+            }
+            return;
+        }
+        // Legacy: `word` is the first cell's point count.
+        for (int64_t c = 0; c < n; ++c) {
+            std::string_view s = c == 0 ? word : tok.next();
+            int64_t count = 0;
+            const auto [ptr, ec] = std::from_chars(s.data(), s.data() + s.size(), count);
+            if (s.empty() || ec != std::errc() || count < 0 || count > size)
+                throw engine::IoError(path + ": malformed " + section + " cell");
+            poly.clear();
+            for (int64_t k = 0; k < count; ++k) poly.push_back(tok.number<int64_t>("cell index"));
+            add();
+        }
+    };
+    for (std::string_view word = tok.next(); !word.empty(); word = tok.next()) {
+        if (word == "POINTS") {
+            points = tok.number<int64_t>("point count");
+            const std::string_view type = tok.next();
+            if (type != "float" && type != "double")
+                throw engine::IoError(path + ": VTK POINTS of type '" + std::string(type) +
+                                      "' (float or double expected)");
+            if (points < 0 || points > static_cast<int64_t>(data.size()))
+                throw engine::IoError(path + ": bad VTK point count");
+            mesh.vertices.resize(static_cast<size_t>(3 * points));
+            for (double& v : mesh.vertices) v = tok.number<double>("point coordinate");
+        } else if (word == "POLYGONS" || word == "VERTICES" || word == "LINES") {
+            if (points < 0) throw engine::IoError(path + ": VTK cells before POINTS");
+            polygons = polygons || word == "POLYGONS";
+            cells(std::string(word), word == "POLYGONS");
+        } else if (word == "TRIANGLE_STRIPS") {
+            throw engine::IoError(path + ": VTK TRIANGLE_STRIPS are not read (triangulate first)");
+        } else if (word == "POINT_DATA" || word == "CELL_DATA") {
+            break;  // attributes: not part of the mesh
+        } else if (word == "METADATA" || word == "FIELD") {
+            throw engine::IoError(path + ": VTK " + std::string(word) +
+                                  " before the cells is not read");
+        } else {
+            throw engine::IoError(path + ": unexpected VTK keyword '" +
+                                  std::string(word.substr(0, 32)) + "'");
+        }
+    }
+    if (points < 0) throw engine::IoError(path + ": VTK PolyData without POINTS");
+    if (!polygons) throw engine::IoError(path + ": VTK PolyData without POLYGONS");
+    return mesh;
+}
+
 }  // namespace
 
 MeshFormat parse_mesh_format(const std::string& name) {
@@ -369,16 +531,17 @@ MeshFormat parse_mesh_format(const std::string& name) {
                    [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
     if (s == "ply") return MeshFormat::ply;
     if (s == "obj") return MeshFormat::obj;
-    throw engine::InvalidInput("unknown mesh format '" + name + "' (expected ply or obj)");
+    if (s == "vtk") return MeshFormat::vtk;
+    throw engine::InvalidInput("unknown mesh format '" + name + "' (expected ply, obj or vtk)");
 }
 
 void write_mesh(const std::string& path, MeshFormat format, std::span<const double> vertices,
                 std::span<const int32_t> triangles) {
     check_arrays(path, vertices, triangles);
-    if (format == MeshFormat::ply) {
-        write_ply(path, vertices, triangles);
-    } else {
-        write_obj(path, vertices, triangles);
+    switch (format) {
+        case MeshFormat::ply: write_ply(path, vertices, triangles); break;
+        case MeshFormat::obj: write_obj(path, vertices, triangles); break;
+        case MeshFormat::vtk: write_vtk(path, vertices, triangles); break;
     }
 }
 
@@ -390,12 +553,15 @@ MeshData read_mesh(const std::string& path) {
     if (data.rfind("ply", 0) == 0 && data.size() > 3 && (data[3] == '\n' || data[3] == '\r')) {
         return read_ply(path, data);
     }
+    if (data.rfind("# vtk DataFile Version", 0) == 0) return read_vtk(path, data);
     std::string lower = path;
     std::transform(lower.begin(), lower.end(), lower.begin(),
                    [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
     if (lower.size() >= 4 && lower.compare(lower.size() - 4, 4, ".ply") == 0) {
         throw engine::IoError(path + ": not a PLY file (no 'ply' magic)");
     }
+    if (lower.size() >= 4 && lower.compare(lower.size() - 4, 4, ".vtk") == 0)
+        throw engine::IoError(path + ": not a legacy VTK file (no '# vtk DataFile Version' line)");
     MeshData mesh = read_obj(path, data);
     if (mesh.vertices.empty()) throw engine::IoError(path + ": no vertices (not an OBJ mesh?)");
     return mesh;

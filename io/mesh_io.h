@@ -1,5 +1,6 @@
 #pragma once
-/// Mesh files for export (DESIGN §4): PLY (binary little-endian) and OBJ.
+/// Mesh files for export (DESIGN §4): PLY (binary little-endian), OBJ and legacy VTK PolyData
+/// (ASCII; what SPHARM-PDM, 3D Slicer and ParaView read and write).
 #include <cstdint>
 #include <span>
 #include <string>
@@ -7,13 +8,14 @@
 
 namespace voxsphere::io {
 
-enum class MeshFormat { ply, obj };
+enum class MeshFormat { ply, obj, vtk };
 
-/// Parses "ply" or "obj". \throws engine::InvalidInput otherwise.
+/// Parses "ply", "obj" or "vtk". \throws engine::InvalidInput otherwise.
 [[nodiscard]] MeshFormat parse_mesh_format(const std::string& name);
 
-/// Writes #V×3 vertices and #F×3 triangles (0-based; OBJ gets 1-based indices), optional
-/// per-vertex scalar as a PLY property "quality" (ignored for OBJ).
+/// Writes #V×3 vertices and #F×3 triangles (0-based; OBJ gets 1-based indices). VTK: the legacy
+/// format 4.2, ASCII PolyData, POINTS as double with 17 significant digits (an exact round trip)
+/// and one POLYGONS cell per triangle.
 /// \throws engine::IoError if the file cannot be written completely.
 void write_mesh(const std::string& path, MeshFormat format, std::span<const double> vertices,
                 std::span<const int32_t> triangles);
@@ -28,7 +30,9 @@ struct MeshData {
     std::vector<int32_t> triangles;
 };
 
-/// Reads back a PLY or OBJ written by write_mesh (and ASCII PLY / plain OBJ from other tools).
+/// Reads back a PLY, OBJ or VTK written by write_mesh, and ASCII PLY, plain OBJ and ASCII legacy
+/// VTK PolyData of other tools (file versions up to 4.2 and 5.1's OFFSETS/CONNECTIVITY cells;
+/// polygons become triangle fans; VERTICES and LINES are skipped, TRIANGLE_STRIPS refused).
 /// \throws engine::IoError on unreadable or malformed files.
 [[nodiscard]] MeshData read_mesh(const std::string& path);
 

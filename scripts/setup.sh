@@ -12,7 +12,7 @@ PACKAGES=(
   libceres-dev libspdlog-dev libfmt-dev libtomlplusplus-dev
   nlohmann-json3-dev libfaiss-dev
   libopenmpi-dev openmpi-bin
-  python3-numpy python3-h5py python3-matplotlib
+  python3-numpy python3-h5py python3-matplotlib python3-vtk9
   clang-14 libclang-rt-14-dev
   chromium
 )

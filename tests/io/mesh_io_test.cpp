@@ -139,7 +139,7 @@ TEST(MeshIoTest, malformed_files_are_io_errors) {
 
 TEST(MeshIoTest, unwritable_path_is_io_error_naming_it) {
     const MeshData m = octahedron(4);
-    for (const auto format : {MeshFormat::ply, MeshFormat::obj}) {
+    for (const auto format : {MeshFormat::ply, MeshFormat::obj, MeshFormat::vtk}) {
         const std::string p = (temp_dir() / "no_such_dir" / "x.mesh").string();
         expect_error<IoError>([&] { write_mesh(p, format, m.vertices, m.triangles); }, p);
     }
@@ -160,5 +160,63 @@ TEST(MeshIoTest, bad_arrays_and_format_names_are_invalid_input) {
         [&] { write_mesh(p, MeshFormat::ply, std::vector<double>{0, 0}, std::vector<int32_t>{}); }, p);
     EXPECT_EQ(parse_mesh_format("ply"), MeshFormat::ply);
     EXPECT_EQ(parse_mesh_format("OBJ"), MeshFormat::obj);
+    EXPECT_EQ(parse_mesh_format("vtk"), MeshFormat::vtk);
     EXPECT_THROW((void)parse_mesh_format("stl"), InvalidInput);
+}
+
+TEST(MeshIoTest, vtk_round_trip_is_exact) {
+    for (uint32_t seed : {5u, 6u}) {
+        const MeshData m = octahedron(seed);
+        const auto p = temp_dir() / ("octa" + std::to_string(seed) + ".vtk");
+        write_mesh(p.string(), MeshFormat::vtk, m.vertices, m.triangles);
+        const MeshData r = read_mesh(p.string());
+        EXPECT_EQ(r.vertices, m.vertices);  // %.17g: every double back bit for bit
+        EXPECT_EQ(r.triangles, m.triangles);
+    }
+}
+
+TEST(MeshIoTest, reads_legacy_and_5_1_vtk_of_other_tools) {
+    // Version 3.0 as SPHARM-PDM writes it (float points, several per line), with a VERTICES
+    // section, a quad (a fan of two triangles) and point data after the cells.
+    const auto legacy = temp_dir() / "legacy.vtk";
+    write_text(legacy,
+               "# vtk DataFile Version 3.0\nvtk output\nASCII\nDATASET POLYDATA\n"
+               "POINTS 5 float\n0 0 0 1 0 0 1 1 0\n0 1 0 0.5 0.5 1\n"
+               "VERTICES 1 2\n1 4\n"
+               "POLYGONS 2 9\n4 0 1 2 3\n3 0 1 4\n"
+               "POINT_DATA 5\nSCALARS s float\nLOOKUP_TABLE default\n1 2 3 4 5\n");
+    const MeshData a = read_mesh(legacy.string());
+    EXPECT_EQ(a.vertices.size(), 15u);
+    EXPECT_DOUBLE_EQ(a.vertices[12], 0.5);
+    EXPECT_EQ(a.triangles, (std::vector<int32_t>{0, 1, 2, 0, 2, 3, 0, 1, 4}));
+    // Version 5.1 as VTK 9 writes it: OFFSETS and CONNECTIVITY.
+    const auto modern = temp_dir() / "modern.vtk";
+    write_text(modern,
+               "# vtk DataFile Version 5.1\nvtk output\nASCII\nDATASET POLYDATA\n"
+               "POINTS 4 double\n0 0 0 1 0 0 0 1 0 0 0 1\n"
+               "POLYGONS 3 6\nOFFSETS vtktypeint64\n0 3 6\nCONNECTIVITY vtktypeint64\n"
+               "0 2 1 0 1 3\n");
+    const MeshData b = read_mesh(modern.string());
+    EXPECT_EQ(b.vertices.size(), 12u);
+    EXPECT_EQ(b.triangles, (std::vector<int32_t>{0, 2, 1, 0, 1, 3}));
+}
+
+TEST(MeshIoTest, malformed_vtk_files_are_io_errors_naming_the_file) {
+    const std::string head = "# vtk DataFile Version 3.0\nx\nASCII\nDATASET POLYDATA\n";
+    const std::pair<const char*, std::string> cases[] = {
+        {"binary.vtk", "# vtk DataFile Version 3.0\nx\nBINARY\nDATASET POLYDATA\n"},
+        {"grid.vtk", "# vtk DataFile Version 3.0\nx\nASCII\nDATASET STRUCTURED_POINTS\n"},
+        {"range.vtk", head + "POINTS 3 float\n0 0 0 1 0 0 0 1 0\nPOLYGONS 1 4\n3 0 1 3\n"},
+        {"cut.vtk", head + "POINTS 3 float\n0 0 0 1 0 0 0 1\n"},
+        {"strips.vtk", head + "POINTS 3 float\n0 0 0 1 0 0 0 1 0\nTRIANGLE_STRIPS 1 4\n3 0 1 2\n"},
+        {"nocells.vtk", head + "POINTS 3 float\n0 0 0 1 0 0 0 1 0\n"},
+        {"word.vtk", head + "POINTS 3 float\n0 0 0 1 0 0 0 1 0\nPOLYGONS 1 4\n3 0 x 2\n"},
+        {"nomagic.vtk", "hello\n"},
+    };
+    for (const auto& [name, text] : cases) {
+        SCOPED_TRACE(name);
+        const auto p = temp_dir() / name;
+        write_text(p, text);
+        expect_error<IoError>([&] { (void)read_mesh(p.string()); }, p.string());
+    }
 }
