@@ -1,6 +1,7 @@
 #pragma once
 /// The subcommands of the voxsphere executable (DESIGN §5).
 #include <cstdint>
+#include <exception>
 #include <string>
 #include <vector>
 
@@ -18,6 +19,15 @@ enum ExitCode : int {
 
 class Mpi;
 
+/// What a run did, for a caller that is not the command line (the Python binding).
+struct RunCounts {
+    int64_t done = 0, failed = 0;             ///< objects this run computed
+    int64_t skipped = 0, skipped_failed = 0;  ///< already in the store (resumed), of them failures
+    double seconds = 0.0;                     ///< wall time of the run's graph
+    std::string store;                        ///< the main file (the experiment's, if any)
+    std::exception_ptr error;                 ///< what failed the run as a whole, or null
+};
+
 struct RunRequest {
     std::vector<std::string> inputs;
     std::string store;
@@ -26,6 +36,9 @@ struct RunRequest {
     bool overwrite = false;
     bool quiet = false;
     const Mpi* mpi = nullptr;  ///< the MPI world when run under mpirun (apps/mpi.h); null: none
+    /// When set, filled with the run's counts; a failure of the whole run (exit code 1 with an
+    /// exception) is kept in counts->error instead of printed, and so is nothing else about it.
+    RunCounts* counts = nullptr;
 };
 
 /// `voxsphere run`: every object of every input into the store; returns an ExitCode. A store

@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <nlohmann/json.hpp>
 
+#include "apps/analysis.h"
 #include "apps/commands.h"
 #include "engine/errors.h"
 #include "io/ann_index.h"
@@ -16,85 +17,123 @@ namespace voxsphere::apps {
 
 namespace {
 
-/// The descriptor of a new input, run through the store's own config (same degrees, same
-/// normalization: comparable to the stored rows).
+/// The descriptor of a new input, run through the store's own config (image_descriptor).
 std::vector<float> input_descriptor(const QueryRequest& request, const io::StoreReader& store) {
     const engine::Config config =
         engine::parse_config(store.config_toml(), request.store + ": stored config");
-    if (!config.descriptors.enabled)
-        throw engine::InvalidInput(request.store + ": written with descriptors.enabled = false");
     io::ReadOptions ro;
     ro.max_voxels = config.input.max_voxels;
-    const engine::LabelImage image = io::read_label_image(request.input, ro);
+    if (!config.descriptors.enabled)
+        throw engine::InvalidInput(request.store + ": written with descriptors.enabled = false");
+    return image_descriptor(io::read_label_image(request.input, ro), request.label, store,
+                            request.store, request.input);
+}
+
+}  // namespace
+
+std::vector<float> image_descriptor(const engine::LabelImage& image, int64_t label,
+                                    const io::StoreReader& store, const std::string& path,
+                                    const std::string& input) {
+    const engine::Config config =
+        engine::parse_config(store.config_toml(), path + ": stored config");
+    if (!config.descriptors.enabled)
+        throw engine::InvalidInput(path + ": written with descriptors.enabled = false");
     const auto boxes = stages::label_boxes(image);
-    int64_t label = request.label;
     const stages::LabelBox* box = nullptr;
     if (config.input.binary) {
         label = 0;
     } else if (label < 0) {
         if (boxes.size() != 1)
-            throw engine::InvalidInput(request.input + ": " + std::to_string(boxes.size()) +
+            throw engine::InvalidInput(input + ": " + std::to_string(boxes.size()) +
                                        " labels; choose one with --label");
         label = boxes[0].label;
     }
     for (const auto& b : boxes)
         if (b.label == label) box = &b;
     if (label != 0 && box == nullptr)
-        throw engine::InvalidInput(request.input + ": label " + std::to_string(label) +
-                                   ": empty mask");
+        throw engine::InvalidInput(input + ": label " + std::to_string(label) + ": empty mask");
     engine::ObjectRecord record;
     try {
         stages::run_pipeline(image, label, config, record, box);
     } catch (const std::exception& e) {
-        throw engine::InvalidInput(request.input + ": label " + std::to_string(label) +
-                                   ": failed in " + record.failed_stage + ": " + e.what());
+        throw engine::InvalidInput(input + ": label " + std::to_string(label) + ": failed in " +
+                                   record.failed_stage + ": " + e.what());
     }
     return record.descriptors;
 }
 
-}  // namespace
+std::unique_ptr<io::DescriptorMatrixReader> open_descriptors(const std::string& path,
+                                                             const io::StoreReader& store) {
+    auto matrix = std::make_unique<io::DescriptorMatrixReader>(
+        path, static_cast<int64_t>(store.index().size()));
+    if (matrix->dimension() == 0)
+        throw engine::InvalidInput(path + ": no descriptor matrix (written with "
+                                   "descriptors.enabled = false)");
+    return matrix;
+}
+
+std::vector<float> stored_descriptor(const std::string& path, const io::StoreReader& store,
+                                     const io::DescriptorMatrixReader& matrix,
+                                     const std::string& id) {
+    const int64_t row = store.find(id);
+    if (row < 0) throw engine::InvalidInput(path + ": no object '" + id + "'");
+    std::vector<float> query(static_cast<size_t>(matrix.dimension()));
+    matrix.read(row, 1, query.data());
+    if (std::isnan(query[0])) {
+        const auto& r = store.index()[static_cast<size_t>(row)];
+        throw engine::InvalidInput(path + ": object '" + id + "' has no descriptors (" +
+                                   r.status + ": " + r.reason + ")");
+    }
+    return query;
+}
+
+void check_dimension(std::span<const float> query, const std::string& query_name,
+                     const io::DescriptorMatrixReader& matrix) {
+    if (static_cast<int64_t>(query.size()) != matrix.dimension())
+        throw engine::InvalidInput(query_name + ": " + std::to_string(query.size()) +
+                                   " descriptors, the store has " +
+                                   std::to_string(matrix.dimension()));
+}
+
+std::vector<stages::Neighbor> exact_neighbors(const io::DescriptorMatrixReader& matrix,
+                                              std::span<const float> query, int32_t k,
+                                              stages::Metric metric) {
+    stages::SearchOptions o;
+    o.k = k;
+    o.metric = metric;
+    return stages::exact_knn(
+        matrix.rows(), matrix.dimension(),
+        [&](int64_t first, int64_t count, float* out) { matrix.read(first, count, out); },
+        query, o);
+}
+
+stages::Metric parse_metric(const std::string& name) {
+    const auto metric = stages::metric_from_string(name);
+    if (!metric) throw engine::InvalidInput("--metric: '" + name + "' (l2, cosine)");
+    return *metric;
+}
 
 int query_command(const QueryRequest& request) {
     try {
-        const auto metric = stages::metric_from_string(request.metric);
-        if (!metric)
-            throw engine::InvalidInput("--metric: '" + request.metric + "' (l2, cosine)");
+        const stages::Metric metric = parse_metric(request.metric);
         const io::StoreReader store(request.store);
         const auto& index = store.index();
-        const io::DescriptorMatrixReader matrix(request.store,
-                                                static_cast<int64_t>(index.size()));
-        if (matrix.dimension() == 0)
-            throw engine::InvalidInput(request.store + ": no descriptor matrix (written with "
-                                       "descriptors.enabled = false)");
+        const auto matrix_ptr = open_descriptors(request.store, store);
+        const io::DescriptorMatrixReader& matrix = *matrix_ptr;
         std::vector<float> query;
         std::string query_name;
         if (!request.id.empty()) {
-            const int64_t row = store.find(request.id);
-            if (row < 0)
-                throw engine::InvalidInput(request.store + ": no object '" + request.id + "'");
-            query.resize(static_cast<size_t>(matrix.dimension()));
-            matrix.read(row, 1, query.data());
-            if (std::isnan(query[0]))
-                throw engine::InvalidInput(request.store + ": object '" + request.id +
-                                           "' has no descriptors (" +
-                                           index[static_cast<size_t>(row)].status + ": " +
-                                           index[static_cast<size_t>(row)].reason + ")");
+            query = stored_descriptor(request.store, store, matrix, request.id);
             query_name = request.id;
         } else {
             query = input_descriptor(request, store);
             query_name = request.input;
         }
-        if (static_cast<int64_t>(query.size()) != matrix.dimension())
-            throw engine::InvalidInput(query_name + ": " + std::to_string(query.size()) +
-                                       " descriptors, the store has " +
-                                       std::to_string(matrix.dimension()));
-        stages::SearchOptions o;
-        o.k = request.k;
-        o.metric = *metric;
+        check_dimension(query, query_name, matrix);
         const auto start = std::chrono::steady_clock::now();
         std::vector<stages::Neighbor> found;
         if (request.approximate) {
-            if (*metric != stages::Metric::l2)
+            if (metric != stages::Metric::l2)
                 throw engine::InvalidInput("--approximate: the index is for --metric l2 only");
             const auto ivf = io::ApproximateIndex::load(request.store + ".ivf");
             if (ivf.dimension() != matrix.dimension())
@@ -103,10 +142,7 @@ int query_command(const QueryRequest& request) {
                                            " differs from the store's (rebuild it)");
             found = ivf.search(query, request.k, request.nprobe);
         } else {
-            found = stages::exact_knn(
-                matrix.rows(), matrix.dimension(),
-                [&](int64_t first, int64_t count, float* out) { matrix.read(first, count, out); },
-                query, o);
+            found = exact_neighbors(matrix, query, request.k, metric);
         }
         const double seconds =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -247,19 +247,26 @@ std::string host_name() {
 }  // namespace
 
 int run_command(const RunRequest& request) {
+    RunCounts* counts = request.counts;
+    // A failure of the whole run: printed, or (request.counts) kept for the caller to raise.
+    auto fail = [&](std::exception_ptr e, const std::string& message) {
+        if (counts != nullptr) counts->error = std::move(e);
+        else std::fprintf(stderr, "voxsphere: %s\n", message.c_str());
+        return kExitError;
+    };
     std::vector<InputFile> files;
     std::string store_path;
     try {
         files = expand_inputs(request.inputs);
         store_path = io::make_experiment_path(request.store, request.experiment);
     } catch (const std::exception& e) {
-        std::fprintf(stderr, "voxsphere: %s\n", e.what());
-        return kExitError;
+        return fail(std::current_exception(), e.what());
     }
     if (files.empty()) {
-        std::fprintf(stderr, "voxsphere: no input images found\n");
-        return kExitError;
+        const engine::InvalidInput e("no input images found");
+        return fail(std::make_exception_ptr(e), e.what());
     }
+    if (counts != nullptr) counts->store = store_path;
     const Mpi& mpi = request.mpi != nullptr ? *request.mpi : Mpi::none();
     const std::string toml = engine::to_toml(request.config);
     const std::string hash = io::config_hash(engine::to_toml(results_config(request.config)));
@@ -268,6 +275,7 @@ int run_command(const RunRequest& request) {
     engine::RunSummary summary;
     int64_t skipped = 0, skipped_failed = 0;
     std::string error;
+    std::exception_ptr error_ptr;
     std::unique_ptr<io::StoreLock> lock;  // rank 0 holds it from preparing to merging
     std::unique_ptr<io::RunStore> store;
     try {
@@ -315,15 +323,25 @@ int run_command(const RunRequest& request) {
             summary = engine::run_objects(callbacks, options);
         } catch (const std::exception& e) {
             error = e.what();
+            error_ptr = std::current_exception();
         }
         skipped = source.skipped();
         skipped_failed = source.skipped_failed();
     } catch (const std::exception& e) {
         error = e.what();
+        error_ptr = std::current_exception();
     }
     progress.finish();
     // Every rank's objects are committed (or its run failed) before rank 0 merges the parts.
     const bool all_ok = mpi.all_true(error.empty());
+    if (counts != nullptr) {
+        counts->done = summary.done;
+        counts->failed = summary.failed;
+        counts->skipped = skipped;
+        counts->skipped_failed = skipped_failed;
+        counts->seconds = summary.seconds;
+    }
+    if (!error.empty() && counts != nullptr) return fail(error_ptr, error);
     if (!error.empty()) {
         std::fprintf(stderr, "voxsphere: %s\n", error.c_str());
         if (store != nullptr && store->committed() + skipped > 0)
@@ -344,6 +362,7 @@ int run_command(const RunRequest& request) {
     try {
         store->finish();
     } catch (const std::exception& e) {
+        if (counts != nullptr) return fail(std::current_exception(), e.what());
         std::fprintf(stderr, "voxsphere: %s (the objects are kept in %s; run again to merge "
                              "them)\n",
                      e.what(), io::parts_folder(store_path).c_str());
@@ -361,7 +380,7 @@ int run_command(const RunRequest& request) {
     }
     if (done_total == 0 && failed_total > 0) {
         // Also under --quiet: a run that failed as a whole says so in one line.
-        if (request.quiet)
+        if (request.quiet && counts == nullptr)
             std::fprintf(stderr, "voxsphere: %s: every object failed (%lld); see voxsphere "
                                  "inspect %s\n",
                          store_path.c_str(), static_cast<long long>(failed_total),

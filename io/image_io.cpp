@@ -919,4 +919,33 @@ std::string file_stem(const std::string& path) {
     return name.substr(0, name.size() - ext.size());
 }
 
+engine::LabelImage label_image_from_values(const void* values, ValueType type,
+                                           const engine::ImageFrame& frame,
+                                           const std::string& where, const ReadOptions& options) {
+    detail::check_frame(frame, where, options);
+    for (double v : frame.origin)
+        if (!std::isfinite(v)) throw engine::InvalidInput(where + ": origin is not finite");
+    for (double v : frame.direction)
+        if (!std::isfinite(v)) throw engine::InvalidInput(where + ": direction is not finite");
+    engine::LabelImage image;
+    image.frame = frame;
+    image.source = where;
+    auto convert = [&]<class T>(T) {
+        detail::to_labels(static_cast<const T*>(values), frame, where, image.labels);
+    };
+    switch (type) {
+        case ValueType::u8: convert(uint8_t{}); break;
+        case ValueType::i8: convert(int8_t{}); break;
+        case ValueType::u16: convert(uint16_t{}); break;
+        case ValueType::i16: convert(int16_t{}); break;
+        case ValueType::u32: convert(uint32_t{}); break;
+        case ValueType::i32: convert(int32_t{}); break;
+        case ValueType::u64: convert(uint64_t{}); break;
+        case ValueType::i64: convert(int64_t{}); break;
+        case ValueType::f32: convert(float{}); break;
+        case ValueType::f64: convert(double{}); break;
+    }
+    return image;
+}
+
 }  // namespace voxsphere::io

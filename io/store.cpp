@@ -995,6 +995,54 @@ StoreWriter::~StoreWriter() {
     }
 }
 
+IndexRow index_row(const engine::ObjectRecord& rec) {
+    IndexRow row;
+    row.id = rec.id;
+    row.source = rec.source;
+    row.status = engine::to_string(rec.status);
+    row.reason = rec.reason;
+    row.failed_stage = rec.failed_stage;
+    row.method = rec.method;
+    row.metadata = rec.metadata;
+    row.host = rec.host;
+    row.rank = rec.rank;
+    row.label = rec.label;
+    row.sh_degree = rec.sh_degree;
+    row.metrics = rec.metrics;
+    row.extract = rec.extract;
+    row.split_vertices = rec.surface.split_vertices;
+    row.midpoint_vertices = rec.surface.midpoint_vertices;
+    row.north = rec.north;
+    row.south = rec.south;
+    row.latitude_report = rec.latitude_report;
+    row.longitude_report = rec.longitude_report;
+    row.optimize = rec.optimize;
+    row.clusters = rec.clusters;
+    row.cluster_sizes = join_list(rec.clusters.sizes);
+    row.method_reason = rec.method_reason;
+    row.hierarchy = rec.hierarchy;
+    const auto& h = rec.hierarchy;
+    row.hierarchy_vertices = join_list(h.vertices);
+    row.hierarchy_flips_inserted = join_list(h.flips_inserted);
+    row.hierarchy_flips = join_list(h.flips);
+    row.hierarchy_area_distortion = join_list(h.area_distortion);
+    row.hierarchy_iterations = join_list(h.iterations);
+    row.hierarchy_seconds = join_list(h.seconds);
+    row.frame = rec.frame;
+    row.kernel = rec.kernel;
+    row.repair = rec.repair;
+    for (const auto& t : rec.timings) row.total_seconds += t.seconds;
+    row.normalize_translation = rec.normalize_translation;
+    row.normalize_rotation = rec.normalize_rotation;
+    row.normalize_parameter_rotation = rec.normalize_parameter_rotation;
+    row.ellipsoid_axes = rec.ellipsoid_axes;
+    row.shape_scale = rec.shape_scale;
+    row.vertices = static_cast<int64_t>(rec.surface.vertices.size() / 3);
+    row.triangles = static_cast<int64_t>(rec.surface.triangles.size() / 3);
+    row.reconstruction = rec.reconstruction;
+    return row;
+}
+
 void StoreWriter::append(const engine::ObjectRecord& rec) {
     silence_hdf5();
     Impl& s = *impl_;
@@ -1022,42 +1070,7 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
                                    std::to_string(sf.ring.neighbors.size()));
     }
 
-    IndexRow row;
-    row.id = rec.id;
-    row.source = rec.source;
-    row.status = engine::to_string(rec.status);
-    row.reason = rec.reason;
-    row.failed_stage = rec.failed_stage;
-    row.method = rec.method;
-    row.metadata = rec.metadata;
-    row.host = rec.host;
-    row.rank = rec.rank;
-    row.label = rec.label;
-    row.sh_degree = rec.sh_degree;
-    row.metrics = rec.metrics;
-    row.extract = rec.extract;
-    row.split_vertices = sf.split_vertices;
-    row.midpoint_vertices = sf.midpoint_vertices;
-    row.north = rec.north;
-    row.south = rec.south;
-    row.latitude_report = rec.latitude_report;
-    row.longitude_report = rec.longitude_report;
-    row.optimize = rec.optimize;
-    row.clusters = rec.clusters;
-    row.cluster_sizes = join_list(rec.clusters.sizes);
-    row.method_reason = rec.method_reason;
-    row.hierarchy = rec.hierarchy;
-    const auto& h = rec.hierarchy;
-    row.hierarchy_vertices = join_list(h.vertices);
-    row.hierarchy_flips_inserted = join_list(h.flips_inserted);
-    row.hierarchy_flips = join_list(h.flips);
-    row.hierarchy_area_distortion = join_list(h.area_distortion);
-    row.hierarchy_iterations = join_list(h.iterations);
-    row.hierarchy_seconds = join_list(h.seconds);
-    row.frame = rec.frame;
-    row.kernel = rec.kernel;
-    row.repair = rec.repair;
-    for (const auto& t : rec.timings) row.total_seconds += t.seconds;
+    IndexRow row = index_row(rec);
 
     auto& rg = s.ragged;
     auto off = [&](Ragged r) { return static_cast<int64_t>(rg[r].rows); };
@@ -1100,11 +1113,6 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
         throw engine::InvalidInput(path + ": object '" + rec.id + "': " + std::to_string(dim) +
                                    " descriptors, the store's matrix has " +
                                    std::to_string(s.descriptors.width));
-    row.normalize_translation = rec.normalize_translation;
-    row.normalize_rotation = rec.normalize_rotation;
-    row.normalize_parameter_rotation = rec.normalize_parameter_rotation;
-    row.ellipsoid_axes = rec.ellipsoid_axes;
-    row.shape_scale = rec.shape_scale;
     row.normalized_offset = off(kNormalizedCoefficients);
     row.normalized_count = n3(rec.normalized_coefficients.size(), 3);
 

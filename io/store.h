@@ -70,6 +70,10 @@ struct IndexRow {
     std::vector<engine::ReconstructionError> reconstruction;
 };
 
+/// The index row of `record` as the store would write it (the identity, counts, metrics and
+/// reports; offsets 0), without writing it: `inspect --json`'s fields of an object in memory.
+[[nodiscard]] IndexRow index_row(const engine::ObjectRecord& record);
+
 /// Attributes of a store file beyond its config: the compaction generation of a logical store
 /// (io/run_store.h) and the hash of the config's result-relevant part.
 struct StoreTags {

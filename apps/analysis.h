@@ -1,0 +1,67 @@
+#pragma once
+/// The store's similarity search and group statistics as functions: the query and stats
+/// commands print them, the Python binding (python/module.cpp) returns them.
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "io/store.h"
+#include "stages/reconstruct.h"
+#include "stages/search.h"
+
+namespace voxsphere::apps {
+
+/// The metric of `name` (l2, cosine). \throws engine::InvalidInput naming the choices.
+[[nodiscard]] stages::Metric parse_metric(const std::string& name);
+
+/// The descriptor of object `label` of `image` (named `input` in messages) under the store's
+/// own config (same degrees and normalization as its rows): label 0 with input.binary, −1 the
+/// image's only label. \throws engine::InvalidInput (descriptors disabled, no such label, several
+/// labels and none chosen, the object failed: "<input>: label L: failed in <stage>: <reason>").
+[[nodiscard]] std::vector<float> image_descriptor(const engine::LabelImage& image, int64_t label,
+                                                  const io::StoreReader& store,
+                                                  const std::string& path,
+                                                  const std::string& input);
+
+/// The descriptor matrix of the store at `path` (rows: its index rows).
+/// \throws engine::InvalidInput if the store has none (descriptors.enabled = false).
+[[nodiscard]] std::unique_ptr<io::DescriptorMatrixReader> open_descriptors(
+    const std::string& path, const io::StoreReader& store);
+
+/// The descriptor row of the stored object `id`.
+/// \throws engine::InvalidInput if there is no such object or it has no descriptors (a failure).
+[[nodiscard]] std::vector<float> stored_descriptor(const std::string& path,
+                                                   const io::StoreReader& store,
+                                                   const io::DescriptorMatrixReader& matrix,
+                                                   const std::string& id);
+
+/// \throws engine::InvalidInput if `query` (named `query_name`) is not of the matrix's dimension.
+void check_dimension(std::span<const float> query, const std::string& query_name,
+                     const io::DescriptorMatrixReader& matrix);
+
+/// The exact k nearest rows of the matrix to `query` (stages::exact_knn), nearest first.
+[[nodiscard]] std::vector<stages::Neighbor> exact_neighbors(
+    const io::DescriptorMatrixReader& matrix, std::span<const float> query, int32_t k,
+    stages::Metric metric);
+
+/// The mean shape of one group of a store's done objects.
+struct GroupMean {
+    std::string group;                 ///< the group's value of the group-by column
+    std::vector<std::string> ids;      ///< its objects, in index order
+    int32_t degree = 0;                ///< the lowest fitted degree in the group
+    std::vector<double> coefficients;  ///< mean normalized coefficients, (degree+1)²×3
+    stages::Reconstruction mean;       ///< their reconstruction on the icosphere
+};
+
+/// Mean normalized coefficients per group of `group_by` (label, source, method, or a manifest
+/// column) and their reconstructions on the icosphere of `level` (−1: the store's
+/// sh.reconstruction_level), groups in sorted order.
+/// \throws engine::InvalidInput if no done object has normalized coefficients or an object
+/// lacks the column.
+[[nodiscard]] std::vector<GroupMean> group_means(const io::StoreReader& store,
+                                                 const std::string& path,
+                                                 const std::string& group_by, int32_t level);
+
+}  // namespace voxsphere::apps
