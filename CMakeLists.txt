@@ -62,6 +62,29 @@ if(VOXSPHERE_X86_64_V3 AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   endif()
 endif()
 
+# The Python package (python/, pybind11 from Debian's pybind11-dev): build/python/voxsphere.
+# Its extension module links the static libraries below, so they are compiled
+# position-independent when it is built (with -fno-semantic-interposition, so that functions
+# are inlined as in an executable's code).
+option(VOXSPHERE_PYTHON "Build the Python package build/python/voxsphere (pybind11)" ON)
+if(VOXSPHERE_SANITIZE OR VOXSPHERE_FUZZ)
+  set(VOXSPHERE_PYTHON OFF)  # an instrumented module does not load into Debian's python3
+endif()
+if(VOXSPHERE_PYTHON)
+  # Debian's interpreter, whose numpy, pandas and pytest the package and its tests use (not one
+  # that comes first on PATH, such as a pyenv shim): -DPython3_EXECUTABLE=... for another.
+  if(NOT Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+    set(Python3_EXECUTABLE /usr/bin/python3)
+  endif()
+  find_package(Python3 COMPONENTS Interpreter Development.Module)
+  find_package(pybind11 CONFIG)
+  if(NOT pybind11_FOUND OR NOT Python3_FOUND)
+    message(WARNING "pybind11 or Python 3 not found (scripts/setup.sh installs pybind11-dev): "
+                    "no Python package")
+    set(VOXSPHERE_PYTHON OFF)
+  endif()
+endif()
+
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(TBB REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C)
@@ -163,10 +186,16 @@ find_package(faiss REQUIRED)
 target_link_libraries(voxsphere_io PRIVATE faiss)
 target_compile_definitions(voxsphere_io PRIVATE ${HDF5_C_DEFINITIONS})
 
-# --- apps ----------------------------------------------------------------------------------------
+# --- apps: the commands (a library the Python package shares) and the executable ---------------
+# apps/mpi.cpp is compiled into each user of the commands: with MPI into the executable, without
+# into the Python module.
 file(GLOB VOXSPHERE_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/apps/*.cpp)
-add_executable(voxsphere ${VOXSPHERE_APP_SOURCES})
-target_link_libraries(voxsphere PRIVATE voxsphere_io voxsphere_stages CLI11::CLI11)
+list(REMOVE_ITEM VOXSPHERE_APP_SOURCES ${CMAKE_SOURCE_DIR}/apps/main.cpp
+  ${CMAKE_SOURCE_DIR}/apps/mpi.cpp)
+add_library(voxsphere_apps STATIC ${VOXSPHERE_APP_SOURCES})
+target_link_libraries(voxsphere_apps PUBLIC voxsphere_io voxsphere_stages)
+add_executable(voxsphere ${CMAKE_SOURCE_DIR}/apps/main.cpp ${CMAKE_SOURCE_DIR}/apps/mpi.cpp)
+target_link_libraries(voxsphere PRIVATE voxsphere_apps CLI11::CLI11)
 if(VOXSPHERE_SANITIZE)
   target_sources(voxsphere PRIVATE $<TARGET_OBJECTS:voxsphere_sanitizer_options>)
 endif()
@@ -185,13 +214,23 @@ endif()
 # three.js (scripts/setup.sh installs it with npm) for the report's optional 3D view.
 set(VOXSPHERE_THREE_JS "${CMAKE_SOURCE_DIR}/third_party/npm/node_modules/three/build/three.min.js"
   CACHE FILEPATH "three.min.js copied into reports (the 3D view is left out when it is absent)")
-target_compile_definitions(voxsphere PRIVATE VOXSPHERE_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+target_compile_definitions(voxsphere_apps PRIVATE VOXSPHERE_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   VOXSPHERE_THREE_JS="${VOXSPHERE_THREE_JS}")
+
+if(VOXSPHERE_PYTHON)
+  foreach(lib voxsphere_engine voxsphere_stages voxsphere_io voxsphere_apps)
+    set_target_properties(${lib} PROPERTIES POSITION_INDEPENDENT_CODE ON)
+    target_compile_options(${lib} PRIVATE -fno-semantic-interposition)
+  endforeach()
+endif()
 
 # --- tests: one executable per tests/**/<name>_test.cpp ---------------------------------------
 if(VOXSPHERE_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(VOXSPHERE_PYTHON)
+  add_subdirectory(python)  # after enable_testing(): its pytest files are ctest tests
 endif()
 if(VOXSPHERE_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks)
