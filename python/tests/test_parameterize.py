@@ -63,24 +63,27 @@ def test_ellipsoid_coefficients_reproduce_the_surface(ellipsoid):
     np.testing.assert_allclose(r.coefficients[0] / math.sqrt(4 * math.pi), centre, atol=0.5)
     verts, tris = r.reconstruct(12, level=4)
     assert verts.shape == (10 * 4**4 + 2, 3) and tris.shape == (20 * 4**4, 3)
-    # The voxel-face surface is within half a voxel diagonal of the analytic ellipsoid (the
-    # staircase), and a degree-12 fit smooths the staircase: the reconstruction lies within
-    # that distance of the analytic surface. Measured radially: |p - c| (1 - 1/rho) with rho
-    # the ellipsoid's implicit radius of p.
-    p = verts - centre
-    rho = np.sqrt(np.sum((p / AXES) ** 2, axis=1))
-    radial = np.linalg.norm(p, axis=1) * np.abs(1 - 1 / rho)
-    half_diagonal = 0.5 * np.linalg.norm(SPACING)
-    assert radial.max() < half_diagonal
-    # The voxel object's volume, within the staircase's share of it.
+    # Every vertex of the voxel-face surface is a corner of a voxel whose centre is inside the
+    # ellipsoid and of one whose centre is outside, both within half a voxel diagonal h of it:
+    # the surface lies within h of the analytic ellipsoid, and a least-squares fit of it lies
+    # within h too, on average much closer (measured: max 0.99, mean 0.22 for h = 1.22).
+    # Distance to the ellipsoid to first order: |rho - 1| / |grad rho|, rho its implicit radius.
+    def distance(points):
+        p = points - centre
+        rho = np.sqrt(np.sum((p / AXES) ** 2, axis=1))
+        return np.abs(rho - 1) * rho / np.linalg.norm(p / np.square(AXES), axis=1)
+
+    h = 0.5 * np.linalg.norm(SPACING)
+    assert distance(verts).max() < h and distance(verts).mean() < h / 4
+    # The voxel object's volume, within the staircase's share of it (measured 1 %).
     e = tris.astype(int)
     vol = np.sum(np.einsum("ij,ij->i", verts[e[:, 0]], np.cross(verts[e[:, 1]], verts[e[:, 2]]))) / 6
     voxel_volume = mask.sum() * np.prod(SPACING)
     assert abs(vol - voxel_volume) / voxel_volume < 0.03
-    # Truncation: degree 1 is the best-fitting ellipsoid, farther from the surface than degree 12.
+    # Degree 1 alone is an ellipsoid (an affine image of the sphere): for this object the
+    # analytic one, to within the staircase (measured 0.37).
     v1, _ = r.reconstruct(1, level=4)
-    rho1 = np.sqrt(np.sum(((v1 - centre) / AXES) ** 2, axis=1))
-    assert np.abs(rho1 - 1).max() < 0.2
+    assert distance(v1).max() < h / 2
     with pytest.raises(voxsphere.InvalidInput):
         r.reconstruct(13)
 
