@@ -33,3 +33,8 @@ if(VOXSPHERE_BUILD_TESTS)
       "PYTHONPATH=${CMAKE_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1;VOXSPHERE_BINARY=$<TARGET_FILE:voxsphere>;VOXSPHERE_SHARED_DATA=${CMAKE_SOURCE_DIR}/../shared/data")
   endforeach()
 endif()
+
+# cmake --install build --component python --prefix ~/.local (the user's site folder) or
+# --prefix VENV: the package into PREFIX/lib/python3.X/site-packages/voxsphere.
+install(DIRECTORY ${VOXSPHERE_PYTHON_PACKAGE} COMPONENT python
+  DESTINATION lib/python${Python3_VERSION_MAJOR}.${Python3_VERSION_MINOR}/site-packages)

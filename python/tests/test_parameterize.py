@@ -205,3 +205,16 @@ def test_config_values_of_every_type():
     assert r.sh_degree == 6 and r.method == "harmonic"
     assert "reconstruction_rms_L2" in r.metrics and "reconstruction_rms_L6" in r.metrics
     assert "degree = 20" in voxsphere.default_config()
+
+
+def test_python_threads_run_parameterize_concurrently_with_the_same_results():
+    from concurrent.futures import ThreadPoolExecutor
+
+    mask = ellipsoid_mask((24, 20, 16), (11.5, 9.5, 7.5), (10, 8, 6))
+    alone = voxsphere.parameterize(mask, config=DEGREE_8)
+    with ThreadPoolExecutor(3) as pool:
+        results = list(pool.map(lambda _: voxsphere.parameterize(mask, config=DEGREE_8),
+                                range(3)))
+    for r in results:
+        assert np.array_equal(r.sphere, alone.sphere)
+        assert np.array_equal(r.coefficients, alone.coefficients)
