@@ -438,9 +438,11 @@ void validate(const Config& c) {
     if (c.starshaped.repair_rounds < 0 || c.starshaped.repair_rounds > 1000)
         bad("starshaped.repair_rounds", "must be in [0, 1000] (0: off)");
     if (c.sh.degree < 0 || c.sh.degree > 100) bad("sh.degree", "must be in [0, 100]");
+    // A degree above the fitted one is skipped (as for a small object, fitted below sh.degree),
+    // so that `--set sh.degree=12` alone is a valid config.
     for (int64_t d : c.sh.error_degrees)
-        if (d < 0 || d > c.sh.degree)
-            bad("sh.error_degrees", "degree " + std::to_string(d) + " outside [0, sh.degree]");
+        if (d < 0 || d > 100)
+            bad("sh.error_degrees", "degree " + std::to_string(d) + " outside [0, 100]");
     if (c.sh.reconstruction_level < 0 || c.sh.reconstruction_level > 8)
         bad("sh.reconstruction_level", "must be in [0, 8]");
     if (!(c.sh.regularization >= 0.0 && c.sh.regularization <= 1.0))

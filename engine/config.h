@@ -180,7 +180,8 @@ struct Config {
     } starshaped;
     struct Sh {
         int32_t degree = 20;                ///< fitted degree N
-        std::vector<int64_t> error_degrees{5, 10, 20};  ///< reconstruction errors reported
+        /// reconstruction errors reported (degrees above the fitted one are skipped)
+        std::vector<int64_t> error_degrees{5, 10, 20};
         int32_t reconstruction_level = 5;   ///< icosphere level of reconstruction meshes
         double regularization = 1e-7;        ///< λ of the fit's roughness penalty (stages/sh_fit.h)
     } sh;

@@ -12,7 +12,7 @@ from conftest import cli, ellipsoid_mask, inspect_json, torus_mask
 AXES = (14.0, 10.0, 7.0)
 SPACING = (1.0, 1.0, 2.0)
 SHAPE = (34, 26, 10)
-# sh.error_degrees (default 5, 10, 20) must not exceed sh.degree: set first, as with --set.
+# Low degrees keep the tests fast; sh.error_degrees above sh.degree would be skipped.
 DEGREE_4 = {"sh.error_degrees": [4], "sh.degree": 4}
 DEGREE_8 = {"sh.error_degrees": [5, 8], "sh.degree": 8}
 DEGREE_12 = {"sh.error_degrees": [5, 10, 12], "sh.degree": 12}
@@ -165,8 +165,8 @@ def test_torus_without_repair_is_a_topology_error(binary, tmp_path):
      "unknown key 'sh.degre'"),
     (np.ones((4, 4, 4), bool), {"config": {"sh.degree": "twelve"}}, voxsphere.ConfigError,
      "sh.degree"),
-    (np.ones((4, 4, 4), bool), {"config": {"sh.degree": 12}}, voxsphere.ConfigError,
-     "sh.error_degrees: degree 20 outside"),
+    (np.ones((4, 4, 4), bool), {"config": {"sh.error_degrees": [5, -1]}}, voxsphere.ConfigError,
+     "sh.error_degrees: degree -1 outside"),
     (np.ones((4, 4, 4), bool), {"config": {"param.method": "magic"}}, voxsphere.ConfigError,
      "unknown method 'magic'"),
     (np.ones((4, 4, 4), bool), {"config": {"sh.degree": object()}}, voxsphere.ConfigError,

@@ -72,8 +72,12 @@ TEST(ConfigTest, overrides_are_checked) {
               std::string::npos);
     EXPECT_NE(expect_config_error([&] { apply_override(c, "sh.degree"); }).find("key=value"),
               std::string::npos);
+    // Error degrees above sh.degree are skipped, not refused: --set sh.degree=12 alone is valid.
     Config d;
     d.sh.degree = 4;
+    EXPECT_NO_THROW(validate(d));
+    EXPECT_NO_THROW(apply_override(c, "sh.degree=12"));
+    d.sh.error_degrees = {5, -1};
     EXPECT_NE(expect_config_error([&] { validate(d); }).find("sh.error_degrees"),
               std::string::npos);
 }
