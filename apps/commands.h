@@ -66,12 +66,16 @@ int generate_command(const std::string& dir, int64_t count, uint64_t seed, doubl
 int inspect_command(const std::string& store, const std::string& id, bool json);
 
 struct ExportRequest {
-    std::string store, id, out_dir, format = "ply";
+    std::string store, id, out_dir, format = "ply";  ///< format: ply, obj, vtk or spharm-pdm
+    bool all = false;     ///< every object that is done (instead of `id`)
+    int32_t subdiv = 10;  ///< spharm-pdm: SPHARM-PDM's subdivLevel of its icosahedron
     std::vector<std::string> what{"surface", "sphere"};
     int32_t degree = -1;  ///< reconstruction degree; −1 = the fitted degree
     int32_t level = -1;   ///< icosphere level of the reconstruction; −1 = the store's config
 };
-/// `voxsphere export STORE ID ...`.
+/// `voxsphere export STORE (ID | --all) ...`; `--format spharm-pdm` writes SPHARM-PDM's file
+/// set per object (apps/spharm_export.h) and ignores `what`. With --all, objects that failed
+/// are named on stderr and skipped (exit code kExitObjectsFailed).
 int export_command(const ExportRequest& request);
 
 struct QueryRequest {

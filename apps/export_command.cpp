@@ -6,6 +6,7 @@
 #include <iomanip>
 
 #include "apps/commands.h"
+#include "apps/spharm_export.h"
 #include "engine/errors.h"
 #include "io/image_io.h"
 #include "io/mesh_io.h"
@@ -17,6 +18,8 @@
 namespace voxsphere::apps {
 
 namespace {
+
+namespace fs = std::filesystem;
 
 /// Writes the voxels #K×3 (source image indices) as a 0/1 mask cropped to their bounding box,
 /// placed in the source image's physical frame.
@@ -82,74 +85,97 @@ void export_repair(const engine::ObjectRecord& record, const std::filesystem::pa
                           (dir / (id + ".repaired.nii.gz")).string());
 }
 
+/// The files of one object that `request` asks for, in `dir`.
+void export_object(const io::StoreReader& store, const ExportRequest& request,
+                   const std::string& id, const fs::path& dir) {
+    const engine::ObjectRecord record = store.read_object(id);
+    if (record.status != engine::ObjectStatus::done)
+        throw engine::InvalidInput(request.store + ": object '" + id + "' failed (" +
+                                   record.reason + "): nothing to export");
+    if (request.format == "spharm-pdm") {
+        export_spharm_pdm(record, id, dir.string(), request.subdiv);
+        return;
+    }
+    const io::MeshFormat format = io::parse_mesh_format(request.format);
+    const std::string ext = request.format;
+    for (const auto& what : request.what) {
+        if (what == "surface") {
+            const auto p = (dir / (id + ".surface." + ext)).string();
+            io::write_mesh(p, format, record.surface.vertices, record.surface.triangles);
+            std::printf("%s\n", p.c_str());
+        } else if (what == "sphere") {
+            const auto p = (dir / (id + ".sphere." + ext)).string();
+            io::write_mesh(p, format, record.sphere, record.surface.triangles);
+            std::printf("%s\n", p.c_str());
+        } else if (what == "reconstruction") {
+            const int32_t degree = request.degree < 0 ? record.sh_degree : request.degree;
+            if (degree > record.sh_degree)
+                throw engine::InvalidInput("--degree " + std::to_string(degree) +
+                                           " exceeds the fitted degree " +
+                                           std::to_string(record.sh_degree));
+            // The store's icosphere level unless --level is given.
+            const int32_t level =
+                request.level >= 0
+                    ? request.level
+                    : engine::parse_config(store.config_toml(), request.store + ": config")
+                          .sh.reconstruction_level;
+            const stages::Reconstruction rec = stages::reconstruct(
+                record.coefficients, record.sh_degree, stages::icosphere(level), {degree});
+            const auto p =
+                (dir / (id + ".reconstruction_L" + std::to_string(degree) + "." + ext)).string();
+            io::write_mesh(p, format, rec.vertices, rec.triangles);
+            std::printf("%s\n", p.c_str());
+            std::fprintf(stderr,
+                         "%s: degree %d on icosphere level %d: volume %.6g (voxel volume "
+                         "%.6g, relative error %+.4f), area %.6g\n",
+                         id.c_str(), degree, level, rec.volume, record.extract.voxel_volume,
+                         (rec.volume - record.extract.voxel_volume) / record.extract.voxel_volume,
+                         rec.area);
+        } else if (what == "coefficients") {
+            const auto p = (dir / (id + ".coefficients.csv")).string();
+            io::write_coefficients_csv(p, record.coefficients, record.sh_degree);
+            std::printf("%s\n", p.c_str());
+        } else if (what == "kernel") {
+            export_kernel(record, dir, id);
+        } else if (what == "repair") {
+            export_repair(record, dir, id);
+        } else {
+            throw engine::InvalidInput(
+                "--what: unknown item '" + what +
+                "' (surface, sphere, reconstruction, coefficients, kernel, repair)");
+        }
+    }
+}
+
 }  // namespace
 
 int export_command(const ExportRequest& request) {
-    namespace fs = std::filesystem;
     try {
-        const io::MeshFormat format = io::parse_mesh_format(request.format);
+        if (request.all == !request.id.empty())
+            throw engine::InvalidInput("export: give either an object id or --all");
         io::StoreReader store(request.store);
-        const engine::ObjectRecord record = store.read_object(request.id);
-        if (record.status != engine::ObjectStatus::done)
-            throw engine::InvalidInput(request.store + ": object '" + request.id +
-                                       "' failed (" + record.reason + "): nothing to export");
         std::error_code ec;
         fs::create_directories(request.out_dir, ec);
         if (ec)
             throw engine::IoError(request.out_dir + ": cannot create folder (" + ec.message() +
                                   ")");
         const fs::path dir(request.out_dir);
-        const std::string ext = request.format;
-        for (const auto& what : request.what) {
-            if (what == "surface") {
-                const auto p = (dir / (request.id + ".surface." + ext)).string();
-                io::write_mesh(p, format, record.surface.vertices, record.surface.triangles);
-                std::printf("%s\n", p.c_str());
-            } else if (what == "sphere") {
-                const auto p = (dir / (request.id + ".sphere." + ext)).string();
-                io::write_mesh(p, format, record.sphere, record.surface.triangles);
-                std::printf("%s\n", p.c_str());
-            } else if (what == "reconstruction") {
-                const int32_t degree = request.degree < 0 ? record.sh_degree : request.degree;
-                if (degree > record.sh_degree)
-                    throw engine::InvalidInput("--degree " + std::to_string(degree) +
-                                               " exceeds the fitted degree " +
-                                               std::to_string(record.sh_degree));
-                // The store's icosphere level unless --level is given.
-                const int32_t level =
-                    request.level >= 0
-                        ? request.level
-                        : engine::parse_config(store.config_toml(), request.store + ": config")
-                              .sh.reconstruction_level;
-                const stages::Reconstruction rec = stages::reconstruct(
-                    record.coefficients, record.sh_degree, stages::icosphere(level), {degree});
-                const auto p =
-                    (dir / (request.id + ".reconstruction_L" + std::to_string(degree) + "." + ext))
-                        .string();
-                io::write_mesh(p, format, rec.vertices, rec.triangles);
-                std::printf("%s\n", p.c_str());
-                std::fprintf(stderr,
-                             "%s: degree %d on icosphere level %d: volume %.6g (voxel volume "
-                             "%.6g, relative error %+.4f), area %.6g\n",
-                             request.id.c_str(), degree, level, rec.volume,
-                             record.extract.voxel_volume,
-                             (rec.volume - record.extract.voxel_volume) /
-                                 record.extract.voxel_volume,
-                             rec.area);
-            } else if (what == "coefficients") {
-                const auto p = (dir / (request.id + ".coefficients.csv")).string();
-                io::write_coefficients_csv(p, record.coefficients, record.sh_degree);
-                std::printf("%s\n", p.c_str());
-            } else if (what == "kernel") {
-                export_kernel(record, dir, request.id);
-            } else if (what == "repair") {
-                export_repair(record, dir, request.id);
-            } else {
-                throw engine::InvalidInput(
-                    "--what: unknown item '" + what +
-                    "' (surface, sphere, reconstruction, coefficients, kernel, repair)");
-            }
+        if (!request.all) {
+            export_object(store, request, request.id, dir);
+            return kExitOk;
         }
+        // --all: every object that is done; failures are listed, not exported.
+        int64_t skipped = 0;
+        for (const auto& row : store.index()) {
+            if (row.status != "done") {
+                std::fprintf(stderr, "voxsphere: %s: object '%s' failed (%s): skipped\n",
+                             request.store.c_str(), row.id.c_str(), row.reason.c_str());
+                ++skipped;
+                continue;
+            }
+            export_object(store, request, row.id, dir);
+        }
+        if (skipped > 0) return kExitObjectsFailed;
     } catch (const std::exception& e) {
         std::fprintf(stderr, "voxsphere: %s\n", e.what());
         return kExitError;

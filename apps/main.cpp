@@ -166,7 +166,13 @@ int main(int argc, char** argv) {
     std::string what = "surface,sphere";
     auto* export_cmd = app.add_subcommand("export", "Write an object's meshes and coefficients");
     export_cmd->add_option("store", ex.store, "HDF5 store")->required();
-    export_cmd->add_option("id", ex.id, "Object id")->required();
+    export_cmd->add_option("id", ex.id, "Object id (or --all)");
+    export_cmd->add_flag("--all", ex.all, "Every object of the store that is done");
+    export_cmd->add_option("--subdiv", ex.subdiv,
+                           "spharm-pdm: SPHARM-PDM's subdivLevel n of the icosahedron of the "
+                           "_SPHARM meshes (10n^2+2 points)")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 1000));
     export_cmd->add_option("--what", what,
                            "Comma list of surface, sphere, reconstruction, coefficients, kernel "
                            "(voxel list CSV and NIfTI mask; param.method=starshaped), repair "
@@ -177,9 +183,12 @@ int main(int argc, char** argv) {
                            "Icosphere level of the reconstruction mesh (10*4^level+2 vertices; "
                            "default: the store's sh.reconstruction_level)")
         ->check(CLI::Range(0, 8));
-    export_cmd->add_option("--format", ex.format, "Mesh format: ply, obj or vtk (legacy ASCII)")
+    export_cmd->add_option("--format", ex.format,
+                           "Mesh format: ply, obj or vtk (legacy ASCII); spharm-pdm: SPHARM-PDM's "
+                           "files (_surf.vtk, _para.vtk, _SPHARM.coef/.vtk, "
+                           "_SPHARM_ellalign.coef/.vtk; --what is ignored)")
         ->capture_default_str()
-        ->check(CLI::IsMember({"ply", "obj", "vtk"}));
+        ->check(CLI::IsMember({"ply", "obj", "vtk", "spharm-pdm"}));
     export_cmd->add_option("--out-dir", ex.out_dir, "Output folder")->required();
     export_cmd->footer(kExitCodes);
 
