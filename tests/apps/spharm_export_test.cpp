@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <string>
@@ -236,50 +237,71 @@ TEST(SpharmExportTest, bad_requests_fail_with_one_line) {
     EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1) << r.out;
 }
 
-TEST(SpharmExportTest, surface_of_spharm_pdm_test_volume_is_genparamesh_surface_point_for_point) {
+TEST(SpharmExportTest, surfaces_of_spharm_pdm_test_volumes_are_genparamesh_surfaces) {
     const std::string dir = voxsphere::testing::shared_data("spharm-pdm-testing");
     if (dir.empty()) GTEST_SKIP() << "../shared/data/spharm-pdm-testing is absent";
     const auto& e = exported();
-    const std::string nrrd = dir + "/InputImageTestForGen.nrrd";
-    const auto store = e.dir / "gen.h5", out = e.dir / "gen";
-    ASSERT_EQ(run("run " + nrrd + " --binary --quiet -o " + store.string()).code, 0);
-    const auto r = run("export " + store.string() +
-                       " InputImageTestForGen --format spharm-pdm "
-                       "--out-dir " +
-                       out.string());
-    ASSERT_EQ(r.code, 0) << r.out;
-    const auto ours = voxsphere::io::read_mesh((out / "InputImageTestForGen_surf.vtk").string());
-    const auto theirs =
-        voxsphere::io::read_mesh(dir + "/InputImageTestForGen_GenParaMesh_surf.vtk");
-    const auto frame = voxsphere::io::read_label_image(nrrd).frame;
-    ASSERT_EQ(ours.vertices.size(), theirs.vertices.size());
-    ASSERT_EQ(ours.vertices.size(), 3u * 12296u);
-    // Our vertices are voxel corners in the image's physical (LPS) frame: o + (k − 1/2)·s for
-    // the integer corner index k. GenParaMesh's reference surface holds (−k_x, −k_y, o_z + k_z)
-    // (1 mm voxels): x and y negated (LPS to RAS), the origin applied to z only.
-    ASSERT_EQ(frame.spacing, (std::array<double, 3>{1.0, 1.0, 1.0}));
-    double worst = 0.0;
-    for (size_t i = 0; i < ours.vertices.size(); i += 3) {
-        double k[3];
-        for (int a = 0; a < 3; ++a) k[a] = (ours.vertices[i + a] - frame.origin[a]) + 0.5;
-        const double mapped[3] = {-k[0], -k[1], frame.origin[2] + k[2]};
-        for (int a = 0; a < 3; ++a)
-            worst = std::max(worst, std::abs(mapped[a] - theirs.vertices[i + a]));
-    }
-    EXPECT_LT(worst, 1e-6);  // their file stores floats
-    // The same triangles (as vertex cycles, so with the same orientation), in another order.
-    auto cycles = [](const std::vector<int32_t>& t) {
-        std::set<std::array<int32_t, 3>> found;
-        for (size_t i = 0; i < t.size(); i += 3) {
-            const size_t s =
-                t[i] < t[i + 1] ? (t[i] < t[i + 2] ? 0 : 2) : (t[i + 1] < t[i + 2] ? 1 : 2);
-            found.insert({t[i + s], t[i + (s + 1) % 3], t[i + (s + 2) % 3]});
+    // InputImageTestForGen (1 mm, origin (−70, −53, −62)) is well-composed; OutputImageTestTo
+    // Compare (0.125 mm) has 12 non-manifold spots that SPHARM-PDM splits as 26-connected.
+    const std::pair<std::string, std::string> volumes[] = {
+        {"InputImageTestForGen", ""}, {"OutputImageTestToCompare", " --connectivity 26"}};
+    for (const auto& [id, options] : volumes) {
+        SCOPED_TRACE(id);
+        const std::string nrrd = dir + "/" + id + ".nrrd";
+        const auto store = e.dir / (id + ".h5"), out = e.dir / id;
+        ASSERT_EQ(run("run " + nrrd + " --binary --quiet" + options + " -o " + store.string()).code,
+                  0);
+        const auto r = run("export " + store.string() + " " + id +
+                           " --format spharm-pdm --out-dir " + out.string());
+        ASSERT_EQ(r.code, 0) << r.out;
+        const auto ours = voxsphere::io::read_mesh((out / (id + "_surf.vtk")).string());
+        const auto theirs = voxsphere::io::read_mesh(dir + "/" + id + "_GenParaMesh_surf.vtk");
+        const auto frame = voxsphere::io::read_label_image(nrrd).frame;
+        ASSERT_EQ(ours.vertices.size(), theirs.vertices.size());
+        // Our vertices are voxel corners in the image's physical (LPS) frame, o + (k − 1/2)·s
+        // for the integer corner index k. GenParaMesh's reference surfaces hold
+        // (−k_x·s_x, −k_y·s_y, o_z + k_z·s_z): x and y negated (LPS to RAS), the origin in z
+        // only; point i is our point i.
+        double worst = 0.0;
+        for (size_t i = 0; i < ours.vertices.size(); i += 3) {
+            double k[3];
+            for (int a = 0; a < 3; ++a)
+                k[a] = (ours.vertices[i + a] - frame.origin[a]) / frame.spacing[a] + 0.5;
+            const double mapped[3] = {-k[0] * frame.spacing[0], -k[1] * frame.spacing[1],
+                                      frame.origin[2] + k[2] * frame.spacing[2]};
+            for (int a = 0; a < 3; ++a)
+                worst = std::max(worst, std::abs(mapped[a] - theirs.vertices[i + a]));
         }
-        return found;
-    };
-    const auto a = cycles(ours.triangles), b = cycles(theirs.triangles);
-    std::vector<std::array<int32_t, 3>> common;
-    std::set_intersection(a.begin(), a.end(), b.begin(), b.end(), std::back_inserter(common));
-    const auto same = static_cast<int64_t>(common.size());
-    EXPECT_EQ(same, static_cast<int64_t>(ours.triangles.size() / 3));
+        EXPECT_LT(worst, 1e-6);  // their files store floats
+        // The same triangles (as vertex cycles: the same orientation), in another order, except
+        // around the vertices that share a position (the split non-manifold spots), which the
+        // two split into different copies.
+        auto cycles = [](const std::vector<int32_t>& t) {
+            std::set<std::array<int32_t, 3>> found;
+            for (size_t i = 0; i < t.size(); i += 3) {
+                const size_t s =
+                    t[i] < t[i + 1] ? (t[i] < t[i + 2] ? 0 : 2) : (t[i + 1] < t[i + 2] ? 1 : 2);
+                found.insert({t[i + s], t[i + (s + 1) % 3], t[i + (s + 2) % 3]});
+            }
+            return found;
+        };
+        std::map<std::array<double, 3>, int> at_position;
+        for (size_t i = 0; i < ours.vertices.size(); i += 3)
+            ++at_position[{ours.vertices[i], ours.vertices[i + 1], ours.vertices[i + 2]}];
+        auto split = [&](int32_t v) {
+            const size_t i = 3 * static_cast<size_t>(v);
+            return at_position[{ours.vertices[i], ours.vertices[i + 1], ours.vertices[i + 2]}] > 1;
+        };
+        const auto theirs_cycles = cycles(theirs.triangles);
+        int64_t differ = 0, differ_elsewhere = 0;
+        for (const auto& t : cycles(ours.triangles)) {
+            if (theirs_cycles.count(t)) continue;
+            ++differ;
+            differ_elsewhere += !(split(t[0]) || split(t[1]) || split(t[2]));
+        }
+        EXPECT_EQ(differ_elsewhere, 0) << differ << " triangles differ";
+        if (options.empty()) {
+            EXPECT_EQ(differ, 0);
+        }
+    }
 }

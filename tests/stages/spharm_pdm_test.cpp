@@ -11,7 +11,9 @@
 #include <Eigen/Dense>
 
 #include "engine/errors.h"
+#include "io/spharm_coef.h"
 #include "stages/sh_fit.h"
+#include "tests/helpers.h"
 
 namespace voxsphere::stages {
 namespace {
@@ -216,6 +218,26 @@ TEST(SpharmPdmTest, alignment_is_spharm_pdm_ellipsoid_alignment) {
         EXPECT_NEAR(ea[3 * 1 + 2] * s0, 10.0, 1e-9);
     }
     EXPECT_THROW((void)spharm_pdm_alignment(std::vector<double>(3, 1.0), 0), engine::InvalidInput);
+}
+
+TEST(SpharmPdmTest, a_spharm_pdm_coef_file_is_already_parameter_aligned) {
+    // ParaToSPHARMMesh's _SPHARM.coef of a hippocampus: aligning it again must leave it as it
+    // is, up to the half turns that SPHARM-PDM's eigenvector signs choose (P diagonal, ±1).
+    const std::string path =
+        voxsphere::testing::shared_data("debian-insighttoolkit5-examples/case0_hippoL.coef");
+    if (path.empty()) GTEST_SKIP() << "../shared/data/debian-insighttoolkit5-examples is absent";
+    const auto file = io::read_spharm_coef(path);
+    const auto ours = from_spharm_pdm_basis(file.coefficients, file.degree);
+    const SpharmPdmAlignment a = spharm_pdm_alignment(ours, file.degree);
+    // Six decimals and a single-precision fit: the file's axes are orthogonal to ~1e-3.
+    for (int r = 0; r < 3; ++r) EXPECT_GT(std::abs(a.parameter_rotation[4 * r]), 0.999) << r;
+    // E's rows are the file's coefficients 2, 3, 1 (up to the same signs).
+    for (int r = 0; r < 3; ++r) {
+        const int row = r == 2 ? 1 : r + 2;
+        const Eigen::Vector3d d(&file.coefficients[3 * row]);
+        const Eigen::Vector3d e(&a.object_rotation[3 * r]);
+        EXPECT_GT(std::abs(d.normalized().dot(e)), 0.999) << r;
+    }
 }
 
 }  // namespace
