@@ -15,13 +15,14 @@ namespace voxsphere::apps {
 namespace {
 
 /// `<base>.coef` in SPHARM-PDM's basis and `<base>.vtk`: the expansion at SPHARM-PDM's
-/// evaluation points of the icosahedron, with its triangles.
+/// evaluation points of the icosahedron, with its triangles and its parameter arrays.
 void write_expansion(const std::string& base, std::span<const double> coefficients, int32_t degree,
-                     const stages::SphereMesh& icosahedron, std::span<const double> points) {
+                     const stages::SphereMesh& icosahedron, std::span<const double> points,
+                     std::span<const io::PointArray> arrays) {
     io::write_spharm_coef(base + ".coef", stages::to_spharm_pdm_basis(coefficients, degree));
     std::printf("%s.coef\n", base.c_str());
     const auto vertices = stages::evaluate_sh_expansion(coefficients, degree, degree, points);
-    io::write_mesh(base + ".vtk", io::MeshFormat::vtk, vertices, icosahedron.triangles);
+    io::write_vtk_with_point_data(base + ".vtk", vertices, icosahedron.triangles, arrays);
     std::printf("%s.vtk\n", base.c_str());
 }
 
@@ -47,10 +48,15 @@ void export_spharm_pdm(const engine::ObjectRecord& record, const std::string& id
         throw engine::InvalidInput("object '" + id + "': " + e.what());
     }
     const auto points = stages::spharm_pdm_evaluation_points(icosahedron.vertices);
+    auto angles = stages::spharm_pdm_parameter_arrays(icosahedron.vertices);
+    const io::PointArray arrays[] = {{"_paraPhi", std::move(angles.phi)},
+                                     {"_paraPhiHalf", std::move(angles.phi_half)},
+                                     {"_paraTheta", std::move(angles.theta)},
+                                     {"_paraMix", std::move(angles.mix)}};
     write_expansion(base + "_SPHARM", aligned.parameter_aligned, record.sh_degree, icosahedron,
-                    points);
+                    points, arrays);
     write_expansion(base + "_SPHARM_ellalign", aligned.ellipsoid_aligned, record.sh_degree,
-                    icosahedron, points);
+                    icosahedron, points, arrays);
 }
 
 }  // namespace voxsphere::apps

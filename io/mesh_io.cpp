@@ -79,7 +79,19 @@ void write_obj(const std::string& path, std::span<const double> v, std::span<con
     finish(out, path);
 }
 
-void write_vtk(const std::string& path, std::span<const double> v, std::span<const int32_t> t) {
+void write_vtk(const std::string& path, std::span<const double> v, std::span<const int32_t> t,
+               std::span<const PointArray> arrays = {}) {
+    for (const auto& a : arrays) {
+        if (a.values.size() != v.size() / 3)
+            throw engine::InvalidInput(path + ": point array '" + a.name + "' has " +
+                                       std::to_string(a.values.size()) + " values for " +
+                                       std::to_string(v.size() / 3) + " points");
+        if (a.name.empty() || std::any_of(a.name.begin(), a.name.end(), [](char c) {
+                return std::isspace(static_cast<unsigned char>(c)) != 0;
+            }))
+            throw engine::InvalidInput(path + ": point array name '" + a.name +
+                                       "' is empty or has white space");
+    }
     std::ofstream out(path, std::ios::trunc);
     if (!out) throw engine::IoError(path + ": cannot open for writing");
     out << "# vtk DataFile Version 4.2\nwritten by voxsphere\nASCII\nDATASET POLYDATA\nPOINTS "
@@ -94,6 +106,16 @@ void write_vtk(const std::string& path, std::span<const double> v, std::span<con
     for (size_t i = 0; i < t.size(); i += 3) {
         const int n = std::snprintf(line, sizeof line, "3 %d %d %d\n", t[i], t[i + 1], t[i + 2]);
         out.write(line, n);
+    }
+    if (!arrays.empty()) {
+        out << "POINT_DATA " << v.size() / 3 << "\nFIELD FieldData " << arrays.size() << '\n';
+        for (const auto& a : arrays) {
+            out << a.name << " 1 " << a.values.size() << " double\n";
+            for (const double x : a.values) {
+                const int n = std::snprintf(line, sizeof line, "%.17g\n", x);
+                out.write(line, n);
+            }
+        }
     }
     finish(out, path);
 }
@@ -524,6 +546,12 @@ MeshData read_vtk(const std::string& path, const std::string& data) {
 }
 
 }  // namespace
+
+void write_vtk_with_point_data(const std::string& path, std::span<const double> vertices,
+                               std::span<const int32_t> triangles,
+                               std::span<const PointArray> arrays) {
+    write_vtk(path, vertices, triangles, arrays);
+}
 
 MeshFormat parse_mesh_format(const std::string& name) {
     std::string s = name;

@@ -20,6 +20,20 @@ enum class MeshFormat { ply, obj, vtk };
 void write_mesh(const std::string& path, MeshFormat format, std::span<const double> vertices,
                 std::span<const int32_t> triangles);
 
+/// A named value per vertex.
+struct PointArray {
+    std::string name;
+    std::vector<double> values;  ///< #V
+};
+
+/// write_mesh's legacy VTK with `arrays` after the cells as POINT_DATA: one FIELD of 1-component
+/// double arrays (as vtkPolyDataWriter writes arrays added with AddArray; names without spaces).
+/// \throws engine::InvalidInput if an array's length is not #V or its name is empty or has
+///         white space, engine::IoError if the file cannot be written completely.
+void write_vtk_with_point_data(const std::string& path, std::span<const double> vertices,
+                               std::span<const int32_t> triangles,
+                               std::span<const PointArray> arrays);
+
 /// Writes SH coefficients ((degree+1)²×3, row l²+l+m) as CSV `l,m,x,y,z` (17 digits).
 /// \throws engine::IoError if the file cannot be written.
 void write_coefficients_csv(const std::string& path, std::span<const double> coefficients,

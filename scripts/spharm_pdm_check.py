@@ -13,7 +13,9 @@ implementation of SPHARM-PDM's basis written here from its formulas (numpy only)
 at the parameter points of SPHARM-PDM's mesh source: for vertex v of its subdivided icosahedron
 (rebuilt here in its vertex order), φ = atan2(v_y, v_x) + π, θ = atan(v_z/√(v_x²+v_y²)) + π/2.
 Passes when those evaluations equal the points of _SPHARM.vtk and _SPHARM_ellalign.vtk to the
-relative tolerance, when _surf.vtk and _para.vtk have the same point count and triangles, when
+relative tolerance, when they carry SPHARM-PDM's point arrays _paraPhi, _paraPhiHalf, _paraTheta
+and _paraMix (the angles above), when _surf.vtk and _para.vtk have the same point count and
+triangles, when
 the ellipsoid-aligned coefficients have SPHARM-PDM's canonical degree 1 (degree 0 zero, the
 coefficients 2, 3, 1 along +x, +y, +z) and when the ellipsoid-aligned mesh is a rotation of the
 other. Prints one JSON line of figures; exit code 1 with the reason on stderr otherwise.
@@ -29,9 +31,10 @@ import vtk
 from vtk.util.numpy_support import vtk_to_numpy
 
 
-def read_vtk(path):
+def read_vtk(path, arrays=()):
     reader = vtk.vtkPolyDataReader()
     reader.SetFileName(path)
+    reader.ReadAllFieldsOn()
     reader.Update()
     data = reader.GetOutput()
     if reader.GetErrorCode() != 0 or data.GetNumberOfPoints() == 0:
@@ -43,7 +46,13 @@ def read_vtk(path):
         if cell.GetNumberOfPoints() != 3:
             raise ValueError(f"{path}: cell {i} is not a triangle")
         cells.append([cell.GetPointId(k) for k in range(3)])
-    return points, np.array(cells, dtype=np.int64)
+    if not arrays:
+        return points, np.array(cells, dtype=np.int64)
+    values = {}
+    for name in arrays:
+        a = data.GetPointData().GetArray(name)
+        values[name] = None if a is None else vtk_to_numpy(a).astype(float)
+    return points, np.array(cells, dtype=np.int64), values
 
 
 def read_coef(path):
@@ -144,10 +153,18 @@ def main():
     phi = np.arctan2(v[:, 1], v[:, 0]) + math.pi
     with np.errstate(divide="ignore"):  # a vertex on the z axis: atan(±inf) = ±π/2
         theta = np.arctan(v[:, 2] / np.sqrt(v[:, 0] ** 2 + v[:, 1] ** 2)) + math.pi / 2
+    half = np.where(phi > math.pi, 2 * math.pi - phi, phi)
+    expected_arrays = {"_paraPhi": phi, "_paraPhiHalf": half, "_paraTheta": theta,
+                       "_paraMix": theta / math.pi * (half / math.pi + 1)}
     meshes = {}
     for name in ("SPHARM", "SPHARM_ellalign"):
         coef = read_coef(f"{base}_{name}.coef")
-        points, cells = read_vtk(f"{base}_{name}.vtk")
+        points, cells, arrays = read_vtk(f"{base}_{name}.vtk", expected_arrays)
+        for array, expected in expected_arrays.items():
+            got = arrays[array]
+            if got is None or got.shape != expected.shape or \
+                    not np.allclose(got, expected, rtol=0, atol=1e-12):
+                failures.append(f"_{name}.vtk: point array {array} missing or not SPHARM-PDM's")
         if len(points) != 10 * n * n + 2 or len(cells) != 20 * n * n:
             failures.append(f"_{name}.vtk has {len(points)} points and {len(cells)} triangles, "
                             f"not {10 * n * n + 2} and {20 * n * n}")

@@ -191,4 +191,22 @@ std::vector<double> spharm_pdm_evaluation_points(std::span<const double> vertice
     return out;
 }
 
+SpharmPdmParameterArrays spharm_pdm_parameter_arrays(std::span<const double> vertices) {
+    const size_t n = vertices.size() / 3;
+    SpharmPdmParameterArrays out;
+    out.phi.resize(n), out.phi_half.resize(n), out.theta.resize(n), out.mix.resize(n);
+    for (size_t i = 0; i < n; ++i) {
+        const double x = vertices[3 * i], y = vertices[3 * i + 1], z = vertices[3 * i + 2];
+        const double phi = std::atan2(y, x) + std::numbers::pi;
+        const double half = phi > std::numbers::pi ? 2.0 * std::numbers::pi - phi : phi;
+        // On the z axis z/0 is ±∞ and atan gives ±π/2, as in SPHARM-PDM.
+        const double theta = std::atan(z / std::sqrt(x * x + y * y)) + std::numbers::pi / 2.0;
+        out.phi[i] = phi;
+        out.phi_half[i] = half;
+        out.theta[i] = theta;
+        out.mix[i] = theta / std::numbers::pi * (half / std::numbers::pi + 1.0);
+    }
+    return out;
+}
+
 }  // namespace voxsphere::stages

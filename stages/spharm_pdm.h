@@ -66,4 +66,14 @@ struct SpharmPdmAlignment {
 /// angles of the antipode, so vertex i of its `_SPHARM.vtk` is x(−v_i). Returns −v (#V×3).
 [[nodiscard]] std::vector<double> spharm_pdm_evaluation_points(std::span<const double> vertices);
 
+/// The angles ParaToSPHARMMesh attaches to its `_SPHARM` meshes as point arrays (its `paraOut`,
+/// on by default; Shape Population Viewer colours by them), for each vertex v of the
+/// icosahedron: `_paraPhi` φ = atan2(v_y, v_x) + π, `_paraPhiHalf` φ folded to [0, π] (2π − φ
+/// above π), `_paraTheta` θ = atan(v_z/√(v_x²+v_y²)) + π/2, `_paraMix` θ/π·(φ_half/π + 1).
+struct SpharmPdmParameterArrays {
+    std::vector<double> phi, phi_half, theta, mix;  ///< #V each
+};
+[[nodiscard]] SpharmPdmParameterArrays spharm_pdm_parameter_arrays(
+    std::span<const double> vertices);
+
 }  // namespace voxsphere::stages

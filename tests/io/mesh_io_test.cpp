@@ -10,6 +10,7 @@
 #include <fstream>
 #include <functional>
 #include <random>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -219,4 +220,37 @@ TEST(MeshIoTest, malformed_vtk_files_are_io_errors_naming_the_file) {
         write_text(p, text);
         expect_error<IoError>([&] { (void)read_mesh(p.string()); }, p.string());
     }
+}
+
+TEST(MeshIoTest, vtk_point_arrays_follow_the_mesh_and_it_still_reads_back) {
+    const MeshData m = octahedron(5);
+    const auto p = temp_dir() / "arrays.vtk";
+    std::vector<double> a(6), b(6);
+    for (int i = 0; i < 6; ++i) a[i] = 0.1 * i, b[i] = -1e-300 * i;
+    const voxsphere::io::PointArray arrays[] = {{"_paraPhi", a}, {"second", b}};
+    voxsphere::io::write_vtk_with_point_data(p.string(), m.vertices, m.triangles, arrays);
+    const MeshData back = read_mesh(p.string());
+    EXPECT_EQ(back.vertices, m.vertices);
+    EXPECT_EQ(back.triangles, m.triangles);
+    std::ifstream in(p);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    const std::string text = ss.str();
+    EXPECT_NE(
+        text.find("POINT_DATA 6\nFIELD FieldData 2\n_paraPhi 1 6 double\n0\n0.10000000000000001\n"),
+        std::string::npos);
+    EXPECT_NE(text.find("second 1 6 double\n-0\n-1e-300\n-2.0000000000000001e-300\n"), std::string::npos);
+    const voxsphere::io::PointArray short_array[] = {{"x", {1.0, 2.0}}};
+    expect_error<InvalidInput>(
+        [&] {
+            voxsphere::io::write_vtk_with_point_data(p.string(), m.vertices, m.triangles,
+                                                     short_array);
+        },
+        p.string());
+    const voxsphere::io::PointArray spaced[] = {{"a b", a}};
+    expect_error<InvalidInput>(
+        [&] {
+            voxsphere::io::write_vtk_with_point_data(p.string(), m.vertices, m.triangles, spaced);
+        },
+        p.string());
 }
