@@ -1,9 +1,10 @@
 /// `voxsphere export --format spharm-pdm`: one object's files under SPHARM-PDM's names
 /// (GenParaMesh and ParaToSPHARMMesh; docs/spharm-pdm.md).
+#include "apps/spharm_export.h"
+
 #include <cstdio>
 #include <filesystem>
 
-#include "apps/spharm_export.h"
 #include "engine/errors.h"
 #include "io/mesh_io.h"
 #include "io/spharm_coef.h"

@@ -190,14 +190,25 @@ TEST(SpharmExportTest, every_vtk_file_reads_back_through_debians_vtk) {
     const auto r = run("export " + e.store.string() + " " + e.id +
                        " --format spharm-pdm --subdiv 3 --out-dir " + out.string());
     ASSERT_EQ(r.code, 0) << r.out;
+    // And the other meshes `export` writes as VTK (--all: every object).
+    const auto mesh = run("export " + e.store.string() +
+                          " --all --what surface,sphere,reconstruction --level 2 --format vtk "
+                          "--out-dir " +
+                          out.string());
+    ASSERT_EQ(mesh.code, 0) << mesh.out;
+    std::vector<fs::path> files;
+    for (const char* suffix : {"_surf.vtk", "_para.vtk", "_SPHARM.vtk", "_SPHARM_ellalign.vtk"})
+        files.push_back(out / (e.id + suffix));
+    for (const auto& id : {e.id, e.box})
+        for (const char* suffix : {".surface.vtk", ".sphere.vtk", ".reconstruction_L12.vtk"})
+            files.push_back(out / (id + suffix));
     const auto py = e.dir / "read_vtk.py";
     std::ofstream(py) << "import sys, vtk\n"
                          "r = vtk.vtkPolyDataReader(); r.SetFileName(sys.argv[1]); r.Update()\n"
                          "p = r.GetOutput()\n"
                          "print(p.GetNumberOfPoints(), p.GetNumberOfPolys(), "
                          "'%.17g' % p.GetPoint(p.GetNumberOfPoints() - 1)[2])\n";
-    for (const char* suffix : {"_surf.vtk", "_para.vtk", "_SPHARM.vtk", "_SPHARM_ellalign.vtk"}) {
-        const auto file = out / (e.id + suffix);
+    for (const auto& file : files) {
         SCOPED_TRACE(file.string());
         const auto m = voxsphere::io::read_mesh(file.string());
         const auto v = shell("/usr/bin/python3 " + py.string() + " " + file.string() + " 2>&1");
