@@ -19,6 +19,7 @@ void Progress::set_total(int64_t total, bool final_total) {
 
 void Progress::object_finished(const std::string& id, bool ok, const std::string& reason) {
     ++done_;
+    last_ = id;
     if (!ok) {
         ++failed_;
         if (!quiet_) {
@@ -44,14 +45,16 @@ void Progress::draw(bool force) {
         std::string bar(static_cast<size_t>(filled), '#');
         bar.resize(width, '.');
         const double eta = rate > 0 && total_final_ ? static_cast<double>(total_ - done_) / rate : 0.0;
-        std::fprintf(stderr, "\r\033[K[%s] %lld/%s objects, %lld failed, %.2f/s, ETA %.0f s",
+        std::fprintf(stderr, "\r\033[K[%s] %lld/%s objects, %lld failed, %.2f/s, ETA %.0f s%s%.40s",
                      bar.c_str(), static_cast<long long>(done_), total.c_str(),
-                     static_cast<long long>(failed_), rate, eta);
+                     static_cast<long long>(failed_), rate, eta, last_.empty() ? "" : ", last ",
+                     last_.c_str());
     } else {
         if (!force && since < 2.0) return;
-        std::fprintf(stderr, "progress: %lld/%s objects, %lld failed, %.2f objects/s\n",
+        std::fprintf(stderr, "progress: %lld/%s objects, %lld failed, %.2f objects/s%s%s\n",
                      static_cast<long long>(done_), total.c_str(),
-                     static_cast<long long>(failed_), rate);
+                     static_cast<long long>(failed_), rate, last_.empty() ? "" : ", last ",
+                     last_.c_str());
     }
     std::fflush(stderr);
     last_draw_ = now;

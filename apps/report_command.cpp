@@ -3,10 +3,6 @@
 // stages/reconstruct, the harmonic initial map with the latitude/longitude stages) into
 // DIR/meshes/, writes the manifest DIR/report.json (the `inspect --json` rows plus those files)
 // and runs scripts/report.py (matplotlib) which draws the pictures and writes DIR/index.html.
-#include <spawn.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
 #include <algorithm>
 #include <cctype>
 #include <chrono>
@@ -18,6 +14,7 @@
 #include <set>
 
 #include "apps/commands.h"
+#include "apps/python_script.h"
 #include "apps/row_json.h"
 #include "engine/errors.h"
 #include "engine/graph_util.h"
@@ -27,8 +24,6 @@
 #include "stages/longitude.h"
 #include "stages/poles.h"
 #include "stages/reconstruct.h"
-
-extern char** environ;
 
 namespace voxsphere::apps {
 
@@ -48,8 +43,6 @@ std::vector<int32_t> report_degrees(int32_t fitted) {
 
 namespace {
 
-constexpr int kScriptMissingModules = 4;  ///< report.py's exit code for a failed import
-
 /// A file-name prefix for an object id (ids may hold any character).
 std::string file_safe(const std::string& id) {
     std::string s = id;
@@ -57,26 +50,6 @@ std::string file_safe(const std::string& id) {
         if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' || c == '.'))
             c = '_';
     return s.empty() || s[0] == '.' ? "_" + s : s;
-}
-
-/// The report script: $VOXSPHERE_SCRIPTS_DIR, the source tree this binary was built from, or a
-/// folder next to the executable (build/../scripts, bin/../share/voxsphere/scripts).
-fs::path find_script(const char* name) {
-    std::vector<fs::path> candidates;
-    if (const char* env = std::getenv("VOXSPHERE_SCRIPTS_DIR")) candidates.emplace_back(env);
-    candidates.emplace_back(fs::path(VOXSPHERE_SOURCE_DIR) / "scripts");
-    std::error_code ec;
-    const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
-    if (!ec) {
-        candidates.push_back(exe.parent_path().parent_path() / "scripts");
-        candidates.push_back(exe.parent_path().parent_path() / "share" / "voxsphere" / "scripts");
-    }
-    for (const auto& dir : candidates)
-        if (fs::is_regular_file(dir / name, ec)) return dir / name;
-    std::string tried;
-    for (const auto& dir : candidates) tried += " " + (dir / name).string();
-    throw engine::IoError(std::string("cannot find the report script ") + name + " (tried" +
-                          tried + "; set VOXSPHERE_SCRIPTS_DIR)");
 }
 
 /// three.js's classic-script build for the optional 3D view: $VOXSPHERE_THREE_JS, or the copy
@@ -87,25 +60,6 @@ fs::path find_three_js() {
                           static_cast<const char*>(VOXSPHERE_THREE_JS)})
         if (p != nullptr && *p != '\0' && fs::is_regular_file(p, ec)) return p;
     return {};
-}
-
-/// Debian's python (the one with python3-matplotlib), unless $VOXSPHERE_PYTHON says otherwise.
-std::string python() {
-    if (const char* env = std::getenv("VOXSPHERE_PYTHON")) return env;
-    std::error_code ec;
-    return fs::exists("/usr/bin/python3", ec) ? "/usr/bin/python3" : "python3";
-}
-
-/// Runs argv (no shell); returns its exit code (−1 if it could not start or was killed).
-int run_process(const std::vector<std::string>& args) {
-    std::vector<char*> argv;
-    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    pid_t pid = 0;
-    if (posix_spawnp(&pid, argv[0], nullptr, nullptr, argv.data(), environ) != 0) return -1;
-    int status = 0;
-    if (waitpid(pid, &status, 0) < 0) return -1;
-    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
 /// The harmonic initial map (thesis §2.2.2) of a stored surface, from the stored poles, with
@@ -222,22 +176,7 @@ int report_command(const ReportRequest& request) {
             f.close();
             if (!f) throw engine::IoError(manifest_path.string() + ": write failed");
         }
-        const fs::path script = find_script("report.py");
-        const int code = run_process({python(), script.string(), manifest_path.string()});
-        if (code == kScriptMissingModules || code < 0) {
-            std::fprintf(stderr,
-                         "voxsphere: report: %s %s %s; the pictures need Debian's "
-                         "python3-numpy, python3-h5py and python3-matplotlib (apt-get install "
-                         "python3-numpy python3-h5py python3-matplotlib)\n",
-                         python().c_str(), script.c_str(),
-                         code < 0 ? "could not run" : "is missing a Python module");
-            return kExitError;
-        }
-        if (code != 0) {
-            std::fprintf(stderr, "voxsphere: report: %s failed (exit %d): see its message\n",
-                         script.c_str(), code);
-            return kExitError;
-        }
+        if (!run_script("report.py", manifest_path.string(), "report")) return kExitError;
         const double seconds =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         if (!request.quiet)

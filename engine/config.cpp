@@ -130,6 +130,8 @@ std::vector<Field> fields(Config& c) {
         {"run.progress", &c.run.progress},
         {"run.memory_limit_mib", &c.run.memory_limit_mib},
         {"run.fsync", &c.run.fsync},
+        {"run.experiment", &c.run.experiment},
+        {"run.variant", &c.run.variant},
     };
 }
 
@@ -281,22 +283,41 @@ void apply_override(Config& config, const std::string& assignment) {
     if (eq == std::string::npos || eq == 0) throw ConfigError(where + ": expected key=value");
     const std::string key = assignment.substr(0, eq);
     std::string value = assignment.substr(eq + 1);
-    Config updated = config;  // a rejected override leaves the config as it was
-    const auto list = fields(updated);
-    const Field* f = find_field(list, key);
-    if (f == nullptr && find_retired(key) != nullptr) fail_unknown(where, key);
-    if (f == nullptr) throw ConfigError(where + ": unknown key '" + key + "'");
-    toml::table parsed;
+    if (!is_config_key(key)) {
+        if (find_retired(key) != nullptr) fail_unknown(where, key);
+        throw ConfigError(where + ": unknown key '" + key + "'");
+    }
     try {
-        parsed = toml::parse("v = " + value);
+        static_cast<void>(toml::parse("v = " + value));
     } catch (const toml::parse_error&) {
         // A bare word is a string: --set param.method=harmonic
         try {
-            parsed = toml::parse("v = \"" + value + "\"");
+            static_cast<void>(toml::parse("v = \"" + value + "\""));
+            value = "\"" + value + "\"";
         } catch (const toml::parse_error& e) {
             throw ConfigError(where + ": cannot parse value (" + std::string(e.description()) +
                               ")");
         }
+    }
+    apply_setting(config, key, value, where);
+}
+
+bool is_config_key(const std::string& key) {
+    Config probe;
+    return find_field(fields(probe), key) != nullptr;
+}
+
+void apply_setting(Config& config, const std::string& key, const std::string& value,
+                   const std::string& where) {
+    Config updated = config;  // a rejected setting leaves the config as it was
+    const auto list = fields(updated);
+    const Field* f = find_field(list, key);
+    if (f == nullptr) fail_unknown(where, key);
+    toml::table parsed;
+    try {
+        parsed = toml::parse("v = " + value);
+    } catch (const toml::parse_error& e) {
+        fail(where, key, "cannot parse value (" + std::string(e.description()) + ")");
     }
     assign(*f, *parsed.get("v"), where);
     validate(updated);

@@ -200,6 +200,10 @@ struct Config {
         /// box; engine/run_graph.h); 0 = no budget beyond max_in_flight.
         int64_t memory_limit_mib = 0;
         bool fsync = true;                  ///< each committed object reaches the disk (fsync)
+        /// `voxsphere experiment`: the experiment and the variant a store belongs to (kept in
+        /// the stored config; outside the config hash like the rest of [run]). Empty otherwise.
+        std::string experiment;
+        std::string variant;
     } run;
 };
 
@@ -215,6 +219,16 @@ struct Config {
 /// the value is parsed as a TOML value, bare words as strings.
 /// \throws ConfigError for unknown keys, wrong types or out-of-range values.
 void apply_override(Config& config, const std::string& assignment);  // unchanged if it throws
+
+/// Applies `key` = `value`, where `value` is a TOML value as text (`0.5`, `"area"`, `[5, 10]`,
+/// `true`); errors name `where` (a file, `--set …`) and the key ("<where>: <key>: unknown key").
+/// \throws ConfigError for unknown keys, wrong types or out-of-range values (validate's message,
+/// "config: <key>: …"); the config is unchanged if it throws.
+void apply_setting(Config& config, const std::string& key, const std::string& value,
+                   const std::string& where);
+
+/// True if `key` ("section.name") is a key of the config table.
+[[nodiscard]] bool is_config_key(const std::string& key);
 
 /// Checks ranges and combinations. \throws ConfigError.
 void validate(const Config& config);
