@@ -47,6 +47,30 @@ struct RunRequest {
 /// (io/run_store.h); `overwrite` replaces it.
 int run_command(const RunRequest& request);
 
+struct ExperimentRequest {
+    std::string file;                 ///< the experiment file (apps/experiment.h)
+    std::vector<std::string> inputs;  ///< empty: the file's `inputs`
+    std::string out_dir;              ///< DIR: DIR/<variant>.h5
+    int32_t threads = -1;             ///< −1: the config's run.threads
+    bool overwrite = false;
+    bool quiet = false;
+};
+/// `voxsphere experiment FILE [INPUT...] --out DIR`: every variant over the same objects into
+/// DIR/<variant>.h5, one task graph over (object, variant) pairs; resumable like `run` (each
+/// store is the one `run` makes with the variant's config). Returns an ExitCode.
+int experiment_command(const ExperimentRequest& request);
+
+struct CompareRequest {
+    std::vector<std::string> stores;
+    std::string baseline;              ///< a variant's name (or store path); "" = the first
+    std::vector<std::string> metrics;  ///< `inspect --json` fields; empty: the defaults
+    bool json = false;
+    std::string out_dir;               ///< "" = no TSV and pictures
+    bool quiet = false;
+};
+/// `voxsphere compare STORE... [--baseline NAME] [--metrics …] [--json] [--out-dir DIR]`.
+int compare_command(const CompareRequest& request);
+
 /// `voxsphere demo`: writes the phantoms to DIR/phantoms/<id>.nii.gz, runs them into
 /// DIR/demo.h5, prints the metrics table and (unless !report) writes the run's HTML report to
 /// DIR/report/index.html (report_command) and prints its path.

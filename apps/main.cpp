@@ -124,6 +124,43 @@ int main(int argc, char** argv) {
     add_config_options(run_cmd, run_cfg);
     run_cmd->footer(kExitCodes);
 
+    apps::ExperimentRequest experiment;
+    auto* experiment_cmd = app.add_subcommand(
+        "experiment", "Run every variant of an experiment file (configs/experiments/) over the "
+                      "same objects into DIR/<variant>.h5 (resumable)");
+    experiment_cmd->add_option("file", experiment.file, "Experiment file (TOML)")->required();
+    experiment_cmd->add_option("inputs", experiment.inputs,
+                               "Image files, folders or CSV manifests (default: the file's "
+                               "inputs)");
+    experiment_cmd->add_option("--out,-o", experiment.out_dir, "Output folder")->required();
+    experiment_cmd->add_option("--threads", experiment.threads, "Worker threads (0 = all cores)")
+        ->check(CLI::Range(0, 4096));
+    experiment_cmd->add_flag("--overwrite", experiment.overwrite,
+                             "Replace the variants' stores (else they are resumed; a store of "
+                             "another config is refused)");
+    experiment_cmd->footer(kExitCodes);
+
+    apps::CompareRequest compare;
+    auto* compare_cmd = app.add_subcommand(
+        "compare", "Compare stores of the same objects (an experiment's variants): per-variant "
+                   "statistics and per-object wins and losses against a baseline");
+    compare_cmd->add_option("stores", compare.stores, "HDF5 stores (the first is the default "
+                                                      "baseline)")
+        ->required();
+    compare_cmd->add_option("--baseline", compare.baseline,
+                            "The baseline: a store's variant name (file name without .h5) or "
+                            "path");
+    compare_cmd->add_option("--metrics", compare.metrics,
+                            "inspect --json fields to compare, e.g. --metrics "
+                            "flips,area_distortion (default: flips, D_A, D_L, the fit RMS at "
+                            "each error degree, seconds, iterations)")
+        ->delimiter(',');
+    compare_cmd->add_flag("--json", compare.json, "One JSON object");
+    compare_cmd->add_option("--out-dir", compare.out_dir,
+                            "Write compare.tsv, paired.tsv and the pictures (box plots, D_A "
+                            "against the RMS) here");
+    compare_cmd->footer(kExitCodes);
+
     std::string demo_dir = "voxsphere-demo";
     auto* demo_cmd = app.add_subcommand(
         "demo", "Run the built-in phantoms (ellipsoid, cube_concavity, bar, bent_bar, "
@@ -310,6 +347,14 @@ int main(int argc, char** argv) {
             run.quiet = quiet;
             run.mpi = &mpi;
             return apps::run_command(run);
+        }
+        if (*experiment_cmd) {
+            experiment.quiet = quiet;
+            return apps::experiment_command(experiment);
+        }
+        if (*compare_cmd) {
+            compare.quiet = quiet;
+            return apps::compare_command(compare);
         }
         if (*demo_cmd && demo_generate > 0)
             return apps::generate_command(demo_dir, demo_generate, demo_seed, demo_vertices[0],

@@ -53,7 +53,7 @@ foreach(src ${VOXSPHERE_TEST_SOURCES})
     target_sources(${name} PRIVATE $<TARGET_OBJECTS:voxsphere_sanitizer_options>)
   endif()
   if(name STREQUAL "cli_test" OR name STREQUAL "bad_input_test" OR
-     name MATCHES "^(report_|store_resume|scale_|reproducible_|spharm_export)")
+     name MATCHES "^(report_|store_resume|scale_|reproducible_|spharm_export|experiment_)")
     add_dependencies(${name} voxsphere)  # runs the executable
   endif()
   if(name STREQUAL "repair_shared_data_slow_test")

@@ -13,6 +13,7 @@
 
 #include "engine/phantoms.h"
 #include "io/image_io.h"
+#include "tests/apps/store_resume_helpers.h"
 #include "tests/helpers.h"
 
 namespace fs = std::filesystem;
@@ -26,17 +27,7 @@ Result run(const std::string& args) {
 }
 
 std::map<std::string, nlohmann::json> inspect(const std::string& store) {
-    const auto r = run("inspect " + store + " --json");
-    EXPECT_EQ(r.code, 0) << r.out;
-    std::map<std::string, nlohmann::json> rows;
-    std::istringstream in(r.out);
-    std::string line;
-    while (std::getline(in, line)) {
-        if (line.empty()) continue;
-        auto j = nlohmann::json::parse(line);
-        rows[j["id"].get<std::string>()] = j;
-    }
-    return rows;
+    return voxsphere::testing::inspect_rows(store);
 }
 
 fs::path temp_dir(const std::string& name) {

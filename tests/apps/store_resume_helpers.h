@@ -11,15 +11,20 @@
 #include <unistd.h>
 
 #include <cstdint>
+#include <filesystem>
 #include <map>
+#include <nlohmann/json.hpp>
+#include <sstream>
 #include <random>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "engine/image.h"
 #include "io/image_io.h"
 #include "io/run_store.h"
 #include "io/store.h"
+#include "tests/helpers.h"
 
 extern char** environ;
 
@@ -99,6 +104,46 @@ inline std::map<std::string, engine::ObjectRecord> read_all(const std::string& p
     for (const auto& part : io::pending_parts(path, main.generation())) take(io::StoreReader(part));
     if (duplicates != nullptr) *duplicates = dup;
     return out;
+}
+
+/// Expects the same objects, bit for bit (the same config gives the same numbers at any thread
+/// count): status, method, surface, sphere map, coefficients, descriptors and metrics.
+inline void expect_same_objects(const std::map<std::string, engine::ObjectRecord>& a,
+                                const std::map<std::string, engine::ObjectRecord>& b) {
+    ASSERT_EQ(a.size(), b.size());
+    auto fields = [](const engine::ObjectRecord& r) {
+        return std::tie(r.status, r.reason, r.method, r.coefficients, r.sphere, r.descriptors,
+                        r.surface.triangles, r.metrics.flips, r.metrics.area_distortion,
+                        r.metrics.length_distortion);
+    };
+    for (const auto& [id, ra] : a) {
+        const auto it = b.find(id);
+        ASSERT_NE(it, b.end()) << id;
+        EXPECT_TRUE(fields(ra) == fields(it->second)) << id << " differs";
+    }
+}
+
+/// An empty folder `name` in the test program's scratch folder `program` (scratch_dir).
+inline std::filesystem::path fresh_dir(const std::string& program, const std::string& name) {
+    const std::filesystem::path d = scratch_dir(program) / name;
+    std::filesystem::remove_all(d);
+    std::filesystem::create_directories(d);
+    return d;
+}
+
+/// The rows of `voxsphere inspect STORE --json` by id.
+inline std::map<std::string, nlohmann::json> inspect_rows(const std::string& store) {
+    const auto r = shell(std::string(VOXSPHERE_BINARY) + " inspect " + store + " --json");
+    EXPECT_EQ(r.code, 0) << r.out;
+    std::map<std::string, nlohmann::json> rows;
+    std::istringstream in(r.out);
+    std::string line;
+    while (std::getline(in, line)) {
+        if (line.empty() || line[0] != '{') continue;
+        auto j = nlohmann::json::parse(line);
+        rows[j["id"].get<std::string>()] = j;
+    }
+    return rows;
 }
 
 }  // namespace voxsphere::testing

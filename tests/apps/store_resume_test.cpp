@@ -18,17 +18,13 @@ using namespace voxsphere;
 namespace vt = voxsphere::testing;
 using vt::box_grid;
 using vt::quick_config;
+using vt::expect_same_objects;
 using vt::read_all;
 using vt::shell;
 
 namespace {
 
-fs::path dir_for(const std::string& name) {
-    const fs::path d = vt::scratch_dir("store_resume") / name;
-    fs::remove_all(d);
-    fs::create_directories(d);
-    return d;
-}
+fs::path dir_for(const std::string& name) { return vt::fresh_dir("store_resume", name); }
 
 std::vector<std::string> run_args(const std::string& input, const std::string& store,
                                   std::vector<std::string> extra = {}) {
@@ -47,23 +43,6 @@ std::string joined(const std::vector<std::string>& args) {
 std::string slurp(const fs::path& p) {
     std::ifstream in(p);
     return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-}
-
-void expect_same_objects(const std::map<std::string, engine::ObjectRecord>& a,
-                         const std::map<std::string, engine::ObjectRecord>& b) {
-    ASSERT_EQ(a.size(), b.size());
-    for (const auto& [id, ra] : a) {
-        const auto it = b.find(id);
-        ASSERT_NE(it, b.end()) << id;
-        const auto& rb = it->second;
-        EXPECT_EQ(ra.status, rb.status) << id;
-        EXPECT_EQ(ra.reason, rb.reason) << id;
-        // Bit for bit: the same thread count gives the same numbers.
-        EXPECT_EQ(ra.coefficients, rb.coefficients) << id;
-        EXPECT_EQ(ra.sphere, rb.sphere) << id;
-        EXPECT_EQ(ra.descriptors, rb.descriptors) << id;
-        EXPECT_EQ(ra.surface.triangles, rb.surface.triangles) << id;
-    }
 }
 
 }  // namespace
