@@ -132,14 +132,20 @@ int stats_command(const StatsRequest& request);
 
 struct ReportRequest {
     std::string store, out_dir;
+    /// More stores of the same objects: the report adds a comparison section of `store` and
+    /// these (apps/compare.h) with `store` as the baseline unless `baseline` names another.
+    std::vector<std::string> compare;
+    std::string baseline;
     std::vector<std::string> ids;  ///< empty: every object
     int32_t level = 4;             ///< icosphere level of the reconstructions shown
     bool initial_map = true;       ///< also draw the harmonic map when the stored map is not it
     bool view3d = true;            ///< the interactive 3D view (three.js), when three.js is there
     bool quiet = false;
 };
-/// `voxsphere report STORE --out DIR [--ids A,B]`: DIR/index.html with the run's table and the
-/// pictures of every object (scripts/report.py, matplotlib); prints the page's path.
+/// `voxsphere report STORE [STORE...] --out DIR [--ids A,B]`: DIR/index.html with the run's
+/// table and the pictures of every object of the first store (scripts/report.py, matplotlib),
+/// and with several stores a comparison section (DIR/compare/, as `compare --out-dir` writes
+/// it); prints the page's path.
 int report_command(const ReportRequest& request);
 
 /// Degrees of the reconstructions shown for an object fitted up to `fitted`: 5, 10, 20, or

@@ -311,8 +311,15 @@ int main(int argc, char** argv) {
 
     apps::ReportRequest report;
     auto* report_cmd = app.add_subcommand(
-        "report", "HTML report of a store: the run's table, maps, area plots, reconstructions");
-    report_cmd->add_option("store", report.store, "HDF5 store")->required();
+        "report", "HTML report of a store: the run's table, maps, area plots, reconstructions; "
+                  "with several stores also their comparison");
+    std::vector<std::string> report_stores;
+    report_cmd->add_option("stores", report_stores,
+                           "HDF5 store; more stores of the same objects add a comparison "
+                           "section (as voxsphere compare)")
+        ->required();
+    report_cmd->add_option("--baseline", report.baseline,
+                           "Baseline of the comparison (default: the first store)");
     report_cmd->add_option("--out,-o", report.out_dir, "Output folder (index.html, img/)")
         ->required();
     report_cmd->add_option("--ids", report.ids, "Only these objects, e.g. --ids a,b")
@@ -373,6 +380,8 @@ int main(int argc, char** argv) {
         }
         if (*report_cmd) {
             report.quiet = quiet;
+            report.store = report_stores.front();
+            report.compare.assign(report_stores.begin() + 1, report_stores.end());
             return apps::report_command(report);
         }
         if (*stats_cmd) return apps::stats_command(stats);

@@ -14,6 +14,7 @@
 #include <set>
 
 #include "apps/commands.h"
+#include "apps/compare.h"
 #include "apps/python_script.h"
 #include "apps/row_json.h"
 #include "engine/errors.h"
@@ -105,6 +106,7 @@ int report_command(const ReportRequest& request) {
         // img/ and meshes/ are the report's own: no pictures of an earlier report stay behind.
         fs::remove_all(out / "img", ec);
         fs::remove_all(out / "meshes", ec);
+        fs::remove_all(out / "compare", ec);
         fs::create_directories(out / "meshes", ec);
         if (ec)
             throw engine::IoError(request.out_dir + ": cannot create folder (" + ec.message() +
@@ -168,6 +170,15 @@ int report_command(const ReportRequest& request) {
                 }
             }
             manifest["objects"].push_back(std::move(o));
+        }
+        if (!request.compare.empty()) {
+            std::vector<std::string> stores{request.store};
+            stores.insert(stores.end(), request.compare.begin(), request.compare.end());
+            const std::string baseline = request.baseline.empty() ? request.store : request.baseline;
+            if (!write_comparison(compare_stores(stores, baseline, {}), (out / "compare").string()))
+                return kExitError;
+            manifest["comparison"] = {{"json", "compare/compare.json"},
+                                      {"pictures", "compare/pictures.json"}};
         }
         const fs::path manifest_path = out / "report.json";
         {

@@ -39,6 +39,7 @@ except ImportError as e:  # pragma: no cover
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import plot_maps  # noqa: E402  (the (phi, theta) map and sorted areas, shared)
+import compare  # noqa: E402  (the comparison's table and pictures, shared)
 
 DPI = 100
 # Figure sizes in inches at DPI: the page gives every picture its size in pixels.
@@ -462,6 +463,24 @@ section { border-top: 2px solid #ddd; margin-top: 2em; }
 """
 
 
+def comparison_section(comparison, out_dir):
+    """The comparison of several stores (`voxsphere compare`'s table and pictures, drawn by
+    compare.py into out_dir/compare/) as HTML lines."""
+    with open(os.path.join(out_dir, comparison["json"]), encoding="utf-8") as fh:
+        data = json.load(fh)
+    with open(os.path.join(out_dir, comparison["pictures"]), encoding="utf-8") as fh:
+        pics = json.load(fh)
+    folder = os.path.dirname(comparison["json"])
+    for p in pics:
+        p["file"] = f"{folder}/{p['file']}"
+    return ["<section id=\"comparison\"><h2>comparison of the stores</h2>",
+            f"<p class=\"note\">{len(data['stores'])} stores, baseline "
+            f"{html.escape(data['baseline'])}; median, p90 and max over each store's done "
+            "objects; wins, losses and ties per object against the baseline (as voxsphere "
+            "compare prints them; the tables as TSV in compare/).</p>",
+            compare.table_html(data), compare.pictures_html(pics), "</section>"]
+
+
 def page(manifest, objects, out_dir):
     rows = [o["row"] for o in objects]
     cols = columns(rows)
@@ -498,6 +517,8 @@ def page(manifest, objects, out_dir):
             h.append(f"<td{tcls}{tip} data-v=\"{e(sv)}\">{text}</td>")
         h.append("</tr>")
     h.append("</tbody></table>")
+    if manifest.get("comparison"):
+        h += comparison_section(manifest["comparison"], out_dir)
     for o in objects:
         r = o["row"]
         h.append(f"<section id=\"{e(o['prefix'])}\"><h2>{e(r['id'])}</h2>")

@@ -57,6 +57,13 @@ constexpr const char* kQuickSet = R"([set]
 "descriptors.degree" = 6
 )";
 
+/// An experiment of two variants, the defaults ("default") and the area objective ("area").
+std::string two_variants(const std::string& name, const std::string& input) {
+    return "name = \"" + name + "\"\ninputs = [\"" + input + "\"]\n" + kQuickSet +
+           "[[variant]]\nname = \"default\"\n[[variant]]\nname = \"area\"\n"
+           "set = {\"optimize.objective\" = \"area\"}\n";
+}
+
 /// Three variants: two named, one grid value.
 const std::string kThreeVariants = std::string(R"(name = "three"
 inputs = ["phantoms/*.nii.gz"]
@@ -227,14 +234,7 @@ TEST(ExperimentTest, bad_keys_are_refused_before_any_work) {
 TEST(ExperimentTest, killed_experiment_resumes_to_the_uninterrupted_stores) {
     const fs::path dir = dir_for("kill");
     io::write_label_image(vt::box_grid(80, 5), (dir / "boxes.nii.gz").string());
-    write_file(dir / "kill.toml", std::string(R"(name = "kill"
-inputs = ["boxes.nii.gz"]
-)") + kQuickSet + R"([[variant]]
-name = "auto"
-[[variant]]
-name = "area"
-set = {"optimize.objective" = "area"}
-)");
+    write_file(dir / "kill.toml", two_variants("kill", "boxes.nii.gz"));
     auto args = [&](const std::string& out) {
         return std::vector<std::string>{"experiment", (dir / "kill.toml").string(), "--out",
                                         (dir / out).string(), "--threads", "2"};
@@ -253,7 +253,7 @@ set = {"optimize.objective" = "area"}
         ::kill(child.pid, SIGKILL);
         const int code = vt::wait_child(child);
         if (code != -SIGKILL) break;  // it finished before the kill
-        for (const char* v : {"auto", "area"}) {
+        for (const char* v : {"default", "area"}) {
             const std::string store = (dir / "killed" / (std::string(v) + ".h5")).string();
             if (!fs::exists(store)) continue;
             int64_t duplicates = -1;
@@ -263,7 +263,7 @@ set = {"optimize.objective" = "area"}
     }
     // What the stores hold before the last run: the last run computes only the rest.
     int64_t held = 0;
-    for (const char* v : {"auto", "area"}) {
+    for (const char* v : {"default", "area"}) {
         const std::string store = (dir / "killed" / (std::string(v) + ".h5")).string();
         if (fs::exists(store)) held += static_cast<int64_t>(vt::read_all(store).size());
     }
@@ -278,11 +278,40 @@ set = {"optimize.objective" = "area"}
          it != std::sregex_iterator(); ++it)
         computed += std::stoll((*it)[1].str());
     EXPECT_EQ(computed, 2 * 80 - held) << last.out;
-    for (const char* v : {"auto", "area"}) {
+    for (const char* v : {"default", "area"}) {
         SCOPED_TRACE(v);
         const auto a = vt::read_all((dir / "ref" / (std::string(v) + ".h5")).string());
         const auto b = vt::read_all((dir / "killed" / (std::string(v) + ".h5")).string());
         EXPECT_EQ(a.size(), 80u);
         vt::expect_same_objects(a, b);
     }
+}
+
+TEST(ExperimentTest, report_of_several_stores_has_the_comparison) {
+    const fs::path dir = dir_for("report");
+    fs::create_directories(dir / "phantoms");
+    io::write_label_image(engine::demo_phantom("ellipsoid").image,
+                          (dir / "phantoms" / "ellipsoid.nii.gz").string());
+    write_file(dir / "two.toml", two_variants("two", "phantoms"));
+    const auto r = voxsphere_cmd("experiment " + (dir / "two.toml").string() + " --out " +
+                                 (dir / "out").string() + " --threads 2 --quiet");
+    ASSERT_EQ(r.code, 0) << r.out;
+    const std::string a = (dir / "out" / "default.h5").string(),
+                      b = (dir / "out" / "area.h5").string();
+    const auto rep = voxsphere_cmd("report " + a + " " + b + " --out " + (dir / "rep").string() +
+                                   " --no-initial-map --no-3d --quiet");
+    ASSERT_EQ(rep.code, 0) << rep.out;
+    const std::string page = slurp(dir / "rep" / "index.html");
+    EXPECT_NE(page.find("comparison of the stores"), std::string::npos);
+    EXPECT_NE(page.find("src=\"compare/box_area_distortion.png\""), std::string::npos);
+    EXPECT_NE(page.find("src=\"compare/scatter_area_distortion_rms.png\""), std::string::npos);
+    EXPECT_TRUE(fs::exists(dir / "rep" / "compare" / "box_area_distortion.png"));
+    // The same table as compare prints (its JSON is the report's compare/compare.json).
+    const auto cmp = voxsphere_cmd("compare " + a + " " + b + " --json");
+    ASSERT_EQ(cmp.code, 0) << cmp.out;
+    auto stored = nlohmann::json::parse(slurp(dir / "rep" / "compare" / "compare.json"));
+    for (auto& s : stored["stores"]) s.erase("values");
+    EXPECT_EQ(stored["stores"][1]["stats"], nlohmann::json::parse(cmp.out)["stores"][1]["stats"]);
+    EXPECT_EQ(stored["stores"][1]["paired"],
+              nlohmann::json::parse(cmp.out)["stores"][1]["paired"]);
 }
