@@ -64,7 +64,7 @@ std::string toml_text(const toml::node& node) {
 std::string name_part(const std::string& text) {
     std::string s;
     for (const char c : text) {
-        if (c == '"') continue;
+        if (c == '"' || c == '[' || c == ']' || c == ' ') continue;
         const bool ok = std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-' ||
                         c == '_';
         s += ok ? c : '-';
@@ -113,17 +113,23 @@ public:
         }
     }
 
+    /// \throws engine::ConfigError "<where>: <key>: unknown key" (or why a key was retired).
+    static void refuse_unknown(const std::string& key, const std::string& where) {
+        if (engine::is_config_key(key)) return;
+        engine::Config scratch;
+        engine::apply_setting(scratch, key, "0", where);  // throws, naming the key
+    }
+
     Settings settings(const toml::node& node, const std::string& where) const {
         const auto* table = node.as_table();
-        if (table == nullptr) fail(where + ": expected a table of config keys");
+        if (table == nullptr) throw engine::ConfigError(where + ": expected a table of config keys");
         std::vector<std::pair<std::string, const toml::node*>> flat;
         flatten(*table, "", flat);
         Settings out;
         for (const auto& [key, value] : flat) {
-            if (!engine::is_config_key(key)) fail(where.substr(path_.size() + 2) + ": " + key +
-                                                  ": unknown key");
+            refuse_unknown(key, where);
             const std::string text = toml_text(*value);
-            if (text.empty()) fail(where.substr(path_.size() + 2) + ": " + key + ": bad value");
+            if (text.empty()) throw engine::ConfigError(where + ": " + key + ": bad value");
             out.emplace_back(key, text);
         }
         return out;
@@ -163,6 +169,8 @@ public:
         return (fs::path(path_).parent_path() / p).lexically_normal().string();
     }
 
+    [[nodiscard]] const std::string& path() const { return path_; }
+
 private:
     std::string path_;
 };
@@ -175,7 +183,7 @@ std::vector<Settings> expand_grid(const Reader& reader, const toml::table& grid,
     flatten(grid, "", flat);
     if (flat.empty()) reader.fail(where + ": grid: empty");
     for (const auto& [key, node] : flat) {
-        if (!engine::is_config_key(key)) reader.fail(where + ": grid: " + key + ": unknown key");
+        Reader::refuse_unknown(key, reader.path() + ": " + where + ": grid");
         const auto* values = node->as_array();
         if (values == nullptr || values->empty())
             reader.fail(where + ": grid: " + key + ": expected a non-empty array of values");

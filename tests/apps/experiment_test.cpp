@@ -211,6 +211,10 @@ TEST(ExperimentTest, bad_keys_are_refused_before_any_work) {
         {"[[variant]]\nname = \"a\"\n[[variant]]\nname = \"a\"\n", "used twice"},
         {"", "no [[variant]]"},
         {"[[variant]]\nname = \"a\"\nset = {\"sh.degree\" = \"high\"}\n", "sh.degree"},
+        {"[[variant]]\nname = \"a\"\nset = {\"convex.refine_cap\" = 1}\n",
+         "variant 'a': convex.refine_cap: retired"},
+        {"[[variant]]\nname = \"a\"\nset = 3\n", "variant 'a': expected a table"},
+        {"[[variant]]\nname = \"a\"\nset = {\"run.threads\" = 1}\n", "run.threads"},
     };
     int k = 0;
     for (const auto& c : cases) {
