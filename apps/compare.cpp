@@ -156,6 +156,14 @@ std::string tsv_number(double v) {
     return buf;
 }
 
+/// One TSV row of `cells` onto `out`.
+void append_row(std::string& out, const std::vector<std::string>& cells) {
+    for (size_t k = 0; k < cells.size(); ++k) {
+        out.append(cells[k]);
+        out.push_back(k + 1 < cells.size() ? '\t' : '\n');
+    }
+}
+
 }  // namespace
 
 bool higher_is_better(const std::string& metric) {
@@ -296,18 +304,16 @@ bool write_comparison(const Comparison& c, const std::string& dir) {
     for (const auto& s : c.stores)
         for (const auto& m : c.metrics) {
             const auto& st = s.stats.at(m);
-            table += s.name + "\t" + s.path + "\t" + m + "\t" +
-                     (higher_is_better(m) ? "higher" : "lower") + "\t" +
-                     std::to_string(s.objects) + "\t" + std::to_string(s.done) + "\t" +
-                     std::to_string(s.failed) + "\t" + std::to_string(st.count) + "\t" +
-                     tsv_number(st.median) + "\t" + tsv_number(st.p90) + "\t" + tsv_number(st.max);
             const auto it = s.paired.find(m);
-            if (it != s.paired.end())
-                table += "\t" + std::to_string(it->second.wins) + "\t" +
-                         std::to_string(it->second.losses) + "\t" + std::to_string(it->second.ties);
-            else
-                table += "\t\t\t";
-            table += "\n";
+            const bool paired_here = it != s.paired.end();
+            const std::vector<std::string> cells{
+                s.name, s.path, m, higher_is_better(m) ? "higher" : "lower",
+                std::to_string(s.objects), std::to_string(s.done), std::to_string(s.failed),
+                std::to_string(st.count), tsv_number(st.median), tsv_number(st.p90),
+                tsv_number(st.max), paired_here ? std::to_string(it->second.wins) : "",
+                paired_here ? std::to_string(it->second.losses) : "",
+                paired_here ? std::to_string(it->second.ties) : ""};
+            append_row(table, cells);
             if (it == s.paired.end()) continue;
             const auto& base = std::find_if(c.stores.begin(), c.stores.end(), [&](const auto& b) {
                                    return b.name == c.baseline;
@@ -317,9 +323,8 @@ bool write_comparison(const Comparison& c, const std::string& dir) {
             for (const auto& [id, v] : mine->second) {
                 const auto b = base.find(id);
                 if (b == base.end()) continue;
-                paired += s.name + "\t" + c.baseline + "\t" + m + "\t" + id + "\t" +
-                          tsv_number(b->second) + "\t" + tsv_number(v) + "\t" +
-                          tsv_number(v - b->second) + "\n";
+                append_row(paired, {s.name, c.baseline, m, id, tsv_number(b->second),
+                                    tsv_number(v), tsv_number(v - b->second)});
             }
         }
     write_text(out / "compare.tsv", table);

@@ -215,9 +215,10 @@ Experiment load_experiment(const std::string& path) {
     Experiment e;
     e.path = path;
     const Reader reader(path);
-    std::ifstream in(path);
-    if (!in) throw engine::IoError(path + ": cannot read the experiment file");
-    const std::string text{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+    std::ifstream file(path);
+    if (!file) throw engine::IoError(path + ": cannot read the experiment file");
+    const std::string text{std::istreambuf_iterator<char>(file),
+                           std::istreambuf_iterator<char>()};
     toml::table table;
     try {
         table = toml::parse(text, path);

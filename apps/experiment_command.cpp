@@ -41,13 +41,34 @@ std::unordered_set<std::string> in_every_store(const std::vector<VariantStore>& 
     return ids;
 }
 
+/// `text` as one word of a POSIX shell command line.
+std::string shell_word(const std::string& text) {
+    const bool plain = !text.empty() && text.find_first_not_of(
+                                            "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz"
+                                            "0123456789_./-=+,:") == std::string::npos;
+    if (plain) return text;
+    std::string q(1, '\'');
+    for (const char c : text) {
+        if (c == '\'') q.append("'\\''");
+        else q.push_back(c);
+    }
+    q.push_back('\'');
+    return q;
+}
+
+/// The `voxsphere run` command that makes the store of variant `v`.
 std::string command_line(const Experiment& e, const ExperimentVariant& v,
                          const std::vector<std::string>& inputs, const std::string& store) {
-    std::string s = "voxsphere run";
-    for (const auto& i : inputs) s += " " + i;
-    s += " --out " + store;
-    if (!e.config_file.empty()) s += " --config " + e.config_file;
-    for (const auto& a : set_arguments(e, v)) s += a == "--set" ? " --set" : " '" + a + "'";
+    std::vector<std::string> words{"voxsphere", "run"};
+    words.insert(words.end(), inputs.begin(), inputs.end());
+    words.insert(words.end(), {"--out", store});
+    if (!e.config_file.empty()) words.insert(words.end(), {"--config", e.config_file});
+    for (const auto& a : set_arguments(e, v)) words.push_back(a);
+    std::string s;
+    for (const auto& w : words) {
+        if (!s.empty()) s.push_back(' ');
+        s.append(shell_word(w));
+    }
     return s;
 }
 
