@@ -106,7 +106,10 @@ TEST(ExperimentTest, three_variants_on_the_phantoms_equal_run_with_their_setting
         EXPECT_EQ(config.run.variant, v);
         EXPECT_EQ(config.sh.degree, 8);
     }
-    EXPECT_NE(r.out.find("area/"), std::string::npos) << "progress names variant and object";
+    // The progress lines (at least the last one) name the variant and the object.
+    const std::regex last(
+        "last (harmonic|area|length_weight-2\\.0)/(ellipsoid|cube_concavity|bar)");
+    EXPECT_TRUE(std::regex_search(r.out, last)) << r.out;
     // The "area" variant's store is the one `run` makes with its settings (at another
     // thread count).
     const std::string ref = (dir / "run_area.h5").string();
