@@ -106,6 +106,7 @@ int experiment_command(const ExperimentRequest& request) {
     Progress file_progress(false, true);  // the pairs' progress is `progress`
     std::vector<VariantStore> stores(e.variants.size());
     std::string error;
+    bool started = false;  // the graph ran: what it committed is kept
     engine::RunSummary summary;
     try {
         for (size_t i = 0; i < stores.size(); ++i) {
@@ -115,6 +116,11 @@ int experiment_command(const ExperimentRequest& request) {
             s.toml = engine::to_toml(config);
             s.hash = io::config_hash(engine::to_toml(results_config(config)));
             s.lock = std::make_unique<io::StoreLock>(s.path);
+            if (!request.overwrite && fs::exists(s.path) &&
+                io::StoreReader(s.path).config_hash() != s.hash)
+                throw engine::IoError(s.path + ": holds results of another config than variant '" +
+                                      e.variants[i].name + "' of " + request.file +
+                                      ": use --overwrite to replace the stores or another --out");
             io::prepare_store(s.path, s.toml, s.hash, request.overwrite, config.run.fsync);
             s.store = std::make_unique<io::RunStore>(s.path, s.toml, s.hash, config.run.fsync);
         }
@@ -164,18 +170,20 @@ int experiment_command(const ExperimentRequest& request) {
         options.threads = first.run.threads;
         options.max_in_flight = first.run.max_in_flight;
         options.memory_limit_bytes = first.run.memory_limit_mib * 1024 * 1024;
+        started = true;
         summary = engine::run_objects(callbacks, options);
         progress.set_total(emitted, true);
         for (auto& s : stores) s.store->finish();
     } catch (const std::exception& ex) {
         error = ex.what();
     }
-    progress.finish();
+    if (started) progress.finish();
     if (!error.empty()) {
         std::fprintf(stderr, "voxsphere: %s\n", error.c_str());
-        std::fprintf(stderr, "voxsphere: %s: the objects finished so far are kept; run the same "
-                             "command again to complete the experiment\n",
-                     request.out_dir.c_str());
+        if (started)
+            std::fprintf(stderr, "voxsphere: %s: the objects finished so far are kept; run the "
+                                 "same command again to complete the experiment\n",
+                         request.out_dir.c_str());
         return kExitError;
     }
     int64_t failed_total = 0, done_total = 0;

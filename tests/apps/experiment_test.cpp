@@ -133,6 +133,17 @@ TEST(ExperimentTest, three_variants_on_the_phantoms_equal_run_with_their_setting
     EXPECT_EQ(again.out.find("(3 computed now)"), std::string::npos) << again.out;
     EXPECT_NE(again.out.find("(0 computed now)"), std::string::npos) << again.out;
 
+    // A changed variant is refused, naming it, before any work.
+    std::string changed = kThreeVariants;
+    changed.replace(changed.find("max_iterations = 300"), 20, "max_iterations = 301");
+    write_file(dir / "changed.toml", changed);
+    const auto refused = voxsphere_cmd("experiment " + (dir / "changed.toml").string() +
+                                       " --out " + (dir / "out").string());
+    EXPECT_EQ(refused.code, 1) << refused.out;
+    EXPECT_NE(refused.out.find("variant 'area'"), std::string::npos) << refused.out;
+    EXPECT_NE(refused.out.find("--overwrite"), std::string::npos) << refused.out;
+    EXPECT_EQ(std::count(refused.out.begin(), refused.out.end(), '\n'), 1) << refused.out;
+
     // compare: its figures are the stores' inspect --json values.
     std::string stores;
     for (const char* v : {"harmonic", "area", "length_weight-2.0"})
