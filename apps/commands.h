@@ -47,6 +47,30 @@ struct RunRequest {
 /// (io/run_store.h); `overwrite` replaces it.
 int run_command(const RunRequest& request);
 
+struct ExperimentRequest {
+    std::string file;                 ///< the experiment file (apps/experiment.h)
+    std::vector<std::string> inputs;  ///< empty: the file's `inputs`
+    std::string out_dir;              ///< DIR: DIR/<variant>.h5
+    int32_t threads = -1;             ///< −1: the config's run.threads
+    bool overwrite = false;
+    bool quiet = false;
+};
+/// `voxsphere experiment FILE [INPUT...] --out DIR`: every variant over the same objects into
+/// DIR/<variant>.h5, one task graph over (object, variant) pairs; resumable like `run` (each
+/// store is the one `run` makes with the variant's config). Returns an ExitCode.
+int experiment_command(const ExperimentRequest& request);
+
+struct CompareRequest {
+    std::vector<std::string> stores;
+    std::string baseline;              ///< a variant's name (or store path); "" = the first
+    std::vector<std::string> metrics;  ///< `inspect --json` fields; empty: the defaults
+    bool json = false;
+    std::string out_dir;               ///< "" = no TSV and pictures
+    bool quiet = false;
+};
+/// `voxsphere compare STORE... [--baseline NAME] [--metrics …] [--json] [--out-dir DIR]`.
+int compare_command(const CompareRequest& request);
+
 /// `voxsphere demo`: writes the phantoms to DIR/phantoms/<id>.nii.gz, runs them into
 /// DIR/demo.h5, prints the metrics table and (unless !report) writes the run's HTML report to
 /// DIR/report/index.html (report_command) and prints its path.
@@ -108,14 +132,20 @@ int stats_command(const StatsRequest& request);
 
 struct ReportRequest {
     std::string store, out_dir;
+    /// More stores of the same objects: the report adds a comparison section of `store` and
+    /// these (apps/compare.h) with `store` as the baseline unless `baseline` names another.
+    std::vector<std::string> compare;
+    std::string baseline;
     std::vector<std::string> ids;  ///< empty: every object
     int32_t level = 4;             ///< icosphere level of the reconstructions shown
     bool initial_map = true;       ///< also draw the harmonic map when the stored map is not it
     bool view3d = true;            ///< the interactive 3D view (three.js), when three.js is there
     bool quiet = false;
 };
-/// `voxsphere report STORE --out DIR [--ids A,B]`: DIR/index.html with the run's table and the
-/// pictures of every object (scripts/report.py, matplotlib); prints the page's path.
+/// `voxsphere report STORE [STORE...] --out DIR [--ids A,B]`: DIR/index.html with the run's
+/// table and the pictures of every object of the first store (scripts/report.py, matplotlib),
+/// and with several stores a comparison section (DIR/compare/, as `compare --out-dir` writes
+/// it); prints the page's path.
 int report_command(const ReportRequest& request);
 
 /// Degrees of the reconstructions shown for an object fitted up to `fitted`: 5, 10, 20, or

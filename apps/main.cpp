@@ -124,6 +124,43 @@ int main(int argc, char** argv) {
     add_config_options(run_cmd, run_cfg);
     run_cmd->footer(kExitCodes);
 
+    apps::ExperimentRequest experiment;
+    auto* experiment_cmd = app.add_subcommand(
+        "experiment", "Run every variant of an experiment file (configs/experiments/) over the "
+                      "same objects into DIR/<variant>.h5 (resumable)");
+    experiment_cmd->add_option("file", experiment.file, "Experiment file (TOML)")->required();
+    experiment_cmd->add_option("inputs", experiment.inputs,
+                               "Image files, folders or CSV manifests (default: the file's "
+                               "inputs)");
+    experiment_cmd->add_option("--out,-o", experiment.out_dir, "Output folder")->required();
+    experiment_cmd->add_option("--threads", experiment.threads, "Worker threads (0 = all cores)")
+        ->check(CLI::Range(0, 4096));
+    experiment_cmd->add_flag("--overwrite", experiment.overwrite,
+                             "Replace the variants' stores (else they are resumed; a store of "
+                             "another config is refused)");
+    experiment_cmd->footer(kExitCodes);
+
+    apps::CompareRequest compare;
+    auto* compare_cmd = app.add_subcommand(
+        "compare", "Compare stores of the same objects (an experiment's variants): per-variant "
+                   "statistics and per-object wins and losses against a baseline");
+    compare_cmd->add_option("stores", compare.stores, "HDF5 stores (the first is the default "
+                                                      "baseline)")
+        ->required();
+    compare_cmd->add_option("--baseline", compare.baseline,
+                            "The baseline: a store's variant name (file name without .h5) or "
+                            "path");
+    compare_cmd->add_option("--metrics", compare.metrics,
+                            "inspect --json fields to compare, e.g. --metrics "
+                            "flips,area_distortion (default: flips, D_A, D_L, the fit RMS at "
+                            "each error degree, seconds, iterations)")
+        ->delimiter(',');
+    compare_cmd->add_flag("--json", compare.json, "One JSON object");
+    compare_cmd->add_option("--out-dir", compare.out_dir,
+                            "Write compare.tsv, paired.tsv and the pictures (box plots, D_A "
+                            "against the RMS) here");
+    compare_cmd->footer(kExitCodes);
+
     std::string demo_dir = "voxsphere-demo";
     auto* demo_cmd = app.add_subcommand(
         "demo", "Run the built-in phantoms (ellipsoid, cube_concavity, bar, bent_bar, "
@@ -274,8 +311,15 @@ int main(int argc, char** argv) {
 
     apps::ReportRequest report;
     auto* report_cmd = app.add_subcommand(
-        "report", "HTML report of a store: the run's table, maps, area plots, reconstructions");
-    report_cmd->add_option("store", report.store, "HDF5 store")->required();
+        "report", "HTML report of a store: the run's table, maps, area plots, reconstructions; "
+                  "with several stores also their comparison");
+    std::vector<std::string> report_stores;
+    report_cmd->add_option("stores", report_stores,
+                           "HDF5 store; more stores of the same objects add a comparison "
+                           "section (as voxsphere compare)")
+        ->required();
+    report_cmd->add_option("--baseline", report.baseline,
+                           "Baseline of the comparison (default: the first store)");
     report_cmd->add_option("--out,-o", report.out_dir, "Output folder (index.html, img/)")
         ->required();
     report_cmd->add_option("--ids", report.ids, "Only these objects, e.g. --ids a,b")
@@ -311,6 +355,14 @@ int main(int argc, char** argv) {
             run.mpi = &mpi;
             return apps::run_command(run);
         }
+        if (*experiment_cmd) {
+            experiment.quiet = quiet;
+            return apps::experiment_command(experiment);
+        }
+        if (*compare_cmd) {
+            compare.quiet = quiet;
+            return apps::compare_command(compare);
+        }
         if (*demo_cmd && demo_generate > 0)
             return apps::generate_command(demo_dir, demo_generate, demo_seed, demo_vertices[0],
                                           demo_vertices[1], quiet);
@@ -328,6 +380,8 @@ int main(int argc, char** argv) {
         }
         if (*report_cmd) {
             report.quiet = quiet;
+            report.store = report_stores.front();
+            report.compare.assign(report_stores.begin() + 1, report_stores.end());
             return apps::report_command(report);
         }
         if (*stats_cmd) return apps::stats_command(stats);
