@@ -35,7 +35,11 @@ MapEvaluation evaluate_map(const std::string& surface_path, const std::string& s
     e.triangles = static_cast<int64_t>(surface.triangles.size() / 3);
     for (const double v : surface.vertices)
         if (!std::isfinite(v)) throw engine::InvalidInput(surface_path + ": a non-finite point");
-    (void)stages::check_sphere_topology(surface.triangles, static_cast<int32_t>(nv));
+    try {
+        (void)stages::check_sphere_topology(surface.triangles, static_cast<int32_t>(nv));
+    } catch (const engine::TopologyError& t) {
+        throw engine::TopologyError(surface_path + ": " + t.what());
+    }
     // The map's points as unit vectors; how far the file's points were from the sphere.
     e.sphere = sphere.vertices;
     for (size_t i = 0; i < nv; ++i) {

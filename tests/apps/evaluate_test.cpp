@@ -129,6 +129,18 @@ TEST(EvaluateTest, mismatched_or_broken_inputs_fail_with_one_line_naming_the_fil
         EXPECT_NE(r.out.find(bad), std::string::npos) << r.out;
         EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1) << r.out;
     }
+    // A surface that is not one closed genus-0 manifold (two tetrahedra): the topology check's
+    // reason, naming the surface's file.
+    const std::vector<double> two{0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1,
+                                  5, 0, 0, 6, 0, 0, 5, 1, 0, 5, 0, 1};
+    const std::vector<int32_t> faces{0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3,
+                                     4, 6, 5, 4, 5, 7, 4, 7, 6, 5, 6, 7};
+    const auto tetras = (dir / "tetras.vtk").string();
+    voxsphere::io::write_mesh(tetras, voxsphere::io::MeshFormat::vtk, two, faces);
+    const auto r = run("evaluate " + tetras + " " + tetras);
+    EXPECT_EQ(r.code, 1);
+    EXPECT_NE(r.out.find(tetras + ": "), std::string::npos) << r.out;
+    EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1) << r.out;
 }
 
 TEST(EvaluateTest, exported_vtk_reads_back_through_debians_vtk) {
