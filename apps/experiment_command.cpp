@@ -193,8 +193,8 @@ int experiment_command(const ExperimentRequest& request) {
     for (size_t i = 0; i < stores.size(); ++i) {
         int64_t done = 0, failed = 0;
         try {
-            for (const auto& row : io::StoreReader(stores[i].path).index())
-                ++(row.status == "done" ? done : failed);
+            const io::StoreReader reader(stores[i].path);  // index() refers into it
+            for (const auto& row : reader.index()) ++(row.status == "done" ? done : failed);
         } catch (const std::exception& ex) {
             std::fprintf(stderr, "voxsphere: %s\n", ex.what());
             return kExitError;
