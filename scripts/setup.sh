@@ -13,7 +13,7 @@ PACKAGES=(
   nlohmann-json3-dev libfaiss-dev
   libopenmpi-dev openmpi-bin
   python3-numpy python3-h5py python3-matplotlib python3-vtk9
-  pybind11-dev python3-pybind11 python3-pytest python3-pandas python3-nibabel
+  python3-dev pybind11-dev python3-pybind11 python3-pytest python3-pandas python3-nibabel
   clang-14 libclang-rt-14-dev
   chromium
 )
