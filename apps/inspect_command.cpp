@@ -9,12 +9,6 @@
 
 namespace voxsphere::apps {
 
-namespace {
-
-nlohmann::json number(double v) { return json_number(v); }
-
-}  // namespace
-
 nlohmann::json json_number(double v) {
     return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json();
 }
@@ -63,12 +57,12 @@ nlohmann::json row_json(const io::IndexRow& r,
         j["optimize_free_iterations"] = o.free_iterations;
         j["optimize_untangle_iterations"] = o.untangle_iterations;
         j["optimize_area_bound_iterations"] = o.area_bound_iterations;
-        j["optimize_seconds"] = number(o.seconds);
+        j["optimize_seconds"] = json_number(o.seconds);
         j["initial_flips"] = o.before.flips;
-        j["initial_area_distortion"] = number(o.before.area_distortion);
-        j["initial_area_ratio_min"] = number(o.before.area_ratio_min);
-        j["initial_area_ratio_max"] = number(o.before.area_ratio_max);
-        j["initial_length_distortion"] = number(o.before.length_distortion);
+        j["initial_area_distortion"] = json_number(o.before.area_distortion);
+        j["initial_area_ratio_min"] = json_number(o.before.area_ratio_min);
+        j["initial_area_ratio_max"] = json_number(o.before.area_ratio_max);
+        j["initial_length_distortion"] = json_number(o.before.length_distortion);
     }
     const auto& c = r.clusters;
     if (c.ran) {
@@ -84,12 +78,12 @@ nlohmann::json row_json(const io::IndexRow& r,
         j["cluster_reembedded"] = c.reembedded;
         j["cluster_resolved"] = c.resolved;
         j["cluster_relaxed"] = c.relaxed;
-        j["cluster_area_ratio_min_before"] = number(c.area_ratio_min_before);
-        j["cluster_area_ratio_min_after"] = number(c.area_ratio_min_after);
-        j["cluster_area_ratio_max_before"] = number(c.area_ratio_max_before);
-        j["cluster_area_ratio_max_after"] = number(c.area_ratio_max_after);
-        j["cluster_uniform_edge_length"] = number(c.uniform_edge_length);
-        j["cluster_edge_length"] = number(c.cluster_edge_length);
+        j["cluster_area_ratio_min_before"] = json_number(c.area_ratio_min_before);
+        j["cluster_area_ratio_min_after"] = json_number(c.area_ratio_min_after);
+        j["cluster_area_ratio_max_before"] = json_number(c.area_ratio_max_before);
+        j["cluster_area_ratio_max_after"] = json_number(c.area_ratio_max_after);
+        j["cluster_uniform_edge_length"] = json_number(c.uniform_edge_length);
+        j["cluster_edge_length"] = json_number(c.cluster_edge_length);
     }
     if (!r.method_reason.empty()) j["method_reason"] = r.method_reason;
     const auto& h = r.hierarchy;
@@ -98,7 +92,7 @@ nlohmann::json row_json(const io::IndexRow& r,
         j["hierarchy_cluster_vertices"] = h.cluster_vertices;
         j["hierarchy_clusters_left"] = h.clusters_left;
         j["hierarchy_refused"] = h.refused;
-        j["hierarchy_build_seconds"] = number(h.build_seconds);
+        j["hierarchy_build_seconds"] = json_number(h.build_seconds);
         j["hierarchy_vertices"] = r.hierarchy_vertices;
         j["hierarchy_flips_inserted"] = r.hierarchy_flips_inserted;
         j["hierarchy_flips"] = r.hierarchy_flips;
@@ -108,12 +102,12 @@ nlohmann::json row_json(const io::IndexRow& r,
     }
     const auto& e = r.extract;
     j["voxels"] = e.object_voxels;
-    j["voxel_volume"] = number(e.voxel_volume);
+    j["voxel_volume"] = json_number(e.voxel_volume);
     j["components"] = e.components;
     j["removed_voxels"] = e.removed_voxels;
     j["cavities"] = e.cavities;
     j["filled_voxels"] = e.filled_voxels;
-    j["seconds"] = number(r.total_seconds);
+    j["seconds"] = json_number(r.total_seconds);
     j["north"] = r.north;
     j["south"] = r.south;
     j["split_vertices"] = r.split_vertices;
@@ -127,9 +121,9 @@ nlohmann::json row_json(const io::IndexRow& r,
         j["kernel_early_removed"] = k.early_removed;
         j["radial_flips"] = k.radial_flips;
         j["radial_repaired_vertices"] = k.repaired_vertices;
-        j["kernel_centre"] = {number(k.centre[0]), number(k.centre[1]), number(k.centre[2])};
-        j["kernel_centre_index"] = {number(k.centre_index[0]), number(k.centre_index[1]),
-                                    number(k.centre_index[2])};
+        j["kernel_centre"] = {json_number(k.centre[0]), json_number(k.centre[1]), json_number(k.centre[2])};
+        j["kernel_centre_index"] = {json_number(k.centre_index[0]), json_number(k.centre_index[1]),
+                                    json_number(k.centre_index[2])};
     }
     if (const auto& p = r.repair; p.ran) {  // topology repair (issue #9)
         j["repair_mode"] = p.mode;
@@ -142,20 +136,20 @@ nlohmann::json row_json(const io::IndexRow& r,
         j["repair_voxels_removed"] = p.voxels_removed;
         j["repair_pieces"] = p.pieces;
         j["repair_pinches_left"] = p.pinches_left;
-        j["repair_dice"] = number(p.dice);
-        j["repair_changed_fraction"] = number(p.changed_fraction);
-        j["repair_seconds"] = number(p.seconds);
+        j["repair_dice"] = json_number(p.dice);
+        j["repair_changed_fraction"] = json_number(p.changed_fraction);
+        j["repair_seconds"] = json_number(p.seconds);
     }
     for (const auto& rec : r.reconstruction) {
         const std::string d = std::to_string(rec.degree);
-        j["reconstruction_rms_L" + d] = number(rec.rms);
-        j["reconstruction_max_L" + d] = number(rec.max);
-        j["reconstruction_rms_voxels_L" + d] = number(rec.rms_voxels);
-        j["reconstruction_max_voxels_L" + d] = number(rec.max_voxels);
-        j["volume_rel_error_L" + d] = number(rec.volume_rel_error);
-        j["mesh_volume_L" + d] = number(rec.mesh_volume);
-        j["mesh_area_L" + d] = number(rec.mesh_area);
-        j["mesh_volume_rel_error_L" + d] = number(rec.mesh_volume_rel_error);
+        j["reconstruction_rms_L" + d] = json_number(rec.rms);
+        j["reconstruction_max_L" + d] = json_number(rec.max);
+        j["reconstruction_rms_voxels_L" + d] = json_number(rec.rms_voxels);
+        j["reconstruction_max_voxels_L" + d] = json_number(rec.max_voxels);
+        j["volume_rel_error_L" + d] = json_number(rec.volume_rel_error);
+        j["mesh_volume_L" + d] = json_number(rec.mesh_volume);
+        j["mesh_area_L" + d] = json_number(rec.mesh_area);
+        j["mesh_volume_rel_error_L" + d] = json_number(rec.mesh_volume_rel_error);
     }
     nlohmann::json stage_seconds = nlohmann::json::object();
     // A stage that ran more than once (auto's candidates, its retry) counts with its sum.
@@ -167,7 +161,7 @@ nlohmann::json row_json(const io::IndexRow& r,
         const std::string name = rep == &r.latitude_report ? "latitude" : "longitude";
         j[name + "_solver"] = rep->solver;
         j[name + "_iterations"] = rep->iterations;
-        j[name + "_residual"] = number(rep->residual);
+        j[name + "_residual"] = json_number(rep->residual);
     }
     return j;
 }
