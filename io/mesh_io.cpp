@@ -483,6 +483,7 @@ MeshData read_vtk(const std::string& path, const std::string& data) {
                                       {static_cast<int32_t>(poly[0]), static_cast<int32_t>(poly[k]),
                                        static_cast<int32_t>(poly[k + 1])});
         };
+        if (n == 0) return;  // an empty legacy section (5.x always has ≥ 1 offset)
         std::string_view word = tok.next();
         if (word == "OFFSETS") {  // file version 5.x
             tok.next();  // the offsets' type

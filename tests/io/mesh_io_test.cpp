@@ -178,12 +178,13 @@ TEST(MeshIoTest, vtk_round_trip_is_exact) {
 
 TEST(MeshIoTest, reads_legacy_and_5_1_vtk_of_other_tools) {
     // Version 3.0 as SPHARM-PDM writes it (float points, several per line), with a VERTICES
-    // section, a quad (a fan of two triangles) and point data after the cells.
+    // section, an empty LINES section, a quad (a fan of two triangles) and point data after the
+    // cells.
     const auto legacy = temp_dir() / "legacy.vtk";
     write_text(legacy,
                "# vtk DataFile Version 3.0\nvtk output\nASCII\nDATASET POLYDATA\n"
                "POINTS 5 float\n0 0 0 1 0 0 1 1 0\n0 1 0 0.5 0.5 1\n"
-               "VERTICES 1 2\n1 4\n"
+               "VERTICES 1 2\n1 4\nLINES 0 0\n"
                "POLYGONS 2 9\n4 0 1 2 3\n3 0 1 4\n"
                "POINT_DATA 5\nSCALARS s float\nLOOKUP_TABLE default\n1 2 3 4 5\n");
     const MeshData a = read_mesh(legacy.string());
