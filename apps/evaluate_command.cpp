@@ -53,12 +53,13 @@ MapEvaluation evaluate_map(const std::string& surface_path, const std::string& s
     }
     // Our metrics count a flip against outward triangles: inward ones (a negative volume) are
     // reversed in both meshes, which share them.
-    if (stages::mesh_volume(surface.vertices, surface.triangles) < 0.0) {
+    e.volume = stages::mesh_volume(surface.vertices, surface.triangles);
+    if (e.volume < 0.0) {
         e.reversed = true;
+        e.volume = -e.volume;
         for (size_t t = 0; t < surface.triangles.size(); t += 3)
             std::swap(surface.triangles[t + 1], surface.triangles[t + 2]);
     }
-    e.volume = stages::mesh_volume(surface.vertices, surface.triangles);
     e.metrics = stages::compute_map_metrics(surface.vertices, surface.triangles, e.sphere);
     // The fit as the pipeline's sh_fit stage makes it: degree capped at sqrt(#V) − 1, the
     // default regularization.
