@@ -158,8 +158,6 @@ struct MapEvaluation {
     bool reversed = false;              ///< the triangles were inward and were reversed
     double max_radius_deviation = 0.0;  ///< max | ‖u‖ − 1 | of the file's sphere points
     double volume = 0.0;                ///< of the surface
-    std::vector<double> sphere;         ///< #V×3 unit vectors
-    std::vector<int32_t> surface_triangles;  ///< #F×3, outward
     engine::MapMetrics metrics;
     int32_t degree = 0;                 ///< of the SH fit
     engine::ReconstructionError error;  ///< of the fit at its degree (volume: vs the surface's)

@@ -41,9 +41,9 @@ MapEvaluation evaluate_map(const std::string& surface_path, const std::string& s
         throw engine::TopologyError(surface_path + ": " + t.what());
     }
     // The map's points as unit vectors; how far the file's points were from the sphere.
-    e.sphere = sphere.vertices;
+    std::vector<double> unit = sphere.vertices;
     for (size_t i = 0; i < nv; ++i) {
-        double* u = &e.sphere[3 * i];
+        double* u = &unit[3 * i];
         const double n = std::sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
         if (!(n > 0.0) || !std::isfinite(n))
             throw engine::InvalidInput(sphere_path + ": point " + std::to_string(i) +
@@ -60,18 +60,17 @@ MapEvaluation evaluate_map(const std::string& surface_path, const std::string& s
         for (size_t t = 0; t < surface.triangles.size(); t += 3)
             std::swap(surface.triangles[t + 1], surface.triangles[t + 2]);
     }
-    e.metrics = stages::compute_map_metrics(surface.vertices, surface.triangles, e.sphere);
+    e.metrics = stages::compute_map_metrics(surface.vertices, surface.triangles, unit);
     // The fit as the pipeline's sh_fit stage makes it: degree capped at sqrt(#V) − 1, the
     // default regularization.
     const auto max_degree = static_cast<int32_t>(std::floor(std::sqrt(static_cast<double>(nv)))) - 1;
     stages::ShFitOptions o;
     o.degree = std::max(0, std::min(degree < 0 ? engine::Config{}.sh.degree : degree, max_degree));
     o.regularization = engine::Config{}.sh.regularization;
-    const auto fit = stages::fit_sh(e.sphere, surface.vertices, o);
+    const auto fit = stages::fit_sh(unit, surface.vertices, o);
     e.degree = fit.degree;
-    e.error = stages::reconstruction_error(surface.vertices, surface.triangles, e.sphere,
+    e.error = stages::reconstruction_error(surface.vertices, surface.triangles, unit,
                                            fit.coefficients, fit.degree, fit.degree, 1.0, e.volume);
-    e.surface_triangles = std::move(surface.triangles);
     return e;
 }
 
