@@ -61,11 +61,10 @@ MapEvaluation evaluate_map(const std::string& surface_path, const std::string& s
             std::swap(surface.triangles[t + 1], surface.triangles[t + 2]);
     }
     e.metrics = stages::compute_map_metrics(surface.vertices, surface.triangles, unit);
-    // The fit as the pipeline's sh_fit stage makes it: degree capped at sqrt(#V) − 1, the
-    // default regularization.
-    const auto max_degree = static_cast<int32_t>(std::floor(std::sqrt(static_cast<double>(nv)))) - 1;
+    // The fit as the pipeline's sh_fit stage makes it: its degree cap, the default regularization.
     stages::ShFitOptions o;
-    o.degree = std::max(0, std::min(degree < 0 ? engine::Config{}.sh.degree : degree, max_degree));
+    o.degree = stages::fit_degree(static_cast<int64_t>(nv),
+                                  degree < 0 ? engine::Config{}.sh.degree : degree);
     o.regularization = engine::Config{}.sh.regularization;
     const auto fit = stages::fit_sh(unit, surface.vertices, o);
     e.degree = fit.degree;

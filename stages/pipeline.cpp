@@ -817,12 +817,8 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
                                      : " (optimization off)"));
     });
     timed(record, "sh_fit", [&] {
-        // A fit needs at least (N+1)² points: small objects get a lower degree.
-        const auto max_degree =
-            static_cast<int32_t>(std::floor(std::sqrt(static_cast<double>(surface.vertex_count())))) -
-            1;
         ShFitOptions o;
-        o.degree = std::max(0, std::min(config.sh.degree, max_degree));
+        o.degree = fit_degree(surface.vertex_count(), config.sh.degree);
         o.regularization = config.sh.regularization;
         auto fit = starshaped ? fit_starshaped(record, config, o)
                               : fit_sh(record.sphere, surface.vertices, o);

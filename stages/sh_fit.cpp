@@ -339,6 +339,12 @@ void ShBasis::evaluate(const double* u, double* out) const {
     }
 }
 
+int32_t fit_degree(int64_t points, int32_t wanted) {
+    const auto max_degree =
+        static_cast<int32_t>(std::floor(std::sqrt(static_cast<double>(points)))) - 1;
+    return std::max(0, std::min(wanted, max_degree));
+}
+
 ShFitResult fit_sh(std::span<const double> points, std::span<const double> values,
                    const ShFitOptions& options) {
     const int32_t degree = options.degree;

@@ -54,6 +54,10 @@ struct ShFitResult {
     double condition_estimate = 0.0;   ///< of the least-squares problem
 };
 
+/// The degree a fit of `points` samples gets when `wanted` is asked for: at most ⌊√P⌋ − 1, so that
+/// the (N+1)² unknowns do not outnumber the samples (a small object gets a lower degree); ≥ 0.
+[[nodiscard]] int32_t fit_degree(int64_t points, int32_t wanted);
+
 /// Least-squares fit of `values` (#P×3) at the unit vectors `points` (#P×3).
 /// \throws engine::InvalidInput if #P < sh_count(degree) or sizes disagree.
 [[nodiscard]] ShFitResult fit_sh(std::span<const double> points, std::span<const double> values,
