@@ -37,6 +37,11 @@ struct MapMetrics {
     double area_ratio_outside = kNaN;       ///< fraction of triangles with r_t ∉ [1/2, 2]
     double length_distortion = kNaN;        ///< D_L = mean |ln(ℓ_sphere/ℓ_surface')|
     double surface_area = kNaN;             ///< A (physical units²)
+    /// Sander et al. 2001 stretch of the parametrization (sphere chord triangle → surface
+    /// triangle, surface scaled to area 4π): L2 = sqrt(Σ A_t (Γ_t²+γ_t²)/2 / Σ A_t), L∞ = max Γ_t
+    /// (1 for an isometry up to scale; stages::triangle_stretch).
+    double stretch_l2 = kNaN;
+    double stretch_linf = kNaN;
 };
 
 /// Reconstruction error of the degree-L truncation of the SH expansion (DESIGN §6).
@@ -52,6 +57,13 @@ struct ReconstructionError {
     double mesh_volume = kNaN;            ///< its volume (divergence theorem)
     double mesh_area = kNaN;              ///< its surface area
     double mesh_volume_rel_error = kNaN;  ///< (mesh_volume − voxel volume) / voxel volume
+    // Held-back points: the expansion fitted on the vertices, evaluated at each triangle
+    // centroid's image normalize(u_a + u_b + u_c) and compared with the surface centroid
+    // (v_a + v_b + v_c)/3, points the fit never saw: overfitting between vertices shows here.
+    double heldback_rms = kNaN;          ///< physical units
+    double heldback_max = kNaN;          ///< physical units
+    double heldback_rms_voxels = kNaN;   ///< in voxels
+    double heldback_max_voxels = kNaN;
 };
 
 /// Wall time and memory of one stage of one object.

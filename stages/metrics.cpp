@@ -24,6 +24,9 @@ namespace {
 /// finite |ln r_t| (≈ 690) instead of a silent inf/NaN in D_A and D_L.
 constexpr double kTinyFloor = 1e-300;
 constexpr size_t kGrain = 4096;
+/// Triangle centroids evaluated at a time by the held-back error (bounds its scratch to
+/// kHeldbackBlock × 3 doubles per error degree, whatever the mesh's size).
+constexpr size_t kHeldbackBlock = size_t{1} << 15;
 
 using engine::cross;
 using engine::det3;
@@ -81,6 +84,42 @@ double spherical_triangle_area(const double* a, const double* b, const double* c
     // atan2 keeps E/2 in [0, π) when the denominator is ≤ 0 (triangles larger than a hemisphere's
     // worth of angle), where atan(num/den) would give the wrong branch.
     return 2.0 * std::atan2(numerator, denominator);
+}
+
+TriangleStretch triangle_stretch(const double* ua, const double* ub, const double* uc,
+                                 const double* qa, const double* qb, const double* qc,
+                                 double scale) {
+    const Vec3 a = engine::load(ua);
+    const Vec3 d1 = sub(engine::load(ub), a);
+    const Vec3 d2 = sub(engine::load(uc), a);
+    const Vec3 q = engine::load(qa);
+    const Vec3 e1 = sub(engine::load(qb), q);
+    const Vec3 e2 = sub(engine::load(qc), q);
+    // The domain triangle in an orthonormal frame of its plane: p_a = (0, 0), p_b = (s2, 0),
+    // p_c = (s3, t3). The Jacobian's columns are S_s = e1/s2 and S_t = (e2 − (s3/s2)·e1)/t3
+    // (Sander et al. 2001, §3), whose Gram matrix [a b; b c] has eigenvalues Γ², γ².
+    const double s2 = norm(d1);
+    const double t3 = s2 > 0.0 ? norm(cross(d1, d2)) / s2 : 0.0;
+    TriangleStretch out;
+    if (!(s2 > 0.0) || !(t3 > 0.0)) {
+        out.largest = out.mean_square = std::numeric_limits<double>::infinity();
+        return out;
+    }
+    const double s3 = dot(d2, d1) / s2;
+    Vec3 ss{}, st{};
+    for (size_t k = 0; k < 3; ++k) {
+        ss[k] = scale * e1[k] / s2;
+        st[k] = scale * (e2[k] - (s3 / s2) * e1[k]) / t3;
+    }
+    const double gss = dot(ss, ss), gst = dot(ss, st), gtt = dot(st, st);
+    // Γ² = (a + c)/2 + sqrt(((a − c)/2)² + b²) for the Gram matrix [a b; b c] of S_s, S_t: a
+    // sum of squares under the root, exact near a conformal triangle (Γ = γ), where the form
+    // sqrt((Γ² + γ²)²/4 − Γ²γ²) cancels to √ε.
+    out.largest = std::sqrt(0.5 * (gss + gtt) + std::hypot(0.5 * (gss - gtt), gst));
+    const double product = norm(cross(ss, st));  // Γγ (the area ratio)
+    out.smallest = out.largest > 0.0 ? product / out.largest : 0.0;
+    out.mean_square = 0.5 * (gss + gtt);
+    return out;
 }
 
 std::vector<double> spherical_areas(std::span<const double> sphere,
@@ -215,6 +254,30 @@ engine::MapMetrics compute_map_metrics(std::span<const double> vertices,
         });
     m.area_ratio_min = range.first;
     m.area_ratio_max = range.second;
+
+    // Stretch with the surface scaled to area 4π: Σ A_t (Γ_t² + γ_t²)/2 in the deterministic
+    // order, max Γ_t (order-free), one pass.
+    const double stretch_scale = area > 0.0 ? std::sqrt(four_pi / area) : 0.0;
+    using SumMax = std::pair<double, double>;
+    const SumMax stretch = tbb::parallel_deterministic_reduce(
+        tbb::blocked_range<size_t>(0, nf, kGrain), SumMax{0.0, 0.0},
+        [&](const tbb::blocked_range<size_t>& r, SumMax acc) {
+            for (size_t t = r.begin(); t != r.end(); ++t) {
+                const double* u = sphere.data();
+                const double* v = vertices.data();
+                const auto ia = static_cast<size_t>(3 * triangles[3 * t]);
+                const auto ib = static_cast<size_t>(3 * triangles[3 * t + 1]);
+                const auto ic = static_cast<size_t>(3 * triangles[3 * t + 2]);
+                const TriangleStretch st = triangle_stretch(u + ia, u + ib, u + ic, v + ia,
+                                                            v + ib, v + ic, stretch_scale);
+                if (surface_area[t] > 0.0) acc.first += surface_area[t] * st.mean_square;
+                acc.second = std::max(acc.second, st.largest);
+            }
+            return acc;
+        },
+        [](SumMax a, SumMax b) { return SumMax{a.first + b.first, std::max(a.second, b.second)}; });
+    m.stretch_l2 = area > 0.0 ? std::sqrt(stretch.first / area) : engine::kNaN;
+    m.stretch_linf = area > 0.0 ? stretch.second : engine::kNaN;
     surface_area = {};
     sphere_area = {};
     flipped = {};
@@ -271,6 +334,74 @@ double mesh_volume(std::span<const double> vertices, std::span<const int32_t> tr
            6.0;
 }
 
+namespace {
+
+/// The held-back fields of `out` (one entry per degree): the expansion at every triangle's
+/// centroid image normalize(u_a + u_b + u_c) against its surface centroid (v_a + v_b + v_c)/3,
+/// block by block in triangle order (deterministic sums within and across blocks).
+void heldback_errors(std::span<const double> vertices, std::span<const int32_t> triangles,
+                     std::span<const double> sphere, std::span<const double> coefficients,
+                     int32_t coefficient_degree, std::span<const int32_t> degrees,
+                     double voxel_size, std::vector<engine::ReconstructionError>& out) {
+    const size_t nf = triangles.size() / 3;
+    if (nf == 0 || degrees.empty()) return;
+    std::vector<double> sum_sq(degrees.size(), 0.0), max(degrees.size(), 0.0);
+    std::vector<double> points, targets;
+    for (size_t first = 0; first < nf; first += kHeldbackBlock) {
+        const size_t n = std::min(kHeldbackBlock, nf - first);
+        points.resize(3 * n);
+        targets.resize(3 * n);
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, n, kGrain),
+                          [&](const tbb::blocked_range<size_t>& r) {
+                              for (size_t i = r.begin(); i != r.end(); ++i) {
+                                  const size_t t = first + i;
+                                  Vec3 u{0.0, 0.0, 0.0}, v{0.0, 0.0, 0.0};
+                                  for (size_t c = 0; c < 3; ++c) {
+                                      const int64_t k = triangles[3 * t + c];
+                                      const Vec3 uk = at(sphere, k), vk = at(vertices, k);
+                                      for (size_t d = 0; d < 3; ++d) {
+                                          u[d] += uk[d];
+                                          v[d] += vk[d];
+                                      }
+                                  }
+                                  // ShBasis::evaluate normalizes the point itself.
+                                  for (size_t d = 0; d < 3; ++d) {
+                                      points[3 * i + d] = u[d];
+                                      targets[3 * i + d] = v[d] / 3.0;
+                                  }
+                              }
+                          });
+        const auto recs = evaluate_sh_truncations(coefficients, coefficient_degree, degrees, points);
+        for (size_t k = 0; k < degrees.size(); ++k) {
+            const std::span<const double> rec(recs[k]), target(targets);
+            auto dist = [&](size_t i) {
+                return norm(sub(at(rec, static_cast<int64_t>(i)), at(target, static_cast<int64_t>(i))));
+            };
+            sum_sq[k] += deterministic_sum(n, [&](size_t i) {
+                const double d = dist(i);
+                return d * d;
+            });
+            max[k] = std::max(max[k], tbb::parallel_reduce(
+                                          tbb::blocked_range<size_t>(0, n, kGrain), 0.0,
+                                          [&](const tbb::blocked_range<size_t>& r, double acc) {
+                                              for (size_t i = r.begin(); i != r.end(); ++i)
+                                                  acc = std::max(acc, dist(i));
+                                              return acc;
+                                          },
+                                          [](double a, double b) { return std::max(a, b); }));
+        }
+    }
+    for (size_t k = 0; k < degrees.size(); ++k) {
+        auto& e = out[k];
+        e.heldback_rms = std::sqrt(sum_sq[k] / static_cast<double>(nf));
+        e.heldback_max = max[k];
+        e.heldback_rms_voxels = e.heldback_rms / voxel_size;
+        e.heldback_max_voxels = e.heldback_max / voxel_size;
+    }
+}
+
+}  // namespace
+
 engine::ReconstructionError reconstruction_error(
     std::span<const double> vertices, std::span<const int32_t> triangles,
     std::span<const double> sphere, std::span<const double> coefficients,
@@ -326,6 +457,8 @@ std::vector<engine::ReconstructionError> reconstruction_errors(
         e.volume = mesh_volume(rec, triangles);
         e.volume_rel_error = (e.volume - voxel_volume) / voxel_volume;
     }
+    heldback_errors(vertices, triangles, sphere, coefficients, coefficient_degree, degrees,
+                    voxel_size, out);
     return out;
 }
 
