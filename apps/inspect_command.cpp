@@ -22,6 +22,9 @@ void put_map_metrics(nlohmann::json& j, const engine::MapMetrics& m) {
     j["area_ratio_outside"] = json_number(m.area_ratio_outside);
     j["length_distortion"] = json_number(m.length_distortion);
     j["surface_area"] = json_number(m.surface_area);
+    // null in stores written before the stretch was measured (format version < 10)
+    j["stretch_l2"] = json_number(m.stretch_l2);
+    j["stretch_linf"] = json_number(m.stretch_linf);
 }
 
 nlohmann::json row_json(const io::IndexRow& r,
@@ -150,6 +153,10 @@ nlohmann::json row_json(const io::IndexRow& r,
         j["mesh_volume_L" + d] = json_number(rec.mesh_volume);
         j["mesh_area_L" + d] = json_number(rec.mesh_area);
         j["mesh_volume_rel_error_L" + d] = json_number(rec.mesh_volume_rel_error);
+        j["heldback_rms_L" + d] = json_number(rec.heldback_rms);
+        j["heldback_max_L" + d] = json_number(rec.heldback_max);
+        j["heldback_rms_voxels_L" + d] = json_number(rec.heldback_rms_voxels);
+        j["heldback_max_voxels_L" + d] = json_number(rec.heldback_max_voxels);
     }
     nlohmann::json stage_seconds = nlohmann::json::object();
     // A stage that ran more than once (auto's candidates, its retry) counts with its sum.
@@ -177,27 +184,31 @@ std::string fmt(double v, const char* f = "%.3g") {
 
 
 void print_table(const io::StoreReader& store) {
-    std::printf("%-24s %-7s %-9s %8s %8s %6s %8s %9s %9s %8s %10s %8s\n", "id", "status",
-                "method", "vertices", "triangles", "flips", "D_A", "r_min", "r_max", "D_L",
-                "rms_vox", "seconds");
+    std::printf("%-24s %-7s %-9s %8s %8s %6s %8s %9s %9s %8s %8s %10s %10s %8s\n", "id",
+                "status", "method", "vertices", "triangles", "flips", "D_A", "r_min", "r_max",
+                "D_L", "stretch", "rms_vox", "held_vox", "seconds");
     for (const auto& r : store.index()) {
         if (r.status != "done") {
             std::printf("%-24s %-7s %s: %s\n", r.id.c_str(), r.status.c_str(),
                         r.failed_stage.c_str(), r.reason.c_str());
             continue;
         }
-        const double rms = r.reconstruction.empty() ? engine::kNaN
-                                                    : r.reconstruction.back().rms_voxels;
+        const bool errors = !r.reconstruction.empty();
+        const double rms = errors ? r.reconstruction.back().rms_voxels : engine::kNaN;
+        const double held = errors ? r.reconstruction.back().heldback_rms_voxels : engine::kNaN;
         const auto& m = r.metrics;
-        std::printf("%-24s %-7s %-9s %8lld %8lld %6lld %8s %9s %9s %8s %10s %8s\n", r.id.c_str(),
-                    r.status.c_str(), r.method.c_str(), static_cast<long long>(r.vertices),
-                    static_cast<long long>(r.triangles), static_cast<long long>(m.flips),
-                    fmt(m.area_distortion).c_str(), fmt(m.area_ratio_min).c_str(),
-                    fmt(m.area_ratio_max).c_str(), fmt(m.length_distortion).c_str(),
-                    fmt(rms).c_str(), fmt(r.total_seconds, "%.3f").c_str());
+        std::printf("%-24s %-7s %-9s %8lld %8lld %6lld %8s %9s %9s %8s %8s %10s %10s %8s\n",
+                    r.id.c_str(), r.status.c_str(), r.method.c_str(),
+                    static_cast<long long>(r.vertices), static_cast<long long>(r.triangles),
+                    static_cast<long long>(m.flips), fmt(m.area_distortion).c_str(),
+                    fmt(m.area_ratio_min).c_str(), fmt(m.area_ratio_max).c_str(),
+                    fmt(m.length_distortion).c_str(), fmt(m.stretch_l2, "%.4g").c_str(),
+                    fmt(rms).c_str(), fmt(held).c_str(), fmt(r.total_seconds, "%.3f").c_str());
     }
-    std::printf("(D_A area distortion, r = area ratios, D_L length distortion, rms_vox = "
-                "reconstruction RMS in voxels at the highest error degree)\n");
+    std::printf("(D_A area distortion, r = area ratios, D_L length distortion, stretch = L2 "
+                "stretch (1: isometric up to scale), rms_vox / held_vox = reconstruction RMS in "
+                "voxels at the vertices / at the held-back triangle centroids, highest error "
+                "degree; - = not in the store)\n");
 }
 
 }  // namespace

@@ -295,6 +295,13 @@ RunStore::RunStore(const std::string& path, const std::string& config_toml,
       durable_(durable) {
     {
         const StoreReader main(path);
+        // The reader opens older stores; a run appends only to a store of this version.
+        if (main.format_version() < kStoreFormatVersion)
+            throw engine::IoError(path + ": store format version " +
+                                  std::to_string(main.format_version()) +
+                                  " is older than this voxsphere appends to (" +
+                                  std::to_string(kStoreFormatVersion) +
+                                  "); run again with --overwrite to rewrite it");
         check_hash(path, main, hash);
         generation_ = main.generation();
         for (const auto& row : main.index()) {

@@ -24,6 +24,8 @@ namespace {
 namespace fs = std::filesystem;
 
 constexpr const char* kFormatName = "voxsphere-store";
+/// The format version that added the stretch columns and the held-back reconstruction errors.
+constexpr int32_t kFidelityVersion = 10;
 /// Target bytes per chunk of a ragged dataset. Every append is followed by a flush, which
 /// recompresses the partial last chunk of each dataset: 256 KiB chunks cost ~20 ms of CPU per
 /// small object, 64 KiB ~7 ms, while 16 KiB chunks slow down large objects (many small writes).
@@ -236,6 +238,7 @@ struct Column {
     const char* name;
     hsize_t width;
     std::function<T*(IndexRow&)> at;
+    int32_t since = 0;  ///< format version that added it: absent (left NaN/0) in older stores
 };
 
 struct Schema {
@@ -248,6 +251,7 @@ struct Schema {
 
 #define VS_COL(name, expr) {name, 1, [](IndexRow& r) { return &r.expr; }}
 #define VS_ARR(name, n, expr) {name, n, [](IndexRow& r) { return r.expr.data(); }}
+#define VS_COL_SINCE(name, expr, version) {name, 1, [](IndexRow& r) { return &r.expr; }, version}
 
 const Schema& schema() {
     static const Schema s{
@@ -345,6 +349,8 @@ const Schema& schema() {
          VS_COL("length_distortion", metrics.length_distortion),
          VS_COL("spherical_area_sum", metrics.spherical_area_sum),
          VS_COL("surface_area", metrics.surface_area),
+         VS_COL_SINCE("stretch_l2", metrics.stretch_l2, kFidelityVersion),
+         VS_COL_SINCE("stretch_linf", metrics.stretch_linf, kFidelityVersion),
          VS_COL("voxel_volume", extract.voxel_volume), VS_COL("total_seconds", total_seconds),
          VS_COL("latitude_residual", latitude_report.residual),
          VS_COL("longitude_residual", longitude_report.residual),
@@ -385,6 +391,7 @@ const Schema& schema() {
 
 #undef VS_COL
 #undef VS_ARR
+#undef VS_COL_SINCE
 
 // ---- ragged datasets -----------------------------------------------------------------------
 
@@ -414,6 +421,10 @@ enum Ragged : int {
     kReconMeshVolume,
     kReconMeshArea,
     kReconMeshVolumeRel,
+    kReconHeldbackRms,  ///< … kReconHeldbackMaxVoxels: from kFidelityVersion on
+    kReconHeldbackMax,
+    kReconHeldbackRmsVoxels,
+    kReconHeldbackMaxVoxels,
     kNormalizedCoefficients,
     kKernelRuns,
     kRepairChanges,
@@ -455,6 +466,10 @@ constexpr RaggedSpec kRaggedSpecs[kRaggedCount] = {
     {"/reconstruction/mesh_volume", Kind::f64, 1, false},
     {"/reconstruction/mesh_area", Kind::f64, 1, false},
     {"/reconstruction/mesh_volume_rel_error", Kind::f64, 1, false},
+    {"/reconstruction/heldback_rms", Kind::f64, 1, false},
+    {"/reconstruction/heldback_max", Kind::f64, 1, false},
+    {"/reconstruction/heldback_rms_voxels", Kind::f64, 1, false},
+    {"/reconstruction/heldback_max_voxels", Kind::f64, 1, false},
     {"/sh/normalized_coefficients", Kind::f64, 3, true},
     {"/kernel/runs", Kind::i32, 4, true},
     {"/repair/changes", Kind::i32, 4, true},
@@ -662,8 +677,9 @@ Hid open_existing(const Ctx& ctx, unsigned flags) {
 }
 
 /// Checks the format attributes of an opened store file and returns its format version.
-/// \throws engine::IoError for a file that is not a store of this format version.
-int32_t check_store_header(const Ctx& ctx, hid_t root) {
+/// \throws engine::IoError for a file that is not a store of a version in
+/// [oldest, kStoreFormatVersion].
+int32_t check_store_header(const Ctx& ctx, hid_t root, int32_t oldest) {
     const std::string& path = ctx.path;
     int32_t version = 0;
     if (!has_attr(root, "format")) {
@@ -687,10 +703,11 @@ int32_t check_store_header(const Ctx& ctx, hid_t root) {
                               " is newer than this voxsphere (" +
                               std::to_string(kStoreFormatVersion) + ")");
     }
-    if (version < kStoreFormatVersion) {
+    if (version < oldest) {
         throw engine::IoError(path + ": store format version " + std::to_string(version) +
-                              " is older than this voxsphere reads (" +
-                              std::to_string(kStoreFormatVersion) +
+                              " is older than this voxsphere " +
+                              (oldest == kStoreFormatVersion ? "appends to" : "reads") + " (" +
+                              std::to_string(oldest) +
                               "); run again with --overwrite to rewrite it");
     }
     return version;
@@ -931,7 +948,7 @@ StoreWriter::StoreWriter(const std::string& path, AppendExisting)
     s.ctx.path = path;
     s.file = open_existing(s.ctx, H5F_ACC_RDWR);
     const hid_t root = s.file.get();
-    (void)check_store_header(s.ctx, root);
+    (void)check_store_header(s.ctx, root, kStoreFormatVersion);
     s.vlen = vlen_string_type();
     s.dxpl = small_buffer_dxpl(s.ctx);
     auto reopen = [&](const std::string& name, hid_t mem_type) {
@@ -1153,6 +1170,7 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     std::vector<int32_t> degree(nr);
     std::vector<double> rms(nr), mx(nr), rms_vox(nr), max_vox(nr), volume(nr), vol_rel(nr);
     std::vector<double> mesh_volume(nr), mesh_area(nr), mesh_vol_rel(nr);
+    std::vector<double> held_rms(nr), held_max(nr), held_rms_vox(nr), held_max_vox(nr);
     for (size_t i = 0; i < nr; ++i) {
         const auto& e = rec.reconstruction[i];
         degree[i] = e.degree;
@@ -1165,6 +1183,10 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
         mesh_volume[i] = e.mesh_volume;
         mesh_area[i] = e.mesh_area;
         mesh_vol_rel[i] = e.mesh_volume_rel_error;
+        held_rms[i] = e.heldback_rms;
+        held_max[i] = e.heldback_max;
+        held_rms_vox[i] = e.heldback_rms_voxels;
+        held_max_vox[i] = e.heldback_max_voxels;
     }
     put(kReconDegree, degree, row.recon_count);
     put(kReconRms, rms, row.recon_count);
@@ -1176,6 +1198,10 @@ void StoreWriter::append(const engine::ObjectRecord& rec) {
     put(kReconMeshVolume, mesh_volume, row.recon_count);
     put(kReconMeshArea, mesh_area, row.recon_count);
     put(kReconMeshVolumeRel, mesh_vol_rel, row.recon_count);
+    put(kReconHeldbackRms, held_rms, row.recon_count);
+    put(kReconHeldbackMax, held_max, row.recon_count);
+    put(kReconHeldbackRmsVoxels, held_rms_vox, row.recon_count);
+    put(kReconHeldbackMaxVoxels, held_max_vox, row.recon_count);
     put(kNormalizedCoefficients, rec.normalized_coefficients, row.normalized_count);
 
     // Descriptor matrix row (row i = index row i; NaN for objects without descriptors).
@@ -1246,9 +1272,17 @@ struct StoreReader::Impl {
     std::vector<IndexRow> index;
     std::unordered_map<std::string, int64_t> by_id;
 
+    /// A column a later format version added, absent from this (older) store.
+    template <class T>
+    [[nodiscard]] bool absent(const Column<T>& c) const {
+        return c.since > version && H5Lexists(file.get(), index_name(c.name).c_str(),
+                                              H5P_DEFAULT) <= 0;
+    }
+
     template <class T>
     void load_columns(const std::vector<Column<T>>& cols, hsize_t n) {
         for (const auto& c : cols) {
+            if (absent(c)) continue;
             const Opened o = open_dataset(ctx, file.get(), index_name(c.name));
             if (o.width != c.width) {
                 throw engine::IoError(ctx.path + ": " + o.name + ": width " +
@@ -1279,7 +1313,7 @@ StoreReader::StoreReader(const std::string& path) : impl_(std::make_unique<Impl>
     s.file = checked(s.ctx, H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose, "",
                      "open");
     const hid_t root = s.file.get();
-    s.version = check_store_header(s.ctx, root);
+    s.version = check_store_header(s.ctx, root, kOldestReadableStoreVersion);
     if (has_attr(root, "config")) s.config = read_string_attr(s.ctx, root, "config");
     if (has_attr(root, "software_version")) {
         s.software = read_string_attr(s.ctx, root, "software_version");
@@ -1293,6 +1327,7 @@ StoreReader::StoreReader(const std::string& path) : impl_(std::make_unique<Impl>
     hsize_t n = ~hsize_t{0};
     auto shortest = [&](const auto& cols) {
         for (const auto& c : cols) {
+            if (s.absent(c)) continue;
             const Opened o = open_dataset(s.ctx, root, index_name(c.name));
             n = std::min(n, o.rows);
         }
@@ -1320,7 +1355,12 @@ StoreReader::StoreReader(const std::string& path) : impl_(std::make_unique<Impl>
     }
     std::vector<std::vector<double>> f(kRaggedCount);
     std::vector<int32_t> degree;
-    for (int k = kReconDegree; k <= kReconMeshVolumeRel; ++k) {
+    for (int k = kReconDegree; k <= kReconHeldbackMaxVoxels; ++k) {
+        if (k >= kReconHeldbackRms && s.version < kFidelityVersion &&
+            H5Lexists(root, kRaggedSpecs[k].name, H5P_DEFAULT) <= 0) {
+            f[k].assign(recon_rows, engine::kNaN);  // absent from older stores
+            continue;
+        }
         const Opened o = open_dataset(s.ctx, root, kRaggedSpecs[k].name);
         if (k == kReconDegree) {
             degree = read_rows<int32_t>(s.ctx, o, H5T_NATIVE_INT32, 0, recon_rows);
@@ -1339,7 +1379,9 @@ StoreReader::StoreReader(const std::string& path) : impl_(std::make_unique<Impl>
                                         f[kReconRmsVoxels][u], f[kReconMaxVoxels][u],
                                         f[kReconVolume][u], f[kReconVolumeRel][u],
                                         f[kReconMeshVolume][u], f[kReconMeshArea][u],
-                                        f[kReconMeshVolumeRel][u]});
+                                        f[kReconMeshVolumeRel][u], f[kReconHeldbackRms][u],
+                                        f[kReconHeldbackMax][u], f[kReconHeldbackRmsVoxels][u],
+                                        f[kReconHeldbackMaxVoxels][u]});
         }
         s.by_id[r.id] = static_cast<int64_t>(i);
     }

@@ -12,7 +12,10 @@
 
 namespace voxsphere::io {
 
-inline constexpr int32_t kStoreFormatVersion = 9;  ///< 2: optimization columns; 3: area-bound finish; 4: hierarchy and auto columns; 5: run provenance (metadata, rank, host), generation and config hash; 6: cluster_reembedded; 7: cluster_resolved; 8: cluster_relaxed; 9: optimize_free_iterations
+inline constexpr int32_t kStoreFormatVersion = 10;  ///< 2: optimization columns; 3: area-bound finish; 4: hierarchy and auto columns; 5: run provenance (metadata, rank, host), generation and config hash; 6: cluster_reembedded; 7: cluster_resolved; 8: cluster_relaxed; 9: optimize_free_iterations; 10: stretch and held-back errors
+/// The oldest version StoreReader reads: the columns a later version added read as absent (NaN).
+/// StoreWriter appends only to stores of kStoreFormatVersion.
+inline constexpr int32_t kOldestReadableStoreVersion = 9;
 
 /// One row of the object index table.
 struct IndexRow {

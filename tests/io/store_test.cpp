@@ -525,7 +525,8 @@ TEST(StoreTest, refuses_newer_and_older_format_versions) {
               path + ": store format version 99 is newer than this voxsphere (" + current + ")");
     set_format_version(path, 1);
     EXPECT_EQ(io_error_of([&] { StoreReader r(path); }),
-              path + ": store format version 1 is older than this voxsphere reads (" + current +
+              path + ": store format version 1 is older than this voxsphere reads (" +
+                  std::to_string(kOldestReadableStoreVersion) +
                   "); run again with --overwrite to rewrite it");
 }
 
