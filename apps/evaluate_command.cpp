@@ -91,6 +91,8 @@ int evaluate_command(const std::string& surface_path, const std::string& sphere_
         j["sh_rms"] = json_number(e.error.rms);
         j["sh_max"] = json_number(e.error.max);
         j["sh_volume_rel_error"] = json_number(e.error.volume_rel_error);
+        j["sh_heldback_rms"] = json_number(e.error.heldback_rms);
+        j["sh_heldback_max"] = json_number(e.error.heldback_max);
         std::printf("%s\n", j.dump().c_str());
         return kExitOk;
     }
@@ -104,8 +106,12 @@ int evaluate_command(const std::string& surface_path, const std::string& sphere_
     std::printf("  D_A %.4f, area ratio %.3g .. %.3g, outside [1/2, 2] %.2f %%, D_L %.4f\n",
                 m.area_distortion, m.area_ratio_min, m.area_ratio_max,
                 100.0 * m.area_ratio_outside, m.length_distortion);
+    std::printf("  stretch (surface scaled to 4 pi): L2 %.4f, Linf %.4g\n", m.stretch_l2,
+                m.stretch_linf);
     std::printf("  SH fit at degree %d: RMS %.4g, max %.4g (surface units), volume %+.3f %%\n",
                 e.degree, e.error.rms, e.error.max, 100.0 * e.error.volume_rel_error);
+    std::printf("  held back (triangle centroids): RMS %.4g, max %.4g (surface units)\n",
+                e.error.heldback_rms, e.error.heldback_max);
     return kExitOk;
 }
 

@@ -75,12 +75,17 @@ TEST(EvaluateTest, a_stored_map_measures_as_the_store_measured_it) {
     const auto near = [](double a, double b) { return std::abs(a - b) <= 1e-12 * std::abs(b); };
     for (const char* key : {"area_distortion", "area_ratio_min", "area_ratio_max",
                             "area_ratio_outside", "length_distortion", "surface_area",
-                            "spherical_area_sum"})
+                            "spherical_area_sum", "stretch_l2", "stretch_linf"})
         EXPECT_PRED2(near, j[key].get<double>(), e.record[key].get<double>()) << key;
     // The fit at the store's degree, 20: the same RMS and max as the reconstruction error.
     EXPECT_EQ(j["sh_degree"], e.record["sh_degree"]);
     EXPECT_PRED2(near, j["sh_rms"].get<double>(), e.record["reconstruction_rms_L20"].get<double>());
     EXPECT_PRED2(near, j["sh_max"].get<double>(), e.record["reconstruction_max_L20"].get<double>());
+    // The held-back points (triangle centroids) likewise.
+    EXPECT_PRED2(near, j["sh_heldback_rms"].get<double>(),
+                 e.record["heldback_rms_L20"].get<double>());
+    EXPECT_PRED2(near, j["sh_heldback_max"].get<double>(),
+                 e.record["heldback_max_L20"].get<double>());
 }
 
 TEST(EvaluateTest, inward_triangles_are_reversed_and_measure_the_same) {
