@@ -58,6 +58,25 @@ def test_store_object_arrays_are_the_stored_datasets(demo_store):
         store.object("nope")
 
 
+def test_record_has_the_stretch_and_heldback_errors(demo_store):
+    store_path, _ = demo_store
+    r = voxsphere.Store(store_path).object("bent_bar")
+    with h5py.File(store_path, "r") as f:
+        ids = [s.decode() if isinstance(s, bytes) else s for s in f["index/id"][:]]
+        i = ids.index("bent_bar")
+        assert r.metrics["stretch_l2"] == f["index/stretch_l2"][i]
+        assert r.metrics["stretch_linf"] == f["index/stretch_linf"][i]
+        o, c = f["index/recon_offset"][i], f["index/recon_count"][i]
+        degrees = f["reconstruction/degree"][o:o + c]
+        held = f["reconstruction/heldback_rms_voxels"][o:o + c]
+        for d, h in zip(degrees, held):
+            assert r.metrics[f"heldback_rms_voxels_L{d}"] == h
+    # An isometry up to scale has L2 stretch 1; the max is at least the mean.
+    assert 1.0 <= r.metrics["stretch_l2"] <= r.metrics["stretch_linf"]
+    top = max(int(k.rsplit("L", 1)[1]) for k in r.metrics if k.startswith("heldback_rms_L"))
+    assert r.metrics[f"heldback_rms_L{top}"] > 0.0
+
+
 def test_parameterize_of_the_phantom_file_equals_the_stored_object(demo_store):
     nib = pytest.importorskip("nibabel")
     store_path, phantoms = demo_store

@@ -90,8 +90,10 @@ class Result:
         sh_degree: the fitted degree L (-1: none).
         metrics: dict of the ``voxsphere inspect --json`` figures: ``flips``,
             ``area_distortion``, ``length_distortion``, ``area_ratio_min``, ``area_ratio_max``,
-            ``area_ratio_outside``, ``spherical_area_sum``, ``surface_area``, ``voxels``,
-            ``reconstruction_rms_L<d>``, ``stage_seconds``, ... (NaN where not computed).
+            ``area_ratio_outside``, ``spherical_area_sum``, ``surface_area``, ``stretch_l2``,
+            ``stretch_linf``, ``voxels``, ``reconstruction_rms_L<d>``, ``heldback_rms_L<d>``
+            (the fit's error at the triangle centroids, points it did not see),
+            ``stage_seconds``, ... (NaN where not computed or not in the store).
         method: the parameterization used (``harmonic``, ``convex``, ``hierarchy``, ...).
         method_reason: why ``param.method=auto`` chose it (empty for a fixed method).
         status: ``"done"``, or ``"failed"`` for a failure record read from a store.
