@@ -275,7 +275,9 @@ engine::MapMetrics compute_map_metrics(std::span<const double> vertices,
             }
             return acc;
         },
-        [](SumMax a, SumMax b) { return SumMax{a.first + b.first, std::max(a.second, b.second)}; });
+        [](SumMax a, SumMax b) {
+            return SumMax{a.first + b.first, std::max(a.second, b.second)};
+        });
     m.stretch_l2 = area > 0.0 ? std::sqrt(stretch.first / area) : engine::kNaN;
     m.stretch_linf = area > 0.0 ? stretch.second : engine::kNaN;
     surface_area = {};
@@ -371,11 +373,13 @@ void heldback_errors(std::span<const double> vertices, std::span<const int32_t> 
                                   }
                               }
                           });
-        const auto recs = evaluate_sh_truncations(coefficients, coefficient_degree, degrees, points);
+        const auto recs =
+            evaluate_sh_truncations(coefficients, coefficient_degree, degrees, points);
         for (size_t k = 0; k < degrees.size(); ++k) {
             const std::span<const double> rec(recs[k]), target(targets);
             auto dist = [&](size_t i) {
-                return norm(sub(at(rec, static_cast<int64_t>(i)), at(target, static_cast<int64_t>(i))));
+                const auto j = static_cast<int64_t>(i);
+                return norm(sub(at(rec, j), at(target, j)));
             };
             sum_sq[k] += deterministic_sum(n, [&](size_t i) {
                 const double d = dist(i);

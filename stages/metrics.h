@@ -43,11 +43,12 @@ struct TriangleStretch {
                                                const double* qb, const double* qc,
                                                double scale);
 
-/// Flips, D_A, r_t range and outside fraction, D_L, Σ E_t, A and the stretch for a map of `vertices` (#V×3,
-/// physical) with `triangles` (#F×3, outward) onto `sphere` (#V×3). The stretch (L2 weighted by
-/// the surface areas A_t, L∞ = max Γ_t, triangle_stretch) is measured with the surface scaled to
-/// area 4π, as Praun & Hoppe 2003 do for spherical parametrizations: an isometry up to scale
-/// has L2 = L∞ = 1 (up to the chord triangles' area deficit, which vanishes as h²).
+/// Flips, D_A, r_t range and outside fraction, D_L, Σ E_t, A and the stretch for a map of
+/// `vertices` (#V×3, physical) with `triangles` (#F×3, outward) onto `sphere` (#V×3). The
+/// stretch (L2 weighted by the surface areas A_t, L∞ = max Γ_t, triangle_stretch) is measured
+/// with the surface scaled to area 4π, as Praun & Hoppe 2003 do for spherical parametrizations:
+/// an isometry up to scale has L2 = L∞ = 1 (up to the chord triangles' area deficit, which
+/// vanishes as h²).
 [[nodiscard]] engine::MapMetrics compute_map_metrics(std::span<const double> vertices,
                                                      std::span<const int32_t> triangles,
                                                      std::span<const double> sphere);

@@ -34,7 +34,8 @@ struct RadialEllipsoid {
         const double mu[3] = {u[0] / (a * a), u[1] / (b * b), u[2] / (c * c)};
         const double r = radius(u);
         const double qq = q(u);
-        return std::pow(r, 6) * std::max(mu[0] * mu[0] + mu[1] * mu[1] + mu[2] * mu[2] - qq * qq, 0.0);
+        const double mu2 = mu[0] * mu[0] + mu[1] * mu[1] + mu[2] * mu[2];
+        return std::pow(r, 6) * std::max(mu2 - qq * qq, 0.0);
     }
     [[nodiscard]] std::vector<double> surface(const SphereMesh& m) const {
         std::vector<double> v(m.vertices.size());
