@@ -23,8 +23,10 @@
 #include "io/store.h"
 #include "stages/latitude.h"
 #include "stages/longitude.h"
+#include "stages/metrics.h"
 #include "stages/poles.h"
 #include "stages/reconstruct.h"
+#include "stages/sh_fit.h"
 
 namespace voxsphere::apps {
 
@@ -85,6 +87,33 @@ std::vector<double> harmonic_map(const engine::ObjectRecord& record,
     const auto lat = stages::solve_latitude(graph, north, south, o);
     const auto lon = stages::solve_longitude(graph, lat.theta, north, south, o);
     return stages::spherical_to_cartesian(lat.theta, lon.phi);
+}
+
+/// The figures of another map of a stored object under inspect --json's names, for the
+/// per-object trade-off picture: D_A, D_L, stretch, and the fit (the stored degree and
+/// regularization) with its vertex and held-back errors at the stored error degrees.
+nlohmann::json map_figures(const engine::ObjectRecord& record, const std::vector<double>& map,
+                           const engine::Config& config) {
+    const auto& s = record.surface;
+    nlohmann::json j;
+    put_map_metrics(j, stages::compute_map_metrics(s.vertices, s.triangles, map));
+    if (record.sh_degree < 0 || record.reconstruction.empty()) return j;
+    stages::ShFitOptions o;
+    o.degree = record.sh_degree;
+    o.regularization = config.sh.regularization;
+    const auto fit = stages::fit_sh(map, s.vertices, o);
+    std::vector<int32_t> degrees;
+    for (const auto& e : record.reconstruction) degrees.push_back(e.degree);
+    const auto& sp = record.frame.spacing;
+    const auto errors = stages::reconstruction_errors(
+        s.vertices, s.triangles, map, fit.coefficients, fit.degree, degrees,
+        std::cbrt(sp[0] * sp[1] * sp[2]), record.extract.voxel_volume);
+    for (const auto& e : errors) {
+        const std::string d = std::to_string(e.degree);
+        j["reconstruction_rms_voxels_L" + d] = json_number(e.rms_voxels);
+        j["heldback_rms_voxels_L" + d] = json_number(e.heldback_rms_voxels);
+    }
+    return j;
 }
 
 }  // namespace
@@ -165,6 +194,11 @@ int report_command(const ReportRequest& request) {
                     io::write_mesh((out / file).string(), io::MeshFormat::ply, u,
                                    record.surface.triangles);
                     o["harmonic_map"] = file;
+                    try {
+                        o["harmonic_figures"] = map_figures(record, u, config);
+                    } catch (const std::exception& e) {  // the picture of the map still shows
+                        o["harmonic_figures_error"] = e.what();
+                    }
                 } catch (const std::exception& e) {
                     o["harmonic_map_error"] = e.what();
                 }

@@ -12,7 +12,10 @@ Per object and per map it has (the stored map, and the harmonic initial map when
 is not that map): the surface coloured by the per-triangle area ratio r_t (log10, one colour
 scale per object) beside the sphere map from two opposite sides; the map in the (phi, theta)
 plane (Fig. 2.3b); one chart of the sorted spherical areas of all maps (Fig. 3.3c); the
-original surface beside the reconstructions at three degrees (Fig. 2.1, 3.2).
+original surface beside the reconstructions at three degrees (Fig. 2.1, 3.2); the trade-off of
+area distortion D_A against the fit's RMS (degree 20, or the highest error degree) at the vertices
+and at the held-back triangle centroids, for the store's objects and per object (its stored map,
+the harmonic map, the same object in the compared stores, the store's other objects behind).
 Needs Debian's python3-numpy, python3-h5py and python3-matplotlib (run with /usr/bin/python3).
 """
 import base64
@@ -47,6 +50,8 @@ SIZE_SURFACE_SPHERE = (15.0, 4.0)
 SIZE_PHI_THETA = (10.0, 5.0)
 SIZE_AREAS = (8.0, 4.5)
 SIZE_RECONSTRUCTIONS = (13.0, 3.6)
+SIZE_TRADEOFF = (8.0, 5.5)
+MARKERS = ["o", "s", "^", "D", "v", "P", "X", "*"]
 # Triangles drawn per 3D panel at most: larger meshes are decimated for display only.
 DISPLAY_TRIANGLES = 16000
 CMAP = "viridis"  # compressed triangles (clusters, r << 1) dark, expanded ones bright
@@ -290,6 +295,109 @@ def picture_reconstructions(path, disp, v, recons, title):
     save(fig, path)
 
 
+def tradeoff_degree(rows):
+    """The degree of the trade-off pictures: 20 if an object has it, else the highest error
+    degree present (None without reconstruction errors)."""
+    degrees = {int(k.rsplit("L", 1)[1]) for r in rows for k in r
+               if k.startswith("reconstruction_rms_voxels_L") and finite(r[k])}
+    if not degrees:
+        return None
+    return 20 if 20 in degrees else max(degrees)
+
+
+def finite(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def tradeoff_point(row, degree):
+    """(D_A, vertex RMS, held-back RMS) of a row in voxels; held-back None when absent."""
+    x = row.get("area_distortion")
+    y = row.get(f"reconstruction_rms_voxels_L{degree}")
+    h = row.get(f"heldback_rms_voxels_L{degree}")
+    if not (finite(x) and finite(y)):
+        return None
+    return x, y, h if finite(h) else None
+
+
+def tradeoff_axes(ax, degree, xs, ys):
+    if xs and plot_maps_wide(xs):
+        ax.set_xscale("log")
+    if ys and plot_maps_wide(ys):
+        ax.set_yscale("log")
+    ax.set_xlabel("D_A (area distortion)")
+    ax.set_ylabel(f"fit RMS at degree {degree} (voxels)")
+    ax.grid(True, alpha=0.3)
+
+
+def plot_maps_wide(values):
+    """True if positive values span more than two decades (then the axis is logarithmic)."""
+    pos = [v for v in values if v > 0]
+    return len(pos) == len(values) and bool(pos) and max(pos) / min(pos) > 100
+
+
+def picture_tradeoff_store(path, rows, degree, title):
+    """D_A against the fit RMS for the done objects of the store: filled dots at the vertices
+    (the fitted points), open circles at the held-back triangle centroids, joined per object."""
+    pts = [p for p in (tradeoff_point(r, degree) for r in rows if r.get("status") == "done") if p]
+    fig, ax = plt.subplots(figsize=SIZE_TRADEOFF)
+    xs = [p[0] for p in pts]
+    ys = [p[1] for p in pts] + [p[2] for p in pts if p[2] is not None]
+    for x, y, h in pts:
+        if h is not None:
+            ax.plot([x, x], [y, h], color="0.7", linewidth=0.8, zorder=1)
+    ax.scatter(xs, [p[1] for p in pts], s=22, color="C0", zorder=3,
+               label=f"at the vertices ({len(pts)} objects)")
+    held = [(p[0], p[2]) for p in pts if p[2] is not None]
+    if held:
+        ax.scatter([h[0] for h in held], [h[1] for h in held], s=30, facecolors="none",
+                   edgecolors="C3", zorder=2, label="at the held-back triangle centroids")
+    tradeoff_axes(ax, degree, xs, ys)
+    ax.set_title(title)
+    ax.legend(fontsize="small")
+    fig.tight_layout()
+    save(fig, path)
+
+
+def picture_tradeoff_object(path, row, rows, degree, others, title):
+    """One object's trade-off: its stored map and the other maps of it (`others`: [(label,
+    figures row)], e.g. the harmonic map and the compared stores' maps), the store's other
+    objects in grey behind."""
+    fig, ax = plt.subplots(figsize=SIZE_TRADEOFF)
+    xs, ys = [], []
+    back = [p for p in (tradeoff_point(r, degree) for r in rows
+                        if r.get("status") == "done" and r.get("id") != row.get("id")) if p]
+    if back:
+        ax.scatter([p[0] for p in back], [p[1] for p in back], s=10, color="0.8", zorder=1,
+                   label=f"the store's other objects ({len(back)})")
+        xs += [p[0] for p in back]
+        ys += [p[1] for p in back]
+    maps = [("stored map", row)] + others
+    for k, (name, figures) in enumerate(maps):
+        p = tradeoff_point(figures, degree)
+        if not p:
+            continue
+        x, y, h = p
+        colour = f"C{k % 10}"
+        # Markers and sizes differ by map, so that a compared store's equal map still shows.
+        marker, size = MARKERS[k % len(MARKERS)], max(20, 90 - 20 * k)
+        ax.scatter([x], [y], s=size, color=colour, marker=marker, zorder=3 + k,
+                   label=f"{name}: D_A {x:.3g}, RMS {y:.3g}"
+                   + (f", held-back {h:.3g}" if h is not None else ""))
+        xs.append(x)
+        ys.append(y)
+        if h is not None:
+            ax.plot([x, x], [y, h], color=colour, linewidth=1.0, zorder=2)
+            ax.scatter([x], [h], s=size, facecolors="none", edgecolors=colour, marker=marker,
+                       zorder=3 + k)
+            ys.append(h)
+    tradeoff_axes(ax, degree, xs, ys)
+    ax.set_title(title)
+    ax.legend(fontsize="small", title="filled: at the vertices; open: held-back centroids",
+              title_fontsize="small")
+    fig.tight_layout()
+    save(fig, path)
+
+
 def b64(array, dtype):
     return base64.b64encode(np.ascontiguousarray(array, dtype=dtype).tobytes()).decode("ascii")
 
@@ -333,8 +441,10 @@ def columns(rows):
             ("flips", "flips", None), ("initial flips", "initial_flips", None),
             ("D_A", "area_distortion", ".4f"), ("initial D_A", "initial_area_distortion", ".4f"),
             ("min r", "area_ratio_min", ".2e"), ("max r", "area_ratio_max", ".3g"),
-            ("D_L", "length_distortion", ".4f"), ("SH degree", "sh_degree", None)]
+            ("D_L", "length_distortion", ".4f"), ("L2 stretch", "stretch_l2", ".4f"),
+            ("SH degree", "sh_degree", None)]
     cols += [(f"RMS L{d} (vox)", f"reconstruction_rms_voxels_L{d}", ".3f") for d in degrees]
+    cols += [(f"held-back L{d} (vox)", f"heldback_rms_voxels_L{d}", ".3f") for d in degrees[-1:]]
     cols += [(f"max L{d} (vox)", f"reconstruction_max_voxels_L{d}", ".3f") for d in degrees[-1:]]
     cols += [(f"vol. err L{d}", f"volume_rel_error_L{d}", "+.4f") for d in degrees[-1:]]
     cols += [("optimize s", "optimize_seconds", ".2f"), ("total s", "seconds", ".2f")]
@@ -517,6 +627,12 @@ def page(manifest, objects, out_dir):
             h.append(f"<td{tcls}{tip} data-v=\"{e(sv)}\">{text}</td>")
         h.append("</tr>")
     h.append("</tbody></table>")
+    if manifest.get("tradeoff_picture"):
+        pic = manifest["tradeoff_picture"]
+        w, hh = pic["size"]
+        h.append(f"<h3>{e(pic['title'])}</h3>")
+        h.append(f"<img src=\"{e(pic['file'])}\" width=\"{w}\" height=\"{hh}\" "
+                 f"alt=\"{e(pic['title'])}\">")
     if manifest.get("comparison"):
         h += comparison_section(manifest["comparison"], out_dir)
     for o in objects:
@@ -557,7 +673,39 @@ def pixels(size):
     return [int(round(size[0] * DPI)), int(round(size[1] * DPI))]
 
 
-def object_pictures(f, o, out_dir):
+def compared_maps(manifest, out_dir):
+    """[(store name, {metric: {id: value}})] of the stores compared with this one (the
+    comparison's first store is this one), from compare/compare.json; [] without them."""
+    comparison = manifest.get("comparison")
+    if not comparison:
+        return []
+    with open(os.path.join(out_dir, comparison["json"]), encoding="utf-8") as fh:
+        stores = json.load(fh)["stores"]
+    return [(s["name"], s.get("values", {})) for s in stores[1:]]
+
+
+def object_tradeoff(o, context, out_dir):
+    """The object's trade-off picture ({file, title, size}), or None without error degrees."""
+    r = o["row"]
+    degree = context["degree"]
+    if degree is None or not tradeoff_point(r, degree):
+        return None
+    others = []
+    if o.get("harmonic_figures"):
+        others.append(("harmonic map (recomputed, same fit)", o["harmonic_figures"]))
+    for name, values in context["compared"]:
+        figures = {k: values.get(k, {}).get(r["id"])
+                   for k in ("area_distortion", f"reconstruction_rms_voxels_L{degree}",
+                             f"heldback_rms_voxels_L{degree}")}
+        others.append((f"store {name}", figures))
+    file = f"img/{o['prefix']}.tradeoff.png"
+    picture_tradeoff_object(os.path.join(out_dir, file), r, context["rows"], degree, others,
+                            f"{r['id']}: area distortion against the degree-{degree} fit error")
+    return {"file": file, "title": f"trade-off: D_A against the degree-{degree} fit RMS "
+            "(vertices and held-back centroids)", "size": pixels(SIZE_TRADEOFF)}
+
+
+def object_pictures(f, o, out_dir, context):
     """Draws one done object's pictures; returns [{file, title, size}]."""
     r = o["row"]
     a = plot_maps.object_arrays(f, o["index"])
@@ -615,6 +763,9 @@ def object_pictures(f, o, out_dir):
                                 f"{o.get('icosphere_level', '')})".replace(" level )", ")"))
         pics.append({"file": file, "title": "original surface and SH reconstructions",
                      "size": pixels(SIZE_RECONSTRUCTIONS)})
+    tradeoff = object_tradeoff(o, context, out_dir)
+    if tradeoff:
+        pics.append(tradeoff)
     if o.get("three_js"):
         file = f"img/{p}.view3d.js"
         write_view3d(os.path.join(out_dir, file), p, disp, v, maps[-1][2], values[-1], norm,
@@ -632,6 +783,19 @@ def main():
         manifest = json.load(fh)
     os.makedirs(os.path.join(out_dir, "img"), exist_ok=True)
     objects = manifest["objects"]
+    rows = [o["row"] for o in objects]
+    context = {"rows": rows, "degree": tradeoff_degree(rows),
+               "compared": compared_maps(manifest, out_dir)}
+    if context["degree"] is not None:
+        d = context["degree"]
+        file = "img/tradeoff.png"
+        picture_tradeoff_store(os.path.join(out_dir, file), rows, d,
+                               f"area distortion against the degree-{d} fit error, "
+                               f"{len(rows)} objects")
+        manifest["tradeoff_picture"] = {
+            "file": file, "size": pixels(SIZE_TRADEOFF),
+            "title": f"trade-off of the store's objects: D_A against the degree-{d} fit RMS at "
+                     "the vertices and at the held-back triangle centroids"}
     with h5py.File(manifest["store"], "r") as f:
         for o in objects:
             o["pictures"] = []
@@ -640,7 +804,7 @@ def main():
             if o["row"].get("status") != "done":
                 continue
             try:
-                o["pictures"] = object_pictures(f, o, out_dir)
+                o["pictures"] = object_pictures(f, o, out_dir, context)
             except Exception as ex:  # one object's pictures must not lose the whole report
                 print(f"report.py: object '{o['row']['id']}': {ex}", file=sys.stderr)
                 o["harmonic_map_error"] = f"pictures failed: {ex}"

@@ -47,11 +47,12 @@ TEST(ReportTest, small_run_gives_a_complete_page) {
     // The bar was optimized (the default), so it has two maps: the harmonic one and the stored.
     for (const char* pic : {"bar.harmonic.surface_sphere.png", "bar.final.surface_sphere.png",
                             "bar.harmonic.phi_theta.png", "bar.final.phi_theta.png",
-                            "bar.areas.png", "bar.reconstructions.png"})
+                            "bar.areas.png", "bar.reconstructions.png", "bar.tradeoff.png",
+                            "tradeoff.png"})
         EXPECT_TRUE(fs::is_regular_file(out / "img" / pic)) << pic;
     const std::string html = report_check::read_text(out / "index.html");
     const auto images = report_check::page_images(html);
-    EXPECT_EQ(images.size(), 6u);
+    EXPECT_EQ(images.size(), 8u);  // the trade-off of the store and of the bar among them
 
     // Reconstructions at three degrees (5, 10, 20 for a degree-20 fit, fewer when fitted lower).
     std::ifstream mf(out / "report.json");
@@ -78,6 +79,14 @@ TEST(ReportTest, small_run_gives_a_complete_page) {
         else
             EXPECT_EQ(degrees.back(), fitted);
         EXPECT_TRUE(o.contains("harmonic_map")) << o.dump();
+        // The harmonic map's point of the trade-off: its D_A, stretch and fit errors.
+        const auto& h = o["harmonic_figures"];
+        const std::string top = std::to_string(fitted);
+        const std::vector<std::string> keys = {"area_distortion", "stretch_l2",
+                                               "reconstruction_rms_voxels_L" + top,
+                                               "heldback_rms_voxels_L" + top};
+        for (const auto& key : keys)
+            EXPECT_TRUE(h.contains(key) && h[key].is_number()) << key << ": " << h.dump();
     }
 
     // --ids: only that object; a report into the same folder leaves no old pictures behind.
