@@ -179,8 +179,20 @@ std::vector<std::string> default_metrics(const std::vector<std::vector<nlohmann:
                 std::smatch m;
                 if (std::regex_match(key, m, rms)) degrees.insert(std::stoi(m[1].str()));
             }
+    // The figures format 10 added, when a store has them (a version-9 store has not).
+    const auto present = [&](const std::string& key) {
+        for (const auto& store : rows)
+            for (const auto& row : store)
+                if (const auto it = row.find(key); it != row.end() && it->is_number()) return true;
+        return false;
+    };
     std::vector<std::string> metrics{"flips", "area_distortion", "length_distortion"};
+    if (present("stretch_l2")) metrics.emplace_back("stretch_l2");
     for (const int d : degrees) metrics.push_back("reconstruction_rms_voxels_L" + std::to_string(d));
+    if (!degrees.empty()) {
+        const std::string held = "heldback_rms_voxels_L" + std::to_string(*degrees.rbegin());
+        if (present(held)) metrics.push_back(held);
+    }
     metrics.emplace_back("seconds");
     metrics.emplace_back("optimize_iterations");
     return metrics;

@@ -53,7 +53,8 @@ struct Comparison {
 };
 
 /// The default metrics of the stores' rows: flips, area_distortion, length_distortion,
-/// reconstruction_rms_voxels_L<d> for every error degree present, seconds, optimize_iterations.
+/// stretch_l2 (when a row has it), reconstruction_rms_voxels_L<d> for every error degree present,
+/// heldback_rms_voxels_L<d> at the highest (when a row has it), seconds, optimize_iterations.
 [[nodiscard]] std::vector<std::string> default_metrics(
     const std::vector<std::vector<nlohmann::json>>& rows);
 

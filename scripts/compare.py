@@ -35,7 +35,8 @@ SIZE_BOX = (8.0, 4.0)
 SIZE_SCATTER = (8.0, 6.0)
 MARKERS = ["o", "s", "^", "D", "v", "P", "X", "*"]
 LABELS = {"flips": "flips", "area_distortion": "D_A (area distortion)",
-          "length_distortion": "D_L (length distortion)", "seconds": "seconds",
+          "length_distortion": "D_L (length distortion)", "stretch_l2": "L2 stretch",
+          "seconds": "seconds",
           "optimize_iterations": "optimizer iterations"}
 
 
@@ -43,6 +44,9 @@ def label(metric):
     m = re.fullmatch(r"reconstruction_rms_voxels_L(\d+)", metric)
     if m:
         return f"fit RMS at degree {m.group(1)} (voxels)"
+    m = re.fullmatch(r"heldback_rms_voxels_L(\d+)", metric)
+    if m:
+        return f"held-back RMS at degree {m.group(1)} (voxels)"
     return LABELS.get(metric, metric)
 
 
