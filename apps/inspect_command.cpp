@@ -58,6 +58,7 @@ nlohmann::json row_json(const io::IndexRow& r,
         j["optimize_termination"] = o.termination;
         j["optimize_iterations"] = o.iterations;
         j["optimize_free_iterations"] = o.free_iterations;
+        j["optimize_cg_iterations"] = o.cg_iterations;
         j["optimize_untangle_iterations"] = o.untangle_iterations;
         j["optimize_area_bound_iterations"] = o.area_bound_iterations;
         j["optimize_seconds"] = json_number(o.seconds);

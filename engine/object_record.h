@@ -94,6 +94,7 @@ struct OptimizeReport {
     int32_t untangle_iterations = 0;  ///< untangling (0 when nothing was ever flipped)
     int32_t area_bound_iterations = 0;  ///< area-bound finish (0 when not needed or off)
     int64_t evaluations = 0;          ///< objective + gradient evaluations
+    int64_t cg_iterations = 0;        ///< gauss_newton: conjugate-gradient iterations
     double objective_before = kNaN;
     double objective_after = kNaN;
     MapMetrics before;                ///< the starting map

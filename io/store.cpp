@@ -298,6 +298,7 @@ const Schema& schema() {
          VS_COL("extract_filled_voxels", extract.filled_voxels),
          VS_COL("extract_object_voxels", extract.object_voxels),
          VS_COL("optimize_evaluations", optimize.evaluations),
+         VS_COL_SINCE("optimize_cg_iterations", optimize.cg_iterations, kFidelityVersion),
          VS_COL("initial_flips", optimize.before.flips),
          VS_COL("cluster_flips_before", clusters.flips_before),
          VS_COL("cluster_flips_after", clusters.flips_after),

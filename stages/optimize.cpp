@@ -317,6 +317,22 @@ double MapEnergy::evaluate(std::span<const double> x, double* gradient, int64_t*
         tri_flip_[t] = !(det > 0.0);  // a NaN determinant is a flip too
         tri_grad_[2 * t] = d_det;
         tri_grad_[2 * t + 1] = d_den;
+        if (gauss_newton_) {
+            // 2·(∂r/∂(det, den))(∂r/∂(det, den))ᵀ summed over the triangle's residuals.
+            double h_dd = 0.0, h_dn = 0.0, h_nn = 0.0;
+            if (wa > 0.0) {
+                const double q = 2.0 / (den * den + det * det);
+                const double k = 2.0 * wa * it * it * q * q;
+                h_dd += k * den * den;
+                h_dn -= k * den * det;
+                h_nn += k * det * det;
+            }
+            if (s < margin_) h_dd += wc / (2.0 * target * target);
+            if (barrier_ && s > 0.0 && s < barrier_margin_) h_dd += 2.0 * wb / (det * det);
+            tri_gn_[3 * t] = h_dd;
+            tri_gn_[3 * t + 1] = h_dn;
+            tri_gn_[3 * t + 2] = h_nn;
+        }
         return term;
     });
     if (flips != nullptr) {
@@ -336,6 +352,7 @@ double MapEnergy::evaluate(std::span<const double> x, double* gradient, int64_t*
             // ∂λ/∂a = (a − b)/λ = −∂λ/∂b; coincident points (λ = 0) have no direction to move
             // apart: no gradient.
             edge_grad_[e] = len > 1e-300 ? 2.0 * wl * dev / len : 0.0;
+            if (gauss_newton_) edge_gn_[e] = len > 1e-300 ? 2.0 * wl / (len * len) : 0.0;
             return term;
         });
     }
@@ -347,6 +364,10 @@ void MapEnergy::last_gradient(double* gradient) const {
     // Each vertex gathers its triangles' and edges' terms from the scalars evaluate() cached
     // (∂F/∂det and ∂F/∂den per triangle, ∂F/∂λ / λ per edge), recomputing the cross products: a
     // rejected line-search trial costs no gradient, and no per-element 9- or 6-vector is stored.
+    gather(tri_grad_.data(), edge_grad_.data(), gradient);
+}
+
+void MapEnergy::gather(const double* tri, const double* edge, double* out) const {
     const bool with_edges = length_weight_ > 0.0;
     parallel_range(norm_.size(), [&](size_t i) {
         Vec3 g{0.0, 0.0, 0.0};
@@ -359,7 +380,7 @@ void MapEnergy::last_gradient(double* gradient) const {
             // The corner's two others in cyclic order: ∂det/∂u_k = o1 × o2, ∂den/∂u_k = o1 + o2.
             const Vec3 o1 = load(&u_[3 * static_cast<size_t>(triangles_[3 * t + (k + 1) % 3])]);
             const Vec3 o2 = load(&u_[3 * static_cast<size_t>(triangles_[3 * t + (k + 2) % 3])]);
-            add(tri_grad_[2 * t], cross(o1, o2), tri_grad_[2 * t + 1],
+            add(tri[2 * t], cross(o1, o2), tri[2 * t + 1],
                 {o1[0] + o2[0], o1[1] + o2[1], o1[2] + o2[2]});
         }
         if (with_edges)
@@ -368,14 +389,50 @@ void MapEnergy::last_gradient(double* gradient) const {
                 const size_t e = slot / 2;
                 const Vec3 o = load(&u_[3 * static_cast<size_t>(edges_[2 * e + 1 - slot % 2])]);
                 const Vec3 v = load(&u_[3 * i]);
-                const double k = edge_grad_[e];
+                const double k = edge[e];
                 for (size_t d = 0; d < 3; ++d) g[d] += k * (v[d] - o[d]);
             }
         // d/dx F(x/‖x‖) = (I − u uᵀ) ∂F/∂u / ‖x‖
         const Vec3 u = load(&u_[3 * i]);
         const double r = dot(g, u);
-        for (size_t d = 0; d < 3; ++d) gradient[3 * i + d] = (g[d] - r * u[d]) / norm_[i];
+        for (size_t d = 0; d < 3; ++d) out[3 * i + d] = (g[d] - r * u[d]) / norm_[i];
     });
+}
+
+void MapEnergy::set_gauss_newton_cache(bool on) const {
+    gauss_newton_ = on;
+    if (!on) return;
+    tri_gn_.resize(3 * tri_flip_.size());
+    gn_tri_.resize(2 * tri_flip_.size());
+    edge_gn_.resize(target_length_.size());
+    gn_edge_.resize(target_length_.size());
+}
+
+void MapEnergy::gauss_newton_product(std::span<const double> v, std::span<double> out) const {
+    parallel_range(tri_flip_.size(), [&](size_t t) {
+        const size_t ia = 3 * static_cast<size_t>(triangles_[3 * t]);
+        const size_t ib = 3 * static_cast<size_t>(triangles_[3 * t + 1]);
+        const size_t ic = 3 * static_cast<size_t>(triangles_[3 * t + 2]);
+        const Vec3 a = load(&u_[ia]), b = load(&u_[ib]), c = load(&u_[ic]);
+        const Vec3 va = load(&v[ia]), vb = load(&v[ib]), vc = load(&v[ic]);
+        // d det[v] = (b×c)·v_a + (c×a)·v_b + (a×b)·v_c; d den[v] = (b+c)·v_a + (c+a)·v_b + (a+b)·v_c
+        const double w_det = dot(cross(b, c), va) + dot(cross(c, a), vb) + dot(cross(a, b), vc);
+        double w_den = 0.0;
+        for (size_t d = 0; d < 3; ++d)
+            w_den += (b[d] + c[d]) * va[d] + (c[d] + a[d]) * vb[d] + (a[d] + b[d]) * vc[d];
+        const double* h = &tri_gn_[3 * t];
+        gn_tri_[2 * t] = h[0] * w_det + h[1] * w_den;
+        gn_tri_[2 * t + 1] = h[1] * w_det + h[2] * w_den;
+    });
+    if (length_weight_ > 0.0)
+        parallel_range(target_length_.size(), [&](size_t e) {
+            const size_t ia = 3 * static_cast<size_t>(edges_[2 * e]);
+            const size_t ib = 3 * static_cast<size_t>(edges_[2 * e + 1]);
+            double w = 0.0;
+            for (size_t d = 0; d < 3; ++d) w += (u_[ia + d] - u_[ib + d]) * (v[ia + d] - v[ib + d]);
+            gn_edge_[e] = edge_gn_[e] * w;
+        });
+    gather(gn_tri_.data(), gn_edge_.data(), out.data());
 }
 
 int64_t MapEnergy::count_flips(std::span<const double> x) const {
@@ -497,10 +554,18 @@ int64_t MapEnergy::freeze_blocking(std::span<const double> x, std::span<double> 
     return frozen;
 }
 
-const char* to_string(Solver solver) { return solver == Solver::lbfgs ? "lbfgs" : "ceres"; }
+const char* to_string(Solver solver) {
+    switch (solver) {
+        case Solver::lbfgs: return "lbfgs";
+        case Solver::ceres: return "ceres";
+        case Solver::gauss_newton: return "gauss_newton";
+        case Solver::automatic: return "auto";
+    }
+    return "?";
+}
 
 bool solver_from_string(const std::string& name, Solver& out) {
-    for (Solver v : {Solver::lbfgs, Solver::ceres})
+    for (Solver v : {Solver::lbfgs, Solver::ceres, Solver::gauss_newton, Solver::automatic})
         if (name == to_string(v)) return out = v, true;
     return false;
 }
@@ -760,6 +825,20 @@ public:
             for (size_t k = 0; k < 3; ++k)
                 v[3 * i + k] = y_[3 * static_cast<size_t>(perm[static_cast<Eigen::Index>(i)]) + k];
     }
+    /// out = M v (#V×3), the same edges as quadratic_form.
+    void multiply(std::span<const double> v, std::span<double> out) const {
+        for (size_t k = 0; k < v.size(); ++k) out[k] = eps_ * v[k];
+        for (size_t f = 0; f < triangles_.size() / 3; ++f)
+            for (size_t k = 0; k < 3; ++k) {
+                const size_t i = 3 * static_cast<size_t>(triangles_[3 * f + k]);
+                const size_t j = 3 * static_cast<size_t>(triangles_[3 * f + (k + 1) % 3]);
+                for (size_t c = 0; c < 3; ++c) {
+                    const double d = 0.5 * (v[i + c] - v[j + c]);
+                    out[i + c] += d;
+                    out[j + c] -= d;
+                }
+            }
+    }
     /// sᵀ M s = Σ_edges ‖s_i − s_j‖² + ε‖s‖² (s is #V×3), the edges from the triangles (each
     /// edge of the closed surface is in two).
     [[nodiscard]] double quadratic_form(std::span<const double> s) const {
@@ -851,9 +930,18 @@ private:
     std::vector<double> y_;       ///< solve's scratch (#V×3)
 };
 
+/// Gauss–Newton's decrease test: one iteration, against kNewtonDecrease × relative_decrease.
+/// An iteration (its ~45 conjugate-gradient steps, each ~0.4 of an L-BFGS iteration's cost on
+/// torsoLabel label 2) costs about as much as 20 L-BFGS iterations, so it is asked to gain what
+/// L-BFGS's window of decrease_window = 10 would, twice over.
+constexpr int32_t kNewtonWindow = 1;
+constexpr double kNewtonDecrease = 2.0;
+
 struct PhaseResult {
     int32_t iterations = 0;
     int64_t evaluations = 0;
+    int64_t cg_iterations = 0;  ///< Gauss–Newton: conjugate-gradient iterations of the directions
+    bool stalled = false;       ///< ended by the stall rule or a failed line search
     std::string message;
 };
 
@@ -870,6 +958,58 @@ struct PhaseLimits {
     double seconds = 0.0;
 };
 
+/// Levenberg–Marquardt direction of the Gauss–Newton model: d solves (H + λM) d = −g on the
+/// tangent space by conjugate gradients preconditioned with M⁻¹ (M = L + εI, the optimizer's
+/// preconditioner; H = 2JᵀJ is second order in the vertex positions like L, so the iterations
+/// do not grow with the vertex count). At most `max_iterations`, stopping when the residual's
+/// M⁻¹-norm is below `tolerance` times the first. Returns the CG iterations; `dhd` = dᵀHd.
+int32_t newton_direction(const MapEnergy& energy, Space& space, std::span<const double> p,
+                         std::span<const double> g, LaplacianPreconditioner& pre, double lambda,
+                         int32_t max_iterations, double tolerance, std::vector<double>& d,
+                         double& dhd) {
+    const size_t n = g.size();
+    std::vector<double> r(n), z(n), q(n), mq(n), s(n);
+    d.assign(n, 0.0);
+    for (size_t k = 0; k < n; ++k) r[k] = -g[k];
+    const auto precondition = [&](std::span<const double> in, std::vector<double>& out) {
+        out.assign(in.begin(), in.end());
+        pre.solve(out);
+        space.project(p, out);
+    };
+    const auto apply = [&](std::span<const double> v, std::vector<double>& out) {
+        energy.gauss_newton_product(v, out);
+        pre.multiply(v, mq);
+        space.project(p, mq);
+        for (size_t k = 0; k < n; ++k) out[k] += lambda * mq[k];
+    };
+    precondition(r, z);
+    s = z;
+    double rz = pdot(r, z);
+    const double rz0 = rz;
+    int32_t it = 0;
+    while (it < max_iterations && rz > tolerance * tolerance * rz0) {
+        apply(s, q);
+        const double sq = pdot(s, q);
+        if (!(sq > 0.0)) break;
+        const double alpha = rz / sq;
+        paxpy(alpha, s, d);
+        paxpy(-alpha, q, r);
+        ++it;
+        precondition(r, z);
+        const double rz_next = pdot(r, z);
+        const double beta = rz_next / rz;
+        rz = rz_next;
+        for (size_t k = 0; k < n; ++k) s[k] = z[k] + beta * s[k];
+    }
+    if (it == 0) {  // no curvature information: the preconditioned gradient
+        d = z;
+        for (double& v : d) v *= 1e-2 / std::max(max_abs(d), 1e-300);
+    }
+    energy.gauss_newton_product(d, q);
+    dhd = pdot(d, q);
+    return it;
+}
+
 /// L-BFGS (two-loop recursion, Nocedal & Wright Alg. 7.4) with backtracking Armijo steps. In the
 /// flip-free phase the first trial step is 0.8 × the first flip along the direction and a trial
 /// with any flipped triangle is rejected, so every accepted iterate stays a bijection.
@@ -877,8 +1017,12 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
                   const PhaseLimits& limits, LaplacianPreconditioner* pre) {
     const engine::BudgetTimer budget;  // limits.seconds: CPU time (engine/budget_clock.h)
     const size_t n = space.size();
+    // Gauss–Newton directions instead of L-BFGS's (unit vectors with the preconditioner only).
+    const bool newton = o.solver == Solver::gauss_newton && pre != nullptr;
     const auto m = static_cast<size_t>(std::max(1, o.lbfgs_rank));
-    std::vector<std::vector<double>> s_hist(m, std::vector<double>(n)), y_hist(m, std::vector<double>(n));
+    // The L-BFGS pairs (none for Gauss–Newton: the history is 2m vectors of #V×3).
+    std::vector<std::vector<double>> s_hist(m, std::vector<double>(newton ? 0 : n)),
+        y_hist(m, std::vector<double>(newton ? 0 : n));
     std::vector<double> rho(m), alpha(m);
     double gamma = 1.0;
     size_t stored = 0, head = 0;  // ring buffer
@@ -893,28 +1037,49 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
     constexpr int kPatience = 5;
     int small_steps = 0;
     // f after each of the last `window` iterations (ring), for the windowed decrease test.
-    const auto window = static_cast<size_t>(std::max(1, o.decrease_window));
+    const auto window = static_cast<size_t>(
+        std::max(1, newton ? std::min(o.decrease_window, kNewtonWindow) : o.decrease_window));
     std::vector<double> recent(window + 1, f);
+    const double decrease_tolerance = (newton ? kNewtonDecrease : 1.0) * o.relative_decrease;
+    if (newton) space.energy().set_gauss_newton_cache(true);
+    double lambda = 0.0;
+    int newton_failures = 0;
     for (;;) {
         if (r.iterations >= limits.max_iterations) return r.message = "maximum iterations", r;
         if (budget.seconds() >= limits.seconds) return r.message = "time budget", r;
         if (max_abs(g) <= o.gradient_tolerance) return r.message = "gradient tolerance", r;
         if (!limits.untangle && o.target_area_distortion > 0.0 &&
-            r.iterations % std::max(1, o.target_check_interval) == 0 &&
+            (newton || r.iterations % std::max(1, o.target_check_interval) == 0) &&
             space.energy().area_distortion(space.positions(p)) <= o.target_area_distortion)
             return r.message = "target area distortion reached", r;
 
+        double dhd = 0.0;
+        if (newton) {
+            if (!(lambda > 0.0)) {  // λ·M starts at 1 % of H along the preconditioned gradient
+                std::vector<double> z(g.begin(), g.end()), hz(n), mz(n);
+                pre->solve(z);
+                space.project(p, z);
+                space.energy().gauss_newton_product(z, hz);
+                pre->multiply(z, mz);
+                const double zmz = pdot(z, mz);
+                lambda = zmz > 0.0 ? std::max(1e-2 * pdot(z, hz) / zmz, 1e-12) : 1.0;
+            }
+            const int32_t cg = newton_direction(space.energy(), space, p, g, *pre, lambda,
+                                                o.newton_cg_iterations, o.newton_cg_tolerance, d,
+                                                dhd);
+            r.cg_iterations += cg;
+        }
         // d = −H·g
-        for (size_t k = 0; k < n; ++k) d[k] = -g[k];
-        for (size_t j = 0; j < stored; ++j) {
+        if (!newton) for (size_t k = 0; k < n; ++k) d[k] = -g[k];
+        for (size_t j = 0; !newton && j < stored; ++j) {
             const size_t i = (head + m - 1 - j) % m;
             alpha[i] = rho[i] * pdot(s_hist[i], d);
             paxpy(-alpha[i], y_hist[i], d);
         }
-        if (pre != nullptr) pre->solve(d);
+        if (pre != nullptr && !newton) pre->solve(d);
         if (stored > 0)
             for (double& v : d) v *= gamma;
-        for (size_t j = stored; j-- > 0;) {
+        for (size_t j = stored; !newton && j-- > 0;) {
             const size_t i = (head + m - 1 - j) % m;
             const double beta = rho[i] * pdot(y_hist[i], d);
             paxpy(alpha[i] - beta, s_hist[i], d);
@@ -935,7 +1100,7 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
         // capped at 1, cut the evaluations of BM_optimize_small from 961 to 598 but left the
         // 101k ellipsoid on short steps: 7,150 iterations instead of 40; doubling the last
         // accepted step was worse still. A rejected trial costs only a value pass.)
-        double t = stored > 0 ? 1.0 : std::min(1.0, 1e-2 / std::max(max_abs(d), 1e-300));
+        double t = stored > 0 || newton ? 1.0 : std::min(1.0, 1e-2 / std::max(max_abs(d), 1e-300));
         if (!limits.untangle) {
             // Vertices of triangles that would flip within a small fraction of the step are
             // held still for this step (active constraints); the rest moves.
@@ -978,11 +1143,21 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
             }
             t = next;
         }
+        if (newton) {
+            // Marquardt's rule on the ratio of the actual to the model's decrease.
+            const double predicted = -(t * slope + 0.5 * t * t * dhd);
+            const double ratio = accepted && predicted > 0.0 ? (f - f_trial) / predicted : 0.0;
+            if (!accepted || ratio < 0.25) lambda *= 4.0;
+            else if (ratio > 0.75 && t == first_trial) lambda = std::max(lambda / 4.0, 1e-12);
+            if (!accepted && ++newton_failures < 8) continue;
+            if (accepted) newton_failures = 0;
+        }
         if (!accepted) {
             if (stored > 0) {  // retry once from steepest descent
                 stored = 0;
                 continue;
             }
+            r.stalled = true;
             return r.message = "line search found no decrease", r;
         }
         ++r.iterations;
@@ -991,32 +1166,34 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
         // "Restart").
         const bool restart = o.restart_step_ratio > 0.0 && stored > 0 &&
                              t < o.restart_step_ratio * first_trial;
-        // s = p_new − p (tangent at p_new), y = g_new − g.
-        std::vector<double>& s = s_hist[head];
-        std::vector<double>& y = y_hist[head];
-        for (size_t k = 0; k < n; ++k) {
-            s[k] = trial[k] - p[k];
-            y[k] = g_trial[k] - g[k];
-        }
-        space.project(trial, s);
-        const double sy = pdot(s, y);
-        if (sy > 1e-12 * std::sqrt(pdot(s, s) * pdot(y, y))) {
-            rho[head] = 1.0 / sy;
-            // H0 = γ·M⁻¹ of the newest pair. Preconditioned: γ = sᵀMs / sᵀy (Barzilai–Borwein's
-            // long step in M's metric). Measured in session 6 (README "The optimizer"): it overshoots
-            // 3–10× on many flip-free iterations of easy shapes (1.8 evaluations per iteration);
-            // sᵀy/yᵀM⁻¹y stalled on clustered maps and the geometric mean of the two took 590
-            // iterations instead of 50 on the 101k-vertex ellipsoid benchmark, so this one stays.
-            // Plain: γ = sᵀy / yᵀy, Nocedal & Wright's (7.20).
-            if (pre != nullptr) {
-                const double sms = pre->quadratic_form(s);
-                if (sms > 0.0) gamma = sms / sy;
-            } else {
-                const double yy = pdot(y, y);
-                if (yy > 0.0) gamma = sy / yy;
+        if (!newton) {
+            // s = p_new − p (tangent at p_new), y = g_new − g.
+            std::vector<double>& s = s_hist[head];
+            std::vector<double>& y = y_hist[head];
+            for (size_t k = 0; k < n; ++k) {
+                s[k] = trial[k] - p[k];
+                y[k] = g_trial[k] - g[k];
             }
-            head = (head + 1) % m;
-            stored = std::min(stored + 1, m);
+            space.project(trial, s);
+            const double sy = pdot(s, y);
+            if (sy > 1e-12 * std::sqrt(pdot(s, s) * pdot(y, y))) {
+                rho[head] = 1.0 / sy;
+                // H0 = γ·M⁻¹ of the newest pair. Preconditioned: γ = sᵀMs / sᵀy (Barzilai–Borwein's
+                // long step in M's metric). Measured in session 6 (README "The optimizer"): it overshoots
+                // 3–10× on many flip-free iterations of easy shapes (1.8 evaluations per iteration);
+                // sᵀy/yᵀM⁻¹y stalled on clustered maps and the geometric mean of the two took 590
+                // iterations instead of 50 on the 101k-vertex ellipsoid benchmark, so this one stays.
+                // Plain: γ = sᵀy / yᵀy, Nocedal & Wright's (7.20).
+                if (pre != nullptr) {
+                    const double sms = pre->quadratic_form(s);
+                    if (sms > 0.0) gamma = sms / sy;
+                } else {
+                    const double yy = pdot(y, y);
+                    if (yy > 0.0) gamma = sy / yy;
+                }
+                head = (head + 1) % m;
+                stored = std::min(stored + 1, m);
+            }
         }
         if (restart) stored = 0;
         const double decrease = f - f_trial;
@@ -1037,7 +1214,15 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
         // (a step cut short by a nearly flipping triangle can gain little once).
         small_steps =
             decrease < o.stall_relative_decrease * std::abs(f + decrease) ? small_steps + 1 : 0;
-        if (small_steps >= kPatience) return r.message = "relative decrease below tolerance", r;
+        if (small_steps >= kPatience) {
+            r.stalled = true;
+            return r.message = "relative decrease below tolerance", r;
+        }
+        // Gauss–Newton while flips are allowed: a plateau of the windowed decrease ends the
+        // phase (what is flipped there is the untangling rounds' to re-embed).
+        if (newton && limits.untangle && k >= window &&
+            recent[(k - window) % (window + 1)] - f < decrease_tolerance * std::abs(f))
+            return r.message = "plateau: relative decrease below tolerance", r;
         if (!limits.untangle) {
             // Converged (flip-free phase): the last `window` iterations together gained less than
             // relative_decrease and D_A is within converged_area_distortion. The per-iteration
@@ -1046,7 +1231,7 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
             // for a while before its clusters open, from stopping on that plateau (README,
             // "Stopping rule").
             if (k >= window &&
-                recent[(k - window) % (window + 1)] - f < o.relative_decrease * std::abs(f)) {
+                recent[(k - window) % (window + 1)] - f < decrease_tolerance * std::abs(f)) {
                 const double da = o.converged_area_distortion <= 0.0
                                       ? 0.0
                                       : space.energy().area_distortion(space.positions(p));
@@ -1329,8 +1514,9 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
     }
     // Factored once for both phases (unit vectors only: M acts on R³ coordinates).
     std::unique_ptr<LaplacianPreconditioner> pre;
-    if (options.preconditioner && options.variables == Variables::tangent &&
-        options.solver == Solver::lbfgs)
+    if ((options.preconditioner || options.solver == Solver::gauss_newton ||
+         options.solver == Solver::automatic) &&
+        options.variables == Variables::tangent && options.solver != Solver::ceres)
         pre = std::make_unique<LaplacianPreconditioner>(triangles, energy.vertex_count(),
                                                         options.multigrid_vertices);
 
@@ -1351,8 +1537,13 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
     int64_t flips = 0;
     report.objective_before = space.evaluate(p, nullptr, flips);
 
+    // auto: L-BFGS while it converges, Gauss–Newton from where it crawls (the free start).
+    OptimizeOptions newton_options = options;
+    newton_options.solver = Solver::gauss_newton;
+    bool newton_now = options.solver == Solver::gauss_newton;
     const auto run_phase = [&](MapEnergy& en, Space& sp, bool untangle, int32_t iteration_cap,
                                bool free_start = false) {
+        const OptimizeOptions& po = newton_now ? newton_options : options;
         PhaseLimits limits;
         limits.untangle = untangle;
         limits.free_start = free_start;
@@ -1363,11 +1554,14 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
         limits.seconds = options.time_budget - budget.seconds();
         if (limits.max_iterations <= 0 || limits.seconds <= 0.0) return PhaseResult{};
         const PhaseResult r =
-            options.solver == Solver::lbfgs
-                ? lbfgs(sp, p, options, limits, pre.get())
+            options.solver != Solver::ceres
+                ? lbfgs(sp, p, po, limits,
+                        po.solver == Solver::gauss_newton || options.preconditioner ? pre.get()
+                                                                                     : nullptr)
                 : ceres_lbfgs(sp, p, options, limits, options.variables == Variables::tangent);
         report.iterations += r.iterations;
         report.evaluations += r.evaluations;
+        report.cg_iterations += r.cg_iterations;
         if (free_start) report.free_iterations += r.iterations;
         else if (untangle) report.untangle_iterations += r.iterations;
         const char* phase = free_start ? "free start: " : untangle ? "untangle: " : "optimize: ";
@@ -1437,12 +1631,19 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
     // gains (the 1:20 bar: 101 iterations instead of 30). Tangled at the end anyway: back to
     // where the free start began, and the flip-free phase goes on from there as without it.
     bool flip_free_done = false;
-    if (flips == 0 && options.free_iterations > 0 && options.solver == Solver::lbfgs) {
+    if (flips == 0 && options.free_iterations > 0 && options.solver != Solver::ceres) {
         const PhaseResult r = run_phase(energy, space, false, options.free_after);
-        flip_free_done = r.iterations < options.free_after;  // stopped by its own rule or budget
+        // Stopped by its own rule or budget; under auto a stall (not convergence, not the
+        // plateau the area finish takes on) above the converged area distortion goes on to the
+        // free start, Gauss–Newton's, too.
+        flip_free_done = r.iterations < options.free_after &&
+                         (options.solver != Solver::automatic || !r.stalled ||
+                          energy.area_distortion(space.positions(p)) <=
+                              options.converged_area_distortion);
         if (!flip_free_done &&
             energy.area_distortion(space.positions(p)) > options.converged_area_distortion) {
             std::vector<double> start_point = p;
+            if (options.solver == Solver::automatic) newton_now = true;
             run_phase(energy, space, true, options.free_iterations, true);
             flips = energy.count_flips(space.positions(p));
             run_untangling(true);
@@ -1468,6 +1669,8 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
         OptimizeOptions area = options;
         area.objective = Objective::area;
         area.target_area_distortion = options.area_bound;
+        OptimizeOptions newton_area = area;
+        newton_area.solver = Solver::gauss_newton;
         MapEnergy area_energy(vertices, triangles, area);
         area_energy.set_barrier(area.barrier_weight > 0.0);
         Space area_space(area_energy, options.variables);
@@ -1476,12 +1679,14 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
         limits.seconds = options.time_budget - budget.seconds();
         if (limits.max_iterations > 0 && limits.seconds > 0.0) {
             const PhaseResult r =
-                options.solver == Solver::lbfgs
-                    ? lbfgs(area_space, p, area, limits, pre.get())
+                options.solver != Solver::ceres
+                    ? lbfgs(area_space, p, newton_now ? newton_area : area, limits,
+                            newton_now || options.preconditioner ? pre.get() : nullptr)
                     : ceres_lbfgs(area_space, p, area, limits,
                                   options.variables == Variables::tangent);
             report.iterations += r.iterations;
             report.evaluations += r.evaluations;
+            report.cg_iterations += r.cg_iterations;
             report.area_bound_iterations = r.iterations;
             report.termination += "; area bound: " + r.message;
             if (large) engine::release_free_memory();

@@ -49,17 +49,23 @@ enum class Objective { area, isometric, combined };
 /// triangle whose centroid and antipode are farthest from every vertex).
 enum class Variables { tangent, spherical };
 /// `lbfgs`: ours, with a line search that starts below the first flip along the direction
-/// (exact cubic root per triangle) and backtracks (Armijo). `ceres`: Ceres' L-BFGS with a Wolfe
-/// line search, infeasible trial points reported as failed evaluations — kept for comparison:
-/// it stalls on flip-free starts (README, benchmarks/optimize_bench).
-enum class Solver { lbfgs, ceres };
+/// (exact cubic root per triangle) and backtracks (Armijo). `gauss_newton`: the same line
+/// search along Levenberg–Marquardt directions of the Gauss–Newton model of F (every term is a
+/// sum of squared residuals), solved by conjugate gradients preconditioned with the Laplacian
+/// factor (docs/methods/optimizer.md). `automatic` ("auto", the default): L-BFGS up to the free
+/// start, Gauss–Newton from there on (free start, its untangling, the flip-free phase after it,
+/// the area-bound finish): a map that L-BFGS converges on within free_after iterations is L-BFGS's
+/// bit for bit, one it crawls on gets the directions that open it. `ceres`: Ceres' L-BFGS with a
+/// Wolfe line search, infeasible trial points reported as failed evaluations — kept for
+/// comparison: it stalls on flip-free starts (README, benchmarks/optimize_bench).
+enum class Solver { lbfgs, ceres, gauss_newton, automatic };
 
 struct OptimizeOptions {
     Objective objective = Objective::area;
     double area_weight = 1.0;       ///< weight of F_A in `combined`
     double length_weight = 0.1;     ///< weight of F_L in `combined`
     Variables variables = Variables::tangent;
-    Solver solver = Solver::lbfgs;
+    Solver solver = Solver::automatic;
     /// L-BFGS initial inverse Hessian γ·(L + εI)⁻¹ with the graph Laplacian L (ours, unit
     /// vectors): iterations stop growing with the vertex count (README figures).
     bool preconditioner = true;
@@ -75,6 +81,12 @@ struct OptimizeOptions {
     double barrier_margin = 0.01;     ///< κ_b
     double barrier_weight = 0.01;     ///< β (0 = no barrier)
     int32_t lbfgs_rank = 8;         ///< L-BFGS memory (pairs)
+    /// Gauss–Newton: at most this many conjugate-gradient iterations per direction, stopping
+    /// at this relative residual (in M⁻¹'s norm). On the 39 hard objects of bench_hard.sh a cap
+    /// of 20 gave more Gauss–Newton iterations for about the same work and a higher median D_A
+    /// (0.039 against 0.024); the residual rarely falls to 0.1 within 50.
+    int32_t newton_cg_iterations = 50;
+    double newton_cg_tolerance = 0.1;
     /// Drop the L-BFGS memory after an iteration whose accepted step is below this fraction of
     /// the line search's first trial (0 = never). With the area objective the memory can
     /// blow the direction up along nearly flat (area-preserving) deformations; the line search
@@ -113,7 +125,8 @@ struct OptimizeOptions {
     /// the work); the pipeline sets it only for auto.time_budget's later candidates.
     double time_budget = std::numeric_limits<double>::infinity();
     double target_area_distortion = 0.0;  ///< stop once D_A ≤ this (0 = off)
-    /// ... checked every this many iterations. 10 in the pipeline (the area-bound finish): a
+    /// ... checked every this many L-BFGS iterations (every Gauss–Newton one). 10 in the pipeline
+    /// (the area-bound finish): a
     /// finish stopped at the first iterate with D_A ≤ 0.05 left min r at 0.13 on 40 ~5k-vertex
     /// phantoms, against 0.55 after the tenth; the optimizer benchmark checks every iteration.
     int32_t target_check_interval = 10;
@@ -159,6 +172,17 @@ public:
     /// The barrier term on (flip-free phase) or off (untangling).
     void set_barrier(bool on) { barrier_ = on; }
 
+    /// When on, evaluate() also caches the Gauss–Newton curvature of every term (F is a sum of
+    /// squared residuals r: H = 2 JᵀJ, J = ∂r/∂x), for gauss_newton_product().
+    void set_gauss_newton_cache(bool on) const;
+
+    /// out = H·v, the Gauss–Newton matrix at the x of the last evaluate() call applied to the
+    /// tangent field v (#V×3); out is tangent too. Matrix-free: per triangle the directional
+    /// derivatives of det and den along v, times the cached 2×2 curvature, gathered per vertex
+    /// as the gradient is.
+    void gauss_newton_product(std::span<const double> v, std::span<double> out) const;
+
+
     /// Triangles with det[u_a,u_b,u_c] ≤ 0 (no energy).
     [[nodiscard]] int64_t count_flips(std::span<const double> x) const;
 
@@ -183,6 +207,10 @@ public:
     }
 
 private:
+    /// out_i = (I − u_i u_iᵀ)/‖x_i‖ · Σ over i's triangles (c_det ∂det/∂u_i + c_den ∂den/∂u_i)
+    /// + Σ over i's edges c_e (u_i − u_o), from per-element scalars (2 per triangle, 1 per edge).
+    void gather(const double* tri, const double* edge, double* out) const;
+
     std::span<const int32_t> triangles_;
     int32_t vertex_count_ = 0;
     bool barrier_ = false;
@@ -196,6 +224,10 @@ private:
     std::vector<int32_t> tri_start_, tri_slots_, edge_start_, edge_slots_;
     // scratch; tri_grad_: ∂F/∂det, ∂F/∂den per triangle; edge_grad_: ∂F/∂λ / λ per edge
     mutable std::vector<double> u_, norm_, tri_grad_, edge_grad_;
+    // Gauss–Newton: tri_gn_ the 2×2 curvature in (det, den) per triangle (3 numbers), edge_gn_
+    // 2w/λ² per edge; gn_tri_, gn_edge_ the product's per-element scalars
+    mutable bool gauss_newton_ = false;
+    mutable std::vector<double> tri_gn_, edge_gn_, gn_tri_, gn_edge_;
     mutable std::vector<int8_t> tri_flip_;
 };
 

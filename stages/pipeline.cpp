@@ -561,6 +561,7 @@ void area_finish(const engine::Config& config, const AutoBudget& budget,
     r.iterations += finish.iterations;
     r.area_bound_iterations += finish.iterations;
     r.evaluations += finish.evaluations;
+    r.cg_iterations += finish.cg_iterations;
     r.objective_after = finish.objective_after;
     r.after = finish.after;
     r.seconds += finish.seconds;

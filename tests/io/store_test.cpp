@@ -129,6 +129,7 @@ ObjectRecord done_record(const std::string& id, int32_t nv, int32_t degree, uint
     r.clusters.area_ratio_max_before = 11.6;
     r.clusters.area_ratio_max_after = 12.1;
     r.optimize.evaluations = 91;
+    r.optimize.cg_iterations = 377;
     r.optimize.objective_before = 38.5;
     r.optimize.objective_after = 0.0062;
     r.optimize.before = {12, 12.5, 1.31, 6.2e-3, 291.0, 0.4, 0.635, 1234.5};
@@ -274,6 +275,7 @@ void expect_same(const ObjectRecord& a, const ObjectRecord& b) {
     expect_bits(a.clusters.area_ratio_max_before, b.clusters.area_ratio_max_before, w + "area_ratio_max_before");
     expect_bits(a.clusters.area_ratio_max_after, b.clusters.area_ratio_max_after, w + "area_ratio_max_after");
     EXPECT_EQ(a.optimize.evaluations, b.optimize.evaluations) << w;
+    EXPECT_EQ(a.optimize.cg_iterations, b.optimize.cg_iterations) << w;
     expect_bits(a.optimize.objective_before, b.optimize.objective_before, w + "f before");
     expect_bits(a.optimize.objective_after, b.optimize.objective_after, w + "f after");
     expect_bits(a.optimize.seconds, b.optimize.seconds, w + "opt seconds");

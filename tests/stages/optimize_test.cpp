@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <numbers>
 #include <random>
 
 #include "engine/config.h"
@@ -114,6 +115,124 @@ TEST(OptimizeTest, gradient_matches_near_the_poles_and_with_active_constraints) 
         EXPECT_GT(flips, 0);
         EXPECT_LT(gradient_error(energy, f.map), 1e-6);
     }
+}
+
+namespace {
+
+/// The spherical (Van Oosterom–Strackee) areas of a map's triangles.
+std::vector<double> spherical_areas(const std::vector<double>& u, const std::vector<int32_t>& tri) {
+    std::vector<double> areas(tri.size() / 3);
+    for (size_t t = 0; t < areas.size(); ++t) {
+        const double* a = &u[3 * static_cast<size_t>(tri[3 * t])];
+        const double* b = &u[3 * static_cast<size_t>(tri[3 * t + 1])];
+        const double* c = &u[3 * static_cast<size_t>(tri[3 * t + 2])];
+        const double det = a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) +
+                           a[2] * (b[0] * c[1] - b[1] * c[0]);
+        const double den = 1.0 + (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) +
+                           (b[0] * c[0] + b[1] * c[1] + b[2] * c[2]) +
+                           (c[0] * a[0] + c[1] * a[1] + c[2] * a[2]);
+        areas[t] = 2.0 * std::atan2(det, den);
+    }
+    return areas;
+}
+
+/// A random tangent field of the map u.
+std::vector<double> tangent_field(const std::vector<double>& u, uint64_t seed) {
+    std::mt19937_64 rng(seed);
+    std::uniform_real_distribution<double> d(-1.0, 1.0);
+    std::vector<double> v(u.size());
+    for (size_t i = 0; i < v.size() / 3; ++i) {
+        double r = 0.0;
+        for (size_t k = 0; k < 3; ++k) v[3 * i + k] = d(rng);
+        for (size_t k = 0; k < 3; ++k) r += v[3 * i + k] * u[3 * i + k];
+        for (size_t k = 0; k < 3; ++k) v[3 * i + k] -= r * u[3 * i + k];
+    }
+    return v;
+}
+
+}  // namespace
+
+TEST(OptimizeTest, gauss_newton_product_is_the_hessian_where_the_area_residuals_vanish) {
+    // Where every residual is zero the Hessian of F = Σ r² is 2JᵀJ exactly, so H·v must equal
+    // the central difference of the gradient along v: the area targets are the map's own
+    // spherical areas, and every s ≈ 1 is above the constraint's and the barrier's margins.
+    for (const bool barrier : {false, true}) {
+        auto f = fixture(2, 0.3, 5);
+        OptimizeOptions o = with(Objective::area);
+        const std::vector<double> areas = spherical_areas(f.map, f.mesh.triangles);
+        o.target_areas = areas;
+        MapEnergy energy(f.mesh.vertices, f.mesh.triangles, o);
+        energy.set_barrier(barrier);
+        energy.set_gauss_newton_cache(true);
+        const std::vector<double> v = tangent_field(f.map, 9);
+        std::vector<double> g0(v.size()), hv(v.size()), gp(v.size()), gm(v.size());
+        (void)energy.evaluate(f.map, g0.data(), nullptr);
+        energy.gauss_newton_product(v, hv);
+        const double h = 1e-6;
+        std::vector<double> x = f.map;
+        for (size_t k = 0; k < x.size(); ++k) x[k] = f.map[k] + h * v[k];
+        (void)energy.evaluate(x, gp.data(), nullptr);
+        for (size_t k = 0; k < x.size(); ++k) x[k] = f.map[k] - h * v[k];
+        (void)energy.evaluate(x, gm.data(), nullptr);
+        double err = 0.0, scale = 0.0, g0max = 0.0;
+        for (size_t k = 0; k < v.size(); ++k) {
+            err = std::max(err, std::abs(hv[k] - (gp[k] - gm[k]) / (2 * h)));
+            scale = std::max(scale, std::abs(hv[k]));
+            g0max = std::max(g0max, std::abs(g0[k]));
+        }
+        EXPECT_LT(g0max, 1e-9 * scale);  // the residuals do vanish
+        EXPECT_GT(scale, 0.0);
+        EXPECT_LT(err, 1e-5 * scale);
+    }
+}
+
+TEST(OptimizeTest, gauss_newton_product_of_the_length_term_is_twice_the_squared_jacobian) {
+    // vᵀHv = 2‖Jv‖², with J of the residuals √w (λ_e − ℓ'_e), w = 1/Σℓ'², written out here:
+    // (Jv)_e = √w (u_i − u_j)·(v_i − v_j)/λ_e. The triangles' constraint is inactive (s ≈ 1).
+    auto f = fixture(2, 0.3, 6);
+    OptimizeOptions o = with(Objective::isometric);
+    const std::vector<double> areas = spherical_areas(f.map, f.mesh.triangles);
+    o.target_areas = areas;
+    const MapEnergy energy(f.mesh.vertices, f.mesh.triangles, o);
+    energy.set_gauss_newton_cache(true);
+    const std::vector<double> v = tangent_field(f.map, 10);
+    std::vector<double> hv(v.size());
+    (void)energy.evaluate(f.map, nullptr, nullptr);
+    energy.gauss_newton_product(v, hv);
+    double vhv = 0.0;
+    for (size_t k = 0; k < v.size(); ++k) vhv += v[k] * hv[k];
+    const auto& tri = f.mesh.triangles;
+    const auto& s = f.mesh.vertices;
+    double area = 0.0;
+    std::vector<std::pair<int32_t, int32_t>> edges;
+    for (size_t t = 0; t < tri.size() / 3; ++t) {
+        const double* a = &s[3 * static_cast<size_t>(tri[3 * t])];
+        const double* b = &s[3 * static_cast<size_t>(tri[3 * t + 1])];
+        const double* c = &s[3 * static_cast<size_t>(tri[3 * t + 2])];
+        const double ab[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
+        const double ac[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+        area += 0.5 * std::hypot(ab[1] * ac[2] - ab[2] * ac[1], ab[2] * ac[0] - ab[0] * ac[2],
+                                 ab[0] * ac[1] - ab[1] * ac[0]);
+        for (size_t k = 0; k < 3; ++k) {
+            const int32_t i = tri[3 * t + k], j = tri[3 * t + (k + 1) % 3];
+            if (i < j) edges.emplace_back(i, j);
+        }
+    }
+    double norm = 0.0, jv2 = 0.0;
+    for (const auto& [i, j] : edges) {
+        const auto at = [&](const std::vector<double>& p, int32_t q, size_t k) {
+            return p[3 * static_cast<size_t>(q) + k];
+        };
+        double l2 = 0.0, lam2 = 0.0, w = 0.0;
+        for (size_t k = 0; k < 3; ++k) {
+            l2 += (at(s, i, k) - at(s, j, k)) * (at(s, i, k) - at(s, j, k));
+            lam2 += (at(f.map, i, k) - at(f.map, j, k)) * (at(f.map, i, k) - at(f.map, j, k));
+            w += (at(f.map, i, k) - at(f.map, j, k)) * (at(v, i, k) - at(v, j, k));
+        }
+        norm += l2 * 4.0 * std::numbers::pi / area;
+        jv2 += w * w / lam2;
+    }
+    EXPECT_NEAR(vhv, 2.0 * jv2 / norm, 1e-12 * vhv);
 }
 
 TEST(OptimizeTest, max_feasible_step_is_the_first_flip) {
@@ -443,6 +562,61 @@ TEST(OptimizeTest, free_start_opens_maps_the_flip_free_phase_crawls_on) {
     }
 }
 
+TEST(OptimizeTest, gauss_newton_opens_clustered_maps_in_few_iterations) {
+    // The stress set's eight arms from Paper III's map and its hand from Paper II's (flip-free,
+    // D_A 2.9 and 2.4), the default options but the solver. `auto` is L-BFGS up to the free
+    // start and Gauss–Newton from there; `gauss_newton` throughout (free start at once). Both
+    // end flip-free within the converged area distortion in a fraction of L-BFGS's iterations.
+    // The 1:20 bar converges before the free start: `auto` is L-BFGS there, bit for bit.
+    const engine::Config defaults;
+    for (const auto& [id, method] : {std::pair{"eight_arms", "convex"},
+                                     std::pair{"hand", "cluster_resolve"},
+                                     std::pair{"bar_1x20", "harmonic"}}) {
+        SCOPED_TRACE(id);
+        engine::ObjectRecord r;
+        engine::Config initial;
+        initial.param.method = method;
+        initial.optimize.enabled = false;
+        initial.sh.degree = 1;
+        initial.sh.error_degrees = {1};
+        for (auto& p : engine::stress_phantoms())
+            if (p.id == id) stages::run_pipeline(p.image, 0, initial, r);
+        ASSERT_TRUE(r.failed_stage.empty()) << r.reason;
+        const auto run = [&](stages::Solver solver, int32_t free_after, std::vector<double>& map) {
+            OptimizeOptions o = stages::optimize_options(defaults.optimize);
+            o.max_iterations = 500;
+            o.solver = solver;
+            o.free_after = free_after;
+            map = r.sphere;
+            return stages::optimize_map(r.surface.vertices, r.surface.triangles, map, o);
+        };
+        const int32_t free_after = defaults.optimize.free_after;
+        std::vector<double> lbfgs_map, auto_map, newton_map;
+        const auto lbfgs = run(stages::Solver::lbfgs, free_after, lbfgs_map);
+        const auto hybrid = run(stages::Solver::automatic, free_after, auto_map);
+        const auto newton = run(stages::Solver::gauss_newton, 0, newton_map);
+        std::printf("[ newton   ] %s: L-BFGS D_A %.3f in %d iterations; auto %.3f in %d (%lld CG); "
+                    "Gauss-Newton %.3f in %d (%lld CG)\n",
+                    id, lbfgs.after.area_distortion, lbfgs.iterations, hybrid.after.area_distortion,
+                    hybrid.iterations, static_cast<long long>(hybrid.cg_iterations),
+                    newton.after.area_distortion, newton.iterations,
+                    static_cast<long long>(newton.cg_iterations));
+        for (const auto* rep : {&hybrid, &newton}) {
+            EXPECT_EQ(rep->after.flips, 0) << rep->termination;
+            EXPECT_LE(rep->after.area_distortion, defaults.optimize.converged_area_distortion)
+                << rep->termination;
+        }
+        if (std::string(id) == "bar_1x20") {
+            EXPECT_EQ(hybrid.cg_iterations, 0);
+            EXPECT_EQ(auto_map, lbfgs_map);
+        } else {
+            EXPECT_GT(hybrid.cg_iterations, 0);
+            EXPECT_LT(2 * hybrid.iterations, lbfgs.iterations);
+            EXPECT_LT(5 * newton.iterations, lbfgs.iterations);
+        }
+    }
+}
+
 TEST(OptimizeTest, stopping_rules) {
     auto f = fixture(3, 0.3, 5);
     OptimizeOptions o;
@@ -526,7 +700,7 @@ TEST(OptimizeTest, plateau_above_the_bound_hands_over_to_the_area_finish) {
     std::vector<double> plain = r.sphere;
     const auto without = stages::optimize_map(r.surface.vertices, r.surface.triangles, plain, o);
     EXPECT_EQ(without.after.flips, 0) << without.termination;
-    EXPECT_EQ(without.termination.find("plateau"), std::string::npos) << without.termination;
+    EXPECT_EQ(without.termination.find("plateau above"), std::string::npos) << without.termination;
     EXPECT_GT(without.after.area_distortion, 0.05) << without.termination;
     EXPECT_GT(without.iterations, 3 * with.iterations)
         << with.termination << " | " << without.termination;
