@@ -19,6 +19,7 @@ enum class Metric {
 struct Neighbor {
     int64_t row = -1;
     double distance = 0.0;
+    int32_t query = 0;  ///< which of several queries gave the distance (exact_knn_min)
 };
 
 /// Fills out (count × dim floats, row-major) with rows [first, first + count) of the matrix.
@@ -40,5 +41,19 @@ struct SearchOptions {
                                               const RowBlockReader& read,
                                               std::span<const float> query,
                                               const SearchOptions& options);
+
+/// exact_knn for a set of queries (count × dim, row-major: the transformed queries T_S q of the
+/// sign patterns of stages/descriptor_space.h): the distance of a row is the minimum over the
+/// queries, and Neighbor::query the first query that attains it. The matrix is read once.
+/// \throws engine::InvalidInput as exact_knn, or for no queries / a size not a multiple of dim.
+[[nodiscard]] std::vector<Neighbor> exact_knn_min(int64_t rows, int64_t dim,
+                                                  const RowBlockReader& read,
+                                                  std::span<const float> queries,
+                                                  const SearchOptions& options);
+
+/// Merges several nearest-first lists of the same rows (one per transformed query, their
+/// Neighbor::query set by the caller) into the k nearest distinct rows, each at its smallest
+/// distance: exact when each list holds its query's k nearest.
+[[nodiscard]] std::vector<Neighbor> merge_neighbors(std::vector<Neighbor> all, int32_t k);
 
 }  // namespace voxsphere::stages

@@ -137,3 +137,41 @@ TEST(SearchTest, few_rows_and_bad_arguments) {
     };
     EXPECT_THROW((void)stages::exact_knn(4, 3, failing, q, o), std::runtime_error);
 }
+
+// Several queries (the sign patterns' T_S q): the distance of a row is the minimum over them.
+TEST(SearchTest, min_over_queries_matches_brute_force) {
+    Matrix m = random_matrix(3000, 12, 21);
+    std::fill_n(m.data.begin() + 7 * 12, 12, std::numeric_limits<float>::quiet_NaN());
+    std::mt19937_64 rng(4);
+    std::normal_distribution<float> n;
+    std::vector<float> queries(4 * 12);
+    for (auto& x : queries) x = n(rng);
+    for (auto metric : {stages::Metric::l2, stages::Metric::cosine}) {
+        std::vector<stages::Neighbor> all;
+        for (int j = 0; j < 4; ++j) {
+            const std::vector<float> q(queries.begin() + j * 12, queries.begin() + (j + 1) * 12);
+            for (auto nb : brute_force(m, q, metric)) {
+                nb.query = j;
+                all.push_back(nb);
+            }
+        }
+        const auto truth = stages::merge_neighbors(all, 15);
+        for (int64_t block : {64, 1000, 65536}) {
+            stages::SearchOptions o;
+            o.k = 15;
+            o.metric = metric;
+            o.block_rows = block;
+            const auto got = stages::exact_knn_min(m.rows, m.dim, m.reader(), queries, o);
+            ASSERT_EQ(got.size(), truth.size());
+            for (size_t i = 0; i < got.size(); ++i) {
+                EXPECT_EQ(got[i].row, truth[i].row);
+                EXPECT_EQ(got[i].query, truth[i].query);
+                EXPECT_NEAR(got[i].distance, truth[i].distance, 1e-5);
+            }
+        }
+    }
+    stages::SearchOptions o;
+    EXPECT_THROW((void)stages::exact_knn_min(m.rows, m.dim, m.reader(),
+                                             std::span<const float>(queries).first(13), o),
+                 engine::InvalidInput);
+}
