@@ -125,6 +125,8 @@ std::vector<Field> fields(Config& c) {
         {"descriptors.degree", &c.descriptors.degree},
         {"descriptors.kind", &c.descriptors.kind},
         {"descriptors.scale", &c.descriptors.scale},
+        {"descriptors.aligned_degree", &c.descriptors.aligned_degree},
+        {"descriptors.shape_weight", &c.descriptors.shape_weight},
         {"run.threads", &c.run.threads},
         {"run.max_in_flight", &c.run.max_in_flight},
         {"run.progress", &c.run.progress},
@@ -470,8 +472,13 @@ void validate(const Config& c) {
         bad("sh.regularization", "must be in [0, 1]");
     const auto& d = c.descriptors;
     if (d.degree < 1 || d.degree > 100) bad("descriptors.degree", "must be in [1, 100]");
-    if (d.kind != "singular_values" && d.kind != "energies")
-        bad("descriptors.kind", "must be singular_values or energies");
+    if (d.kind != "aligned" && d.kind != "normalized_energies" && d.kind != "singular_values" &&
+        d.kind != "energies")
+        bad("descriptors.kind", "must be aligned, normalized_energies, singular_values or energies");
+    if (d.aligned_degree < 1 || d.aligned_degree > 20)
+        bad("descriptors.aligned_degree", "must be in [1, 20]");
+    if (!(d.shape_weight >= 0.0 && d.shape_weight <= 100.0))
+        bad("descriptors.shape_weight", "must be in [0, 100]");
     if (d.scale != "none" && d.scale != "area" && d.scale != "ellipsoid")
         bad("descriptors.scale", "must be none, area or ellipsoid");
     if (c.run.threads < 0) bad("run.threads", "must be >= 0");

@@ -188,9 +188,14 @@ struct Config {
     /// Shape descriptors (stages/descriptors.h; thesis §2.2.3, summary §5).
     struct Descriptors {
         bool enabled = true;
-        int32_t degree = 10;                ///< degrees 1..degree enter the descriptor vector
-        std::string kind = "singular_values";  ///< singular_values (3 per degree) | energies (1)
+        int32_t degree = 10;  ///< degrees 1..degree enter the descriptor vector (not aligned)
+        /// aligned (ellipsoid-aligned coefficients / size, searched over sign patterns) |
+        /// normalized_energies (ln size, ‖C_l‖/size) | singular_values (3 per degree) |
+        /// energies (‖C_l‖ per degree); docs/retrieval.md measures them
+        std::string kind = "aligned";
         std::string scale = "none";         ///< none | area | ellipsoid
+        int32_t aligned_degree = 3;         ///< aligned: degrees 1..aligned_degree
+        double shape_weight = 0.75;         ///< aligned: weight of the five whole-shape numbers
     } descriptors;
     struct Run {
         int32_t threads = 0;                ///< 0 = all cores

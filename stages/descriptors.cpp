@@ -10,20 +10,13 @@
 
 #include "engine/errors.h"
 #include "stages/sh_fit.h"
+#include "stages/shape_descriptors.h"
 
 namespace voxsphere::stages {
 
 namespace {
 
 using Mat3 = Eigen::Matrix3d;
-
-void check_coefficients(const char* what, std::span<const double> coefficients, int32_t n) {
-    if (n < 0 || coefficients.size() != 3 * static_cast<size_t>(sh_count(n)))
-        throw engine::InvalidInput(std::string(what) + ": " +
-                                   std::to_string(coefficients.size()) +
-                                   " coefficients do not form (N+1)²×3 for N = " +
-                                   std::to_string(n));
-}
 
 /// C_l as a 3×(2l+1) matrix (column m+l).
 Eigen::MatrixXd block(std::span<const double> c, int32_t l) {
@@ -81,10 +74,41 @@ void gauss_legendre(int32_t n, std::vector<double>& nodes, std::vector<double>& 
 
 }  // namespace
 
+void check_expansion(const char* what, std::span<const double> coefficients, int32_t degree) {
+    if (degree < 0 || coefficients.size() != 3 * static_cast<size_t>(sh_count(degree)))
+        throw engine::InvalidInput(std::string(what) + ": " +
+                                   std::to_string(coefficients.size()) +
+                                   " coefficients do not form (N+1)²×3 for N = " +
+                                   std::to_string(degree));
+}
+
 std::optional<DescriptorKind> descriptor_kind_from_string(const std::string& s) {
     if (s == "singular_values") return DescriptorKind::singular_values;
     if (s == "energies") return DescriptorKind::energies;
+    if (s == "normalized_energies") return DescriptorKind::normalized_energies;
+    if (s == "aligned") return DescriptorKind::aligned;
     return std::nullopt;
+}
+
+const char* descriptor_kind_name(DescriptorKind kind) {
+    switch (kind) {
+        case DescriptorKind::singular_values: return "singular_values";
+        case DescriptorKind::energies: return "energies";
+        case DescriptorKind::normalized_energies: return "normalized_energies";
+        case DescriptorKind::aligned: return "aligned";
+    }
+    return "?";
+}
+
+DescriptorOptions descriptor_options(const engine::Config& config) {
+    const auto& c = config.descriptors;
+    DescriptorOptions o;
+    o.degree = c.degree;
+    o.kind = descriptor_kind_from_string(c.kind).value_or(DescriptorKind::singular_values);
+    o.scale = scale_from_string(c.scale).value_or(ScaleNormalization::none);
+    o.aligned_degree = c.aligned_degree;
+    o.shape_weight = c.shape_weight;
+    return o;
 }
 
 std::optional<ScaleNormalization> scale_from_string(const std::string& s) {
@@ -95,7 +119,13 @@ std::optional<ScaleNormalization> scale_from_string(const std::string& s) {
 }
 
 int32_t descriptor_dimension(const DescriptorOptions& options) {
-    return options.kind == DescriptorKind::singular_values ? 3 * options.degree : options.degree;
+    switch (options.kind) {
+        case DescriptorKind::singular_values: return 3 * options.degree;
+        case DescriptorKind::energies: return options.degree;
+        case DescriptorKind::normalized_energies: return 1 + options.degree;
+        case DescriptorKind::aligned: return 6 + 3 * (sh_count(options.aligned_degree) - 1);
+    }
+    return 0;
 }
 
 SphereMesh quadrature_sphere(int32_t coefficient_degree) {
@@ -107,7 +137,7 @@ SphereMesh quadrature_sphere(int32_t coefficient_degree) {
 
 double shape_scale(std::span<const double> coefficients, int32_t coefficient_degree,
                    ScaleNormalization scale, const SphereMesh& quadrature) {
-    check_coefficients("shape_scale", coefficients, coefficient_degree);
+    check_expansion("shape_scale", coefficients, coefficient_degree);
     double s = 1.0;
     if (scale == ScaleNormalization::area) {
         const Reconstruction r =
@@ -128,10 +158,13 @@ double shape_scale(std::span<const double> coefficients, int32_t coefficient_deg
 std::vector<double> invariant_descriptors(std::span<const double> coefficients,
                                           int32_t coefficient_degree,
                                           const DescriptorOptions& options, double scale) {
-    check_coefficients("invariant_descriptors", coefficients, coefficient_degree);
+    check_expansion("invariant_descriptors", coefficients, coefficient_degree);
     if (!(scale > 0.0))
         throw engine::InvalidInput("invariant_descriptors: scale " + std::to_string(scale) +
                                    " is not positive");
+    if (options.kind != DescriptorKind::singular_values && options.kind != DescriptorKind::energies)
+        throw engine::InvalidInput("invariant_descriptors: the kind needs the object's size "
+                                   "(stages/shape_descriptors.h)");
     std::vector<double> out;
     out.reserve(static_cast<size_t>(descriptor_dimension(options)));
     for (int32_t l = 1; l <= options.degree; ++l) {
@@ -158,7 +191,7 @@ std::vector<double> transform_expansion(std::span<const double> coefficients,
                                         const std::array<double, 9>& object_rotation,
                                         const std::array<double, 9>& parameter_rotation,
                                         const std::array<double, 3>& translation, double scale) {
-    check_coefficients("transform_expansion", coefficients, coefficient_degree);
+    check_expansion("transform_expansion", coefficients, coefficient_degree);
     const Mat3 r = from_array(object_rotation);
     const Mat3 q = from_array(parameter_rotation);
     // x(Q u) has degree N again (rotations keep each degree's space), so its coefficients are the
@@ -212,7 +245,7 @@ std::vector<double> transform_expansion(std::span<const double> coefficients,
 
 NormalizedShape normalize_shape(std::span<const double> coefficients, int32_t coefficient_degree,
                                 ScaleNormalization scale, const SphereMesh& quadrature) {
-    check_coefficients("normalize_shape", coefficients, coefficient_degree);
+    check_expansion("normalize_shape", coefficients, coefficient_degree);
     if (coefficient_degree < 1)
         throw engine::InvalidInput("normalize_shape: no degree-1 coefficients (N = 0)");
     NormalizedShape out;
@@ -260,6 +293,33 @@ NormalizedShape normalize_shape(std::span<const double> coefficients, int32_t co
                                            out.parameter_rotation, out.translation, out.scale);
     for (int k = 0; k < 3; ++k) out.coefficients[static_cast<size_t>(k)] = 0.0;  // ≈ 1e-15
     return out;
+}
+
+void describe_object(engine::ObjectRecord& record, const DescriptorOptions& options) {
+    const SphereMesh quadrature = quadrature_sphere(record.sh_degree);
+    NormalizedShape n =
+        normalize_shape(record.coefficients, record.sh_degree, options.scale, quadrature);
+    std::vector<double> d;
+    if (options.kind == DescriptorKind::aligned) {
+        const double size = volume_size(record.extract.voxel_volume);
+        const auto whole = whole_shape_numbers(record.surface.vertices,
+                                               record.extract.voxel_volume,
+                                               record.metrics.surface_area);
+        d = aligned_descriptor(n.coefficients, record.sh_degree, options.aligned_degree, n.scale,
+                               size, whole, options.shape_weight);
+    } else if (options.kind == DescriptorKind::normalized_energies) {
+        d = normalized_energies(record.coefficients, record.sh_degree, options.degree,
+                                volume_size(record.extract.voxel_volume));
+    } else {
+        d = invariant_descriptors(record.coefficients, record.sh_degree, options, n.scale);
+    }
+    record.descriptors.assign(d.begin(), d.end());
+    record.normalized_coefficients = std::move(n.coefficients);
+    record.normalize_translation = n.translation;
+    record.normalize_rotation = n.rotation;
+    record.normalize_parameter_rotation = n.parameter_rotation;
+    record.ellipsoid_axes = n.semi_axes;
+    record.shape_scale = n.scale;
 }
 
 }  // namespace voxsphere::stages

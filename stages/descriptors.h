@@ -8,13 +8,17 @@
 #include <string>
 #include <vector>
 
+#include "engine/config.h"
+#include "engine/object_record.h"
 #include "stages/reconstruct.h"
 
 namespace voxsphere::stages {
 
 enum class DescriptorKind {
-    singular_values,  ///< the 3 singular values of C_l per degree (descending)
-    energies,         ///< ‖C_l‖_F per degree (= √(σ1²+σ2²+σ3²))
+    singular_values,      ///< the 3 singular values of C_l per degree (descending)
+    energies,             ///< ‖C_l‖_F per degree (= √(σ1²+σ2²+σ3²))
+    normalized_energies,  ///< ln size and ‖C_l‖_F / size (stages/shape_descriptors.h)
+    aligned,              ///< ellipsoid-aligned coefficients / size (stages/shape_descriptors.h)
 };
 enum class ScaleNormalization {
     none,       ///< physical units
@@ -22,15 +26,25 @@ enum class ScaleNormalization {
     ellipsoid,  ///< divide by (a·b·c)^(1/3), a ≥ b ≥ c the semi-axes of the degree-1 ellipsoid
 };
 [[nodiscard]] std::optional<DescriptorKind> descriptor_kind_from_string(const std::string& s);
+[[nodiscard]] const char* descriptor_kind_name(DescriptorKind kind);
 [[nodiscard]] std::optional<ScaleNormalization> scale_from_string(const std::string& s);
 
 struct DescriptorOptions {
-    int32_t degree = 10;  ///< degrees 1..degree enter the vector
+    int32_t degree = 10;  ///< degrees 1..degree enter the vector (not `aligned`)
     DescriptorKind kind = DescriptorKind::singular_values;
     ScaleNormalization scale = ScaleNormalization::none;
+    int32_t aligned_degree = 3;  ///< `aligned`: degrees 1..aligned_degree of the aligned frame
+    double shape_weight = 0.75;  ///< `aligned`: weight of the five whole-shape numbers
 };
 
-/// Length of the descriptor vector: 3·degree (singular values) or degree (energies).
+/// The options of the config's `descriptors` section (the one mapping of those keys).
+[[nodiscard]] DescriptorOptions descriptor_options(const engine::Config& config);
+
+/// \throws engine::InvalidInput naming `what` unless coefficients is (degree+1)²×3, degree ≥ 0.
+void check_expansion(const char* what, std::span<const double> coefficients, int32_t degree);
+
+/// Length of the descriptor vector: 3·degree (singular values), degree (energies), 1 + degree
+/// (normalized energies), 6 + 3·((aligned_degree + 1)² − 1) (aligned).
 [[nodiscard]] int32_t descriptor_dimension(const DescriptorOptions& options);
 
 /// Icosphere with at least 4·(N+1)² vertices: the mesh on which the degree-N reconstruction's
@@ -89,5 +103,11 @@ struct NormalizedShape {
                                                       const std::array<double, 9>& parameter_rotation,
                                                       const std::array<double, 3>& translation,
                                                       double scale);
+
+/// The pipeline's `descriptors` stage on a record with its surface, voxel volume, surface area
+/// and coefficients: fills the normalized shape (normalized_coefficients, normalize_*,
+/// ellipsoid_axes, shape_scale) and the descriptor row of `options.kind`.
+/// \throws engine::InvalidInput for a degenerate shape (see normalize_shape, volume_size).
+void describe_object(engine::ObjectRecord& record, const DescriptorOptions& options);
 
 }  // namespace voxsphere::stages

@@ -845,27 +845,8 @@ void run_pipeline(const engine::LabelImage& image, int64_t label, const engine::
             record.reconstruction.push_back(e);
         }
     });
-    if (config.descriptors.enabled) {
-        timed(record, "descriptors", [&] {
-            const auto& c = config.descriptors;
-            DescriptorOptions o;
-            o.degree = c.degree;
-            o.kind = descriptor_kind_from_string(c.kind).value_or(DescriptorKind::singular_values);
-            o.scale = scale_from_string(c.scale).value_or(ScaleNormalization::none);
-            const SphereMesh quadrature = quadrature_sphere(record.sh_degree);
-            NormalizedShape n = normalize_shape(record.coefficients, record.sh_degree, o.scale,
-                                                quadrature);
-            const auto d =
-                invariant_descriptors(record.coefficients, record.sh_degree, o, n.scale);
-            record.descriptors.assign(d.begin(), d.end());
-            record.normalized_coefficients = std::move(n.coefficients);
-            record.normalize_translation = n.translation;
-            record.normalize_rotation = n.rotation;
-            record.normalize_parameter_rotation = n.parameter_rotation;
-            record.ellipsoid_axes = n.semi_axes;
-            record.shape_scale = n.scale;
-        });
-    }
+    if (config.descriptors.enabled)
+        timed(record, "descriptors", [&] { describe_object(record, descriptor_options(config)); });
     record.failed_stage = "check";
     check_record_finite(record);
     record.failed_stage.clear();

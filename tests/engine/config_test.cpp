@@ -82,6 +82,27 @@ TEST(ConfigTest, overrides_are_checked) {
               std::string::npos);
 }
 
+TEST(ConfigTest, descriptor_keys_are_checked) {
+    Config c;
+    EXPECT_EQ(c.descriptors.kind, "aligned");
+    for (const char* kind : {"aligned", "normalized_energies", "singular_values", "energies"})
+        EXPECT_NO_THROW(apply_override(c, std::string("descriptors.kind=") + kind));
+    EXPECT_NE(expect_config_error([&] { apply_override(c, "descriptors.kind=pca"); })
+                  .find("descriptors.kind: must be aligned, normalized_energies"),
+              std::string::npos);
+    EXPECT_NO_THROW(apply_override(c, "descriptors.aligned_degree=5"));
+    EXPECT_EQ(c.descriptors.aligned_degree, 5);
+    for (const char* bad : {"descriptors.aligned_degree=0", "descriptors.aligned_degree=21"})
+        EXPECT_NE(expect_config_error([&] { apply_override(c, bad); })
+                      .find("descriptors.aligned_degree"),
+                  std::string::npos);
+    EXPECT_NO_THROW(apply_override(c, "descriptors.shape_weight=0"));
+    EXPECT_NE(expect_config_error([&] { apply_override(c, "descriptors.shape_weight=-1"); })
+                  .find("descriptors.shape_weight"),
+              std::string::npos);
+    EXPECT_EQ(c.descriptors.aligned_degree, 5);  // unchanged by the refused overrides
+}
+
 TEST(ConfigTest, file_errors_name_file_and_key) {
     const auto bad_syntax = write_temp("syntax.toml", "[sh\ndegree = 3\n");
     EXPECT_NE(expect_config_error([&] { (void)load_config(bad_syntax); }).find(bad_syntax),

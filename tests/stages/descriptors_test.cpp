@@ -13,6 +13,7 @@
 #include "engine/phantoms.h"
 #include "stages/pipeline.h"
 #include "stages/sh_fit.h"
+#include "stages/shape_descriptors.h"
 
 using namespace voxsphere;
 
@@ -221,12 +222,36 @@ TEST(DescriptorsTest, normalization_undoes_rotations_and_translation) {
 
 TEST(DescriptorsTest, pipeline_fills_the_record) {
     const auto& r = phantom_record("bent_bar");
-    EXPECT_EQ(r.descriptors.size(), 30u);  // default: degree 10, singular values
+    // Default: aligned, degree 3: size, five whole-shape numbers, 3·15 aligned coefficients.
+    EXPECT_EQ(r.descriptors.size(), 51u);
     EXPECT_EQ(r.normalized_coefficients.size(), r.coefficients.size());
     EXPECT_DOUBLE_EQ(r.shape_scale, 1.0);
-    stages::DescriptorOptions o;
-    const auto d = stages::invariant_descriptors(r.coefficients, r.sh_degree, o);
+    const engine::Config config;
+    const stages::DescriptorOptions o = stages::descriptor_options(config);
+    const double size = stages::volume_size(r.extract.voxel_volume);
+    const auto whole = stages::whole_shape_numbers(r.surface.vertices, r.extract.voxel_volume,
+                                                   r.metrics.surface_area);
+    const auto d = stages::aligned_descriptor(r.normalized_coefficients, r.sh_degree,
+                                              o.aligned_degree, r.shape_scale, size, whole,
+                                              o.shape_weight);
+    ASSERT_EQ(d.size(), r.descriptors.size());
     for (size_t i = 0; i < d.size(); ++i) EXPECT_EQ(r.descriptors[i], static_cast<float>(d[i]));
+    // The other kinds from the same record: the former default (singular values) and the
+    // normalized energies.
+    engine::ObjectRecord copy = r;
+    stages::DescriptorOptions sv = o;
+    sv.kind = stages::DescriptorKind::singular_values;
+    stages::describe_object(copy, sv);
+    const auto s = stages::invariant_descriptors(r.coefficients, r.sh_degree, sv);
+    ASSERT_EQ(copy.descriptors.size(), 30u);
+    for (size_t i = 0; i < s.size(); ++i) EXPECT_EQ(copy.descriptors[i], static_cast<float>(s[i]));
+    EXPECT_EQ(copy.normalized_coefficients, r.normalized_coefficients);
+    stages::DescriptorOptions ne = o;
+    ne.kind = stages::DescriptorKind::normalized_energies;
+    stages::describe_object(copy, ne);
+    EXPECT_EQ(copy.descriptors.size(), 11u);
+    EXPECT_THROW((void)stages::invariant_descriptors(r.coefficients, r.sh_degree, ne),
+                 engine::InvalidInput);
 }
 
 TEST(DescriptorsTest, parameter_rotation_by_exact_quadrature_equals_refit) {
