@@ -10,12 +10,18 @@
 //      0.037, 0.011, 0.009, …, 3e-6 at j = 30; 87 % of the variance in the first component,
 //      99 % in the first five). L2 search and k-means are rotation invariant, so the principal
 //      axes are left on the coordinate axes.
+//   2  aligned-like (descriptors.kind = aligned, degree 3: 51 dimensions): Gaussian with the
+//      variance spectrum λ_j = j^-2, the power law fitted to the principal-component spectrum
+//      of the aligned descriptors of 247 objects of ../shared/data (the retrieval benchmark's
+//      atlases and copies: λ_j/λ_1 = 1, 0.37, 0.055, 0.026, 0.017, …; fitted exponent −1.97).
+//      Searched with the 4 (or 8) sign-pattern queries T_S q, merged (docs/retrieval.md).
 // The queries are drawn from the same distribution as the rows (not rows of the matrix).
 // Run: query_bench [--benchmark_filter=...]. "hdf5" streams row blocks from the file (the
 // `voxsphere query` path; the file is in the page cache after the first repetition), "memory"
 // scans a matrix already in RAM (the compute part alone).
 #include <benchmark/benchmark.h>
 
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -31,18 +37,21 @@
 #include "benchmarks/bench_main.h"
 #include "io/ann_index.h"
 #include "io/store.h"
+#include "stages/descriptor_space.h"
+#include "stages/descriptors.h"
 #include "stages/search.h"
 
 namespace {
 
 using namespace voxsphere;
 
-enum DataKind : int64_t { kGaussian = 0, kDescriptorLike = 1 };
+enum DataKind : int64_t { kGaussian = 0, kDescriptorLike = 1, kAlignedLike = 2 };
 
 /// Standard deviation of coordinate j (0-based) for the data kind.
 float coordinate_scale(int64_t kind, int64_t j) {
-    return kind == kDescriptorLike ? static_cast<float>(std::pow(static_cast<double>(j + 1), -1.85))
-                                   : 1.0F;
+    if (kind == kDescriptorLike) return static_cast<float>(std::pow(static_cast<double>(j + 1), -1.85));
+    if (kind == kAlignedLike) return 1.0F / static_cast<float>(j + 1);
+    return 1.0F;
 }
 
 std::vector<float> random_rows(int64_t rows, int64_t dim, int64_t kind, uint64_t seed) {
@@ -83,6 +92,33 @@ Fixture& fixture(int64_t rows, int64_t dim, int64_t kind = kGaussian) {
 
 std::vector<float> query_vector(int64_t dim, uint64_t seed, int64_t kind = kGaussian) {
     return random_rows(1, dim, kind, seed);
+}
+
+stages::RowBlockReader reader_of(const Fixture& f) {
+    return [&f](int64_t first, int64_t count, float* out) {
+        std::copy_n(f.data.data() + first * f.dim, count * f.dim, out);
+    };
+}
+
+/// FAISS IVF-Flat (nlist 1024) over the fixture's matrix, built once per matrix (its build time
+/// is printed).
+const io::ApproximateIndex& index_of(const Fixture& f) {
+    static std::unique_ptr<io::ApproximateIndex> index;
+    static std::array<int64_t, 3> built{-1, -1, -1};
+    if (!index || built != std::array<int64_t, 3>{f.rows, f.dim, f.kind}) {
+        const auto start = std::chrono::steady_clock::now();
+        io::IvfOptions o;
+        o.nlist = 1024;
+        o.train_rows = 40 * 1024;
+        index = std::make_unique<io::ApproximateIndex>(
+            io::ApproximateIndex::build(f.rows, f.dim, reader_of(f), o));
+        built = {f.rows, f.dim, f.kind};
+        std::fprintf(stderr, "IVF-Flat build (nlist 1024, %lld rows, data kind %lld): %.1f s\n",
+                     static_cast<long long>(f.rows), static_cast<long long>(f.kind),
+                     std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+                         .count());
+    }
+    return *index;
 }
 
 /// k = 10 and the metric of argument 2 (0: l2, 1: cosine).
@@ -135,24 +171,8 @@ void BM_approximate_query(benchmark::State& state) {
     const int64_t rows = state.range(0), dim = state.range(1), kind = state.range(3);
     const auto nprobe = static_cast<int32_t>(state.range(2));
     Fixture& f = fixture(rows, dim, kind);
-    static std::unique_ptr<io::ApproximateIndex> index;
-    static int64_t index_kind = -1;
-    const stages::RowBlockReader read = [&](int64_t first, int64_t count, float* out) {
-        std::copy_n(f.data.data() + first * dim, count * dim, out);
-    };
-    if (!index || index_kind != kind) {
-        const auto start = std::chrono::steady_clock::now();
-        io::IvfOptions o;
-        o.nlist = 1024;
-        o.train_rows = 40 * 1024;
-        index = std::make_unique<io::ApproximateIndex>(
-            io::ApproximateIndex::build(rows, dim, read, o));
-        index_kind = kind;
-        std::fprintf(stderr, "IVF-Flat build (nlist 1024, %lld rows, data kind %lld): %.1f s\n",
-                     static_cast<long long>(rows), static_cast<long long>(kind),
-                     std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
-                         .count());
-    }
+    const stages::RowBlockReader read = reader_of(f);
+    const io::ApproximateIndex* index = &index_of(f);
     double hits = 0.0;
     constexpr int kQueries = 100;
     stages::SearchOptions exact;
@@ -173,8 +193,57 @@ void BM_approximate_query(benchmark::State& state) {
     state.counters["recall_at_10"] = hits / (10.0 * kQueries);
 }
 
+/// Aligned descriptors (data kind 2, degree 3): IVF-Flat searched with the transformed queries
+/// of argument 3 sign patterns (4: rotations, 8: with --mirror), merged; recall@10 against the
+/// exact minimum over the same patterns (stages::exact_knn_min) over 100 queries.
+void BM_approximate_aligned_query(benchmark::State& state) {
+    const int64_t rows = state.range(0), dim = state.range(1);
+    const auto nprobe = static_cast<int32_t>(state.range(2));
+    const bool mirror = state.range(3) == 8;
+    stages::DescriptorOptions d;
+    d.kind = stages::DescriptorKind::aligned;
+    d.aligned_degree = 3;
+    if (stages::descriptor_dimension(d) != dim) {
+        state.SkipWithError("dim must be the aligned degree-3 dimension (51)");
+        return;
+    }
+    Fixture& f = fixture(rows, dim, kAlignedLike);
+    const stages::RowBlockReader read = reader_of(f);
+    const io::ApproximateIndex* index = &index_of(f);
+    const auto patterns = stages::sign_patterns(d, mirror);
+    double hits = 0.0;
+    constexpr int kQueries = 100;
+    stages::SearchOptions exact;
+    exact.k = 10;
+    for (int q = 0; q < kQueries; ++q) {
+        const auto query = query_vector(dim, 1000 + static_cast<uint64_t>(q), kAlignedLike);
+        const auto t = stages::transformed_queries(query, d, patterns);
+        std::set<int64_t> truth;
+        for (const auto& n : stages::exact_knn_min(rows, dim, read, t, exact)) truth.insert(n.row);
+        for (const auto& n : stages::merge_neighbors(index->search_batch(t, 10, nprobe), 10))
+            hits += static_cast<double>(truth.count(n.row));
+    }
+    uint64_t seed = 1;
+    for (auto _ : state) {
+        const auto q = query_vector(dim, seed++, kAlignedLike);
+        const auto t = stages::transformed_queries(q, d, patterns);
+        auto r = stages::merge_neighbors(index->search_batch(t, 10, nprobe), 10);
+        benchmark::DoNotOptimize(r.data());
+    }
+    state.counters["recall_at_10"] = hits / (10.0 * kQueries);
+}
+
 }  // namespace
 
+BENCHMARK(BM_approximate_aligned_query)
+    ->ArgNames({"rows", "dim", "nprobe", "patterns"})
+    ->Args({1'000'000, 51, 4, 4})
+    ->Args({1'000'000, 51, 8, 4})
+    ->Args({1'000'000, 51, 16, 4})
+    ->Args({1'000'000, 51, 32, 4})
+    ->Args({1'000'000, 51, 16, 8})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 BENCHMARK(BM_approximate_query)
     ->ArgNames({"rows", "dim", "nprobe", "kind"})
     ->Args({1'000'000, 64, 4, kDescriptorLike})

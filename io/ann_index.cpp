@@ -121,6 +121,30 @@ std::vector<stages::Neighbor> ApproximateIndex::search(std::span<const float> qu
     return out;
 }
 
+std::vector<stages::Neighbor> ApproximateIndex::search_batch(std::span<const float> queries,
+                                                             int32_t k, int32_t nprobe) const {
+    const auto& index = *impl_->index;
+    const auto dim = static_cast<size_t>(index.d);
+    if (k < 1 || queries.empty() || queries.size() % dim != 0)
+        throw engine::InvalidInput("index search: k = " + std::to_string(k) + ", " +
+                                   std::to_string(queries.size()) +
+                                   " query values for dimension " + std::to_string(index.d));
+    const auto n = static_cast<faiss::Index::idx_t>(queries.size() / dim);
+    faiss::SearchParametersIVF params;
+    params.nprobe = static_cast<size_t>(std::clamp<int64_t>(nprobe, 1, index.nlist));
+    const auto total = static_cast<size_t>(n) * static_cast<size_t>(k);
+    std::vector<float> distances(total);
+    std::vector<faiss::Index::idx_t> labels(total);
+    index.search(n, queries.data(), k, distances.data(), labels.data(), &params);
+    std::vector<stages::Neighbor> all;
+    for (size_t i = 0; i < total; ++i) {
+        if (labels[i] < 0) continue;  // fewer than k in the probed lists
+        all.push_back({labels[i], std::sqrt(std::max(0.0f, distances[i])),
+                       static_cast<int32_t>(i / static_cast<size_t>(k))});
+    }
+    return all;
+}
+
 int64_t ApproximateIndex::size() const { return impl_->index->ntotal; }
 int64_t ApproximateIndex::dimension() const { return impl_->index->d; }
 int32_t ApproximateIndex::nlist() const { return static_cast<int32_t>(impl_->index->nlist); }

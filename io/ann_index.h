@@ -39,6 +39,12 @@ public:
     /// \throws engine::InvalidInput for a query of the wrong size, k < 1.
     [[nodiscard]] std::vector<stages::Neighbor> search(std::span<const float> query, int32_t k,
                                                        int32_t nprobe) const;
+    /// search() for several queries at once (count × dimension, row-major: the transformed
+    /// queries of stages/descriptor_space.h): the k nearest of each query, query by query, with
+    /// Neighbor::query set (stages::merge_neighbors makes them one list).
+    /// \throws engine::InvalidInput for a size not a multiple of the dimension, k < 1.
+    [[nodiscard]] std::vector<stages::Neighbor> search_batch(std::span<const float> queries,
+                                                             int32_t k, int32_t nprobe) const;
     [[nodiscard]] int64_t size() const;
     [[nodiscard]] int64_t dimension() const;
     [[nodiscard]] int32_t nlist() const;

@@ -8,6 +8,7 @@
 
 #include "engine/errors.h"
 #include "io/store.h"
+#include "stages/descriptor_space.h"
 #include "stages/search.h"
 #include "tests/helpers.h"
 
@@ -91,4 +92,49 @@ TEST(AnnIndexTest, recall_against_exact_search_and_round_trip) {
     EXPECT_THROW((void)io::ApproximateIndex::load(file), engine::IoError);  // HDF5, not FAISS
     o.nlist = 30000;
     EXPECT_THROW((void)io::ApproximateIndex::build(rows, dim, read, o), engine::InvalidInput);
+}
+
+// Aligned descriptors: the index holds one row per object and is searched with the 4 rotated
+// queries T_S q (stages/descriptor_space.h), merged; its recall against the exact minimum.
+TEST(AnnIndexTest, sign_pattern_queries_recall_against_exact_min_search) {
+    stages::DescriptorOptions d;
+    d.kind = stages::DescriptorKind::aligned;
+    d.aligned_degree = 2;
+    const int64_t rows = 20'000, dim = stages::descriptor_dimension(d);
+    const auto data = clustered(rows, dim, 9);
+    const stages::RowBlockReader read = [&](int64_t first, int64_t count, float* out) {
+        std::copy_n(data.data() + first * dim, count * dim, out);
+    };
+    io::IvfOptions o;
+    o.nlist = 64;
+    o.train_rows = 64 * 40;
+    const auto index = io::ApproximateIndex::build(rows, dim, read, o);
+    const auto patterns = stages::sign_patterns(d, false);
+    std::mt19937_64 rng(2);
+    std::uniform_int_distribution<int64_t> row_of(0, rows - 1);
+    const int queries = 40, k = 10;
+    double recall = 0.0;
+    for (int q = 0; q < queries; ++q) {
+        // A stored row seen in another of its frames: T_S x for a random rotation pattern.
+        const int64_t r = row_of(rng);
+        const int32_t p = patterns[static_cast<size_t>(q % 4)];
+        const auto query = stages::transformed_queries(
+            std::span<const float>(data).subspan(static_cast<size_t>(r * dim),
+                                                 static_cast<size_t>(dim)),
+            d, {&p, 1});
+        const auto t = stages::transformed_queries(query, d, patterns);
+        stages::SearchOptions so;
+        so.k = k;
+        const auto exact = stages::exact_knn_min(rows, dim, read, t, so);
+        EXPECT_EQ(exact[0].row, r);
+        EXPECT_EQ(exact[0].distance, 0.0);
+        std::set<int64_t> truth;
+        for (const auto& n : exact) truth.insert(n.row);
+        const auto got = stages::merge_neighbors(index.search_batch(t, k, 8), k);
+        ASSERT_EQ(got.size(), static_cast<size_t>(k));
+        for (const auto& n : got) recall += truth.count(n.row) ? 1.0 : 0.0;
+    }
+    EXPECT_GE(recall / (queries * k), 0.9);
+    EXPECT_THROW((void)index.search_batch(std::vector<float>(3, 0.f), k, 4),
+                 engine::InvalidInput);
 }
