@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "io/store.h"
+#include "stages/descriptor_space.h"
 #include "stages/reconstruct.h"
 #include "stages/search.h"
 
@@ -41,10 +42,35 @@ namespace voxsphere::apps {
 void check_dimension(std::span<const float> query, const std::string& query_name,
                      const io::DescriptorMatrixReader& matrix);
 
-/// The exact k nearest rows of the matrix to `query` (stages::exact_knn), nearest first.
+/// The exact k nearest rows of the matrix to `query` (stages::exact_knn), nearest first; `query`
+/// may hold several queries of the matrix's dimension, the distance of a row being the minimum
+/// over them (stages::exact_knn_min).
 [[nodiscard]] std::vector<stages::Neighbor> exact_neighbors(
     const io::DescriptorMatrixReader& matrix, std::span<const float> query, int32_t k,
     stages::Metric metric);
+
+/// How a store's descriptors are compared: their kind (from the store's config; stores written
+/// before `aligned` existed are singular_values or energies) and the sign patterns searched.
+struct SearchSpace {
+    stages::DescriptorOptions options;
+    std::vector<int32_t> patterns;  ///< sign patterns (stages/descriptor_space.h); {0}: plain
+};
+/// \param mirror allow reflections (8 patterns for aligned descriptors instead of 4).
+/// \throws engine::ConfigError if the stored config does not parse.
+[[nodiscard]] SearchSpace search_space(const io::StoreReader& store, const std::string& path,
+                                       bool mirror);
+
+/// The exact k nearest rows to `query` under the space's distance (the minimum over its sign
+/// patterns), nearest first; Neighbor::query indexes space.patterns.
+[[nodiscard]] std::vector<stages::Neighbor> space_neighbors(
+    const io::DescriptorMatrixReader& matrix, std::span<const float> query, int32_t k,
+    stages::Metric metric, const SearchSpace& space);
+
+/// The parts of each hit's distance (stages::explain_distance of the hit's row and the query
+/// transformed by the hit's pattern), in the order of `found`.
+[[nodiscard]] std::vector<stages::DistanceParts> explain_neighbors(
+    const io::DescriptorMatrixReader& matrix, std::span<const float> query,
+    const std::vector<stages::Neighbor>& found, const SearchSpace& space);
 
 /// The mean shape of one group of a store's done objects.
 struct GroupMean {

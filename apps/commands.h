@@ -113,9 +113,12 @@ struct QueryRequest {
     bool quiet = false;
     bool approximate = false;  ///< search STORE.ivf (voxsphere index) instead of the matrix
     int32_t nprobe = 32;       ///< inverted lists probed by the approximate search
+    bool mirror = false;       ///< aligned descriptors: reflections allowed (8 sign patterns)
+    bool explain = false;      ///< per hit: the distance's parts (size, shape, low, high degrees)
 };
-/// `voxsphere query STORE (--id ID | --input FILE [--label L]) -k K [--metric] [--json]`:
-/// exact k nearest neighbours over the store's descriptor matrix.
+/// `voxsphere query STORE (--id ID | --input FILE [--label L]) -k K [--metric] [--json]
+/// [--mirror] [--explain]`: exact k nearest neighbours over the store's descriptor matrix (for
+/// aligned descriptors the minimum over the sign patterns of the aligned frame).
 int query_command(const QueryRequest& request);
 
 /// `voxsphere index STORE [--nlist N]`: builds the approximate index STORE.ivf (FAISS IVF-Flat).

@@ -267,6 +267,11 @@ int main(int argc, char** argv) {
         ->capture_default_str()
         ->check(CLI::IsMember({"l2", "cosine"}));
     query_cmd->add_flag("--json", query.json, "One JSON object per neighbour and line");
+    query_cmd->add_flag("--mirror", query.mirror,
+                        "Aligned descriptors: allow reflections (a left/right mirror image)");
+    query_cmd->add_flag("--explain", query.explain,
+                        "Per hit, the distance's parts: size, shape, low degrees (1-2), high "
+                        "degrees (they add up to the distance)");
     query_cmd->add_flag("--approximate", query.approximate,
                         "Search the approximate index STORE.ivf (voxsphere index; l2 only)");
     query_cmd->add_option("--nprobe", query.nprobe, "Lists probed by --approximate")

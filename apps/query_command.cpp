@@ -11,6 +11,8 @@
 #include "io/store.h"
 #include "stages/extract.h"
 #include "stages/pipeline.h"
+#include "stages/descriptor_space.h"
+#include "stages/descriptors.h"
 #include "stages/search.h"
 
 namespace voxsphere::apps {
@@ -101,10 +103,44 @@ std::vector<stages::Neighbor> exact_neighbors(const io::DescriptorMatrixReader& 
     stages::SearchOptions o;
     o.k = k;
     o.metric = metric;
-    return stages::exact_knn(
+    // One query or several (the minimum over them: stages::exact_knn_min).
+    return stages::exact_knn_min(
         matrix.rows(), matrix.dimension(),
         [&](int64_t first, int64_t count, float* out) { matrix.read(first, count, out); },
         query, o);
+}
+
+SearchSpace search_space(const io::StoreReader& store, const std::string& path, bool mirror) {
+    SearchSpace space;
+    space.options =
+        stages::descriptor_options(engine::parse_config(store.config_toml(), path + ": stored config"));
+    space.patterns = stages::sign_patterns(space.options, mirror);
+    return space;
+}
+
+std::vector<stages::Neighbor> space_neighbors(const io::DescriptorMatrixReader& matrix,
+                                              std::span<const float> query, int32_t k,
+                                              stages::Metric metric, const SearchSpace& space) {
+    if (space.patterns.size() <= 1) return exact_neighbors(matrix, query, k, metric);
+    return exact_neighbors(matrix,
+                           stages::transformed_queries(query, space.options, space.patterns), k,
+                           metric);
+}
+
+std::vector<stages::DistanceParts> explain_neighbors(const io::DescriptorMatrixReader& matrix,
+                                                     std::span<const float> query,
+                                                     const std::vector<stages::Neighbor>& found,
+                                                     const SearchSpace& space) {
+    const auto parts = stages::descriptor_parts(space.options);
+    std::vector<float> row(static_cast<size_t>(matrix.dimension()));
+    std::vector<stages::DistanceParts> out;
+    for (const auto& n : found) {
+        matrix.read(n.row, 1, row.data());
+        const int32_t pattern = space.patterns.at(static_cast<size_t>(n.query));
+        const auto q = stages::transformed_queries(query, space.options, {&pattern, 1});
+        out.push_back(stages::explain_distance(q, row, parts));
+    }
+    return out;
 }
 
 stages::Metric parse_metric(const std::string& name) {
@@ -130,6 +166,9 @@ int query_command(const QueryRequest& request) {
             query_name = request.input;
         }
         check_dimension(query, query_name, matrix);
+        const SearchSpace space = search_space(store, request.store, request.mirror);
+        if (request.explain && metric != stages::Metric::l2)
+            throw engine::InvalidInput("--explain: the parts are of the l2 distance (--metric l2)");
         const auto start = std::chrono::steady_clock::now();
         std::vector<stages::Neighbor> found;
         if (request.approximate) {
@@ -140,12 +179,20 @@ int query_command(const QueryRequest& request) {
                 throw engine::InvalidInput(request.store + ".ivf: dimension " +
                                            std::to_string(ivf.dimension()) +
                                            " differs from the store's (rebuild it)");
-            found = ivf.search(query, request.k, request.nprobe);
+            const auto queries = stages::transformed_queries(query, space.options, space.patterns);
+            found = stages::merge_neighbors(ivf.search_batch(queries, request.k, request.nprobe),
+                                            request.k);
         } else {
-            found = exact_neighbors(matrix, query, request.k, metric);
+            found = space_neighbors(matrix, query, request.k, metric, space);
         }
         const double seconds =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        std::vector<stages::DistanceParts> parts;
+        if (request.explain) parts = explain_neighbors(matrix, query, found, space);
+        const bool patterned = space.patterns.size() > 1;
+        auto pattern_of = [&](const stages::Neighbor& n) {
+            return stages::pattern_name(space.patterns[static_cast<size_t>(n.query)]);
+        };
         if (request.json) {
             for (size_t i = 0; i < found.size(); ++i) {
                 const auto& r = index[static_cast<size_t>(found[i].row)];
@@ -155,24 +202,37 @@ int query_command(const QueryRequest& request) {
                 j["source"] = r.source;
                 j["label"] = r.label;
                 j["distance"] = found[i].distance;
+                if (patterned) j["pattern"] = pattern_of(found[i]);
+                if (request.explain)
+                    for (int p = 0; p < stages::kDistanceParts; ++p)
+                        j[stages::distance_part_name(static_cast<stages::DistancePart>(p))] =
+                            parts[i].part[p];
                 std::printf("%s\n", j.dump().c_str());
             }
         } else {
-            std::printf("%-4s  %-32s  %-6s  %-12s  %s\n", "rank", "id", "label", "distance",
-                        "source");
+            std::printf("%-4s  %-32s  %-6s  %-12s", "rank", "id", "label", "distance");
+            if (patterned) std::printf("  %-14s", "pattern");
+            if (request.explain)
+                std::printf("  %-10s  %-10s  %-10s  %-10s", "size", "shape", "low", "high");
+            std::printf("  %s\n", "source");
             for (size_t i = 0; i < found.size(); ++i) {
                 const auto& r = index[static_cast<size_t>(found[i].row)];
-                std::printf("%-4zu  %-32s  %-6lld  %-12.6g  %s\n", i + 1, r.id.c_str(),
-                            static_cast<long long>(r.label), found[i].distance,
-                            r.source.c_str());
+                std::printf("%-4zu  %-32s  %-6lld  %-12.6g", i + 1, r.id.c_str(),
+                            static_cast<long long>(r.label), found[i].distance);
+                if (patterned) std::printf("  %-14s", pattern_of(found[i]).c_str());
+                if (request.explain)
+                    for (double v : parts[i].part) std::printf("  %-10.4g", v);
+                std::printf("  %s\n", r.source.c_str());
             }
             if (!request.quiet)
                 std::fprintf(stderr, "%s: %lld descriptors of dimension %lld searched in %.3f s "
-                             "(%s, %s)\n", query_name.c_str(),
+                             "(%s, %s, %s, %zu sign pattern%s)\n", query_name.c_str(),
                              static_cast<long long>(matrix.rows()),
                              static_cast<long long>(matrix.dimension()), seconds,
                              request.approximate ? "approximate" : "exact",
-                             request.metric.c_str());
+                             request.metric.c_str(),
+                             stages::descriptor_kind_name(space.options.kind),
+                             space.patterns.size(), space.patterns.size() == 1 ? "" : "s");
         }
     } catch (const std::exception& e) {
         std::fprintf(stderr, "voxsphere: %s\n", e.what());

@@ -22,6 +22,8 @@
 #include "io/image_io.h"
 #include "io/run_store.h"
 #include "io/store.h"
+#include "stages/descriptor_space.h"
+#include "stages/descriptors.h"
 #include "stages/extract.h"
 #include "stages/pipeline.h"
 #include "stages/reconstruct.h"
@@ -312,10 +314,42 @@ public:
         return py::make_tuple(ids, a);
     }
 
-    py::list query_id(const std::string& id, int32_t k, const std::string& metric) const {
-        return neighbours(k, metric, [&](const io::DescriptorMatrixReader& m) {
+    py::list query_id(const std::string& id, int32_t k, const std::string& metric,
+                      bool mirror) const {
+        return neighbours(k, metric, mirror, [&](const io::DescriptorMatrixReader& m) {
             return apps::stored_descriptor(path_, *reader_, m, id);
         }, id);
+    }
+
+    /// The descriptor of stored object `id` under the store's config with `settings` applied
+    /// (`descriptors.kind=...`), computed by the pipeline's descriptors stage from the stored
+    /// surface and coefficients, and the diagonals of its 8 sign patterns (8 × D; all ones for
+    /// kinds without patterns).
+    py::tuple describe(const std::string& id, const std::vector<std::string>& settings) const {
+        std::vector<double> d;
+        std::vector<float> factors;
+        guarded([&] {
+            engine::Config config =
+                engine::parse_config(reader_->config_toml(), path_ + ": stored config");
+            for (const auto& s : settings) engine::apply_override(config, s);
+            engine::validate(config);
+            engine::ObjectRecord rec = reader_->read_object(id);
+            if (rec.status != engine::ObjectStatus::done)
+                throw engine::InvalidInput(path_ + ": object '" + id + "' is not done");
+            const auto options = stages::descriptor_options(config);
+            stages::describe_object(rec, options);
+            d.assign(rec.descriptors.begin(), rec.descriptors.end());
+            for (int32_t p = 0; p < 8; ++p) {
+                const auto f = stages::pattern_factors(options, p);
+                factors.insert(factors.end(), f.begin(), f.end());
+            }
+        });
+        py::array_t<double> a(static_cast<py::ssize_t>(d.size()));
+        if (!d.empty()) std::memcpy(a.mutable_data(), d.data(), d.size() * sizeof(double));
+        py::array_t<float> f({py::ssize_t{8}, static_cast<py::ssize_t>(d.size())});
+        if (!factors.empty())
+            std::memcpy(f.mutable_data(), factors.data(), factors.size() * sizeof(float));
+        return py::make_tuple(a, f);
     }
 
     py::list query_mask(const py::array& values, const std::vector<double>& spacing,
@@ -327,7 +361,7 @@ public:
         } catch (...) {
             raise(std::current_exception());
         }
-        return neighbours(k, metric, [&](const io::DescriptorMatrixReader&) {
+        return neighbours(k, metric, false, [&](const io::DescriptorMatrixReader&) {
             return apps::image_descriptor(image, label, *reader_, path_, "mask");
         }, "mask");
     }
@@ -378,7 +412,7 @@ private:
     }
 
     template <class Q>
-    py::list neighbours(int32_t k, const std::string& metric, Q&& query_of,
+    py::list neighbours(int32_t k, const std::string& metric, bool mirror, Q&& query_of,
                         const std::string& name) const {
         std::vector<stages::Neighbor> found;
         guarded([&] {
@@ -387,7 +421,8 @@ private:
             const auto matrix = apps::open_descriptors(path_, *reader_);
             const std::vector<float> query = query_of(*matrix);
             apps::check_dimension(query, name, *matrix);
-            found = apps::exact_neighbors(*matrix, query, k, m);
+            const auto space = apps::search_space(*reader_, path_, mirror);
+            found = apps::space_neighbors(*matrix, query, k, m, space);
         });
         py::list out;
         for (const auto& n : found)
@@ -449,7 +484,9 @@ PYBIND11_MODULE(_voxsphere, m) {
         .def("rows_json", &Store::rows_json)
         .def("object", &Store::object, py::arg("id"))
         .def("descriptors", &Store::descriptors)
-        .def("query_id", &Store::query_id, py::arg("id"), py::arg("k"), py::arg("metric"))
+        .def("query_id", &Store::query_id, py::arg("id"), py::arg("k"), py::arg("metric"),
+             py::arg("mirror"))
+        .def("describe", &Store::describe, py::arg("id"), py::arg("settings"))
         .def("query_mask", &Store::query_mask, py::arg("values"), py::arg("spacing"),
              py::arg("origin"), py::arg("direction"), py::arg("label"), py::arg("k"),
              py::arg("metric"))

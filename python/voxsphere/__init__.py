@@ -468,10 +468,12 @@ class Store:
     def query(self, id_or_mask: str | np.ndarray, k: int = 10, metric: str = "l2", *,
               spacing: Sequence[float] = (1.0, 1.0, 1.0), label: int | None = None,
               origin: Sequence[float] | None = None,
-              direction: Any = None) -> list[tuple[str, float]]:
+              direction: Any = None, mirror: bool = False) -> list[tuple[str, float]]:
         """The k stored objects nearest to a stored object or a new mask (``voxsphere query``).
 
-        Exact k-nearest neighbours over the rotation-invariant descriptors. A mask (as for
+        Exact k-nearest neighbours over the store's descriptors (``descriptors.kind``; for
+        ``aligned`` the minimum over the sign patterns of the aligned frame, the 4 rotations or,
+        with ``mirror=True``, all 8 including reflections). A mask (as for
         :func:`parameterize`, with ``spacing``, ``label``, ``origin``, ``direction``) runs
         through the store's own config so that its descriptor is comparable; ``label=None`` is
         the mask's only label.
@@ -480,6 +482,7 @@ class Store:
             id_or_mask: a stored object id, or a 3-D array.
             k: neighbours to return (>= 1).
             metric: ``"l2"`` or ``"cosine"``.
+            mirror: allow reflections (``voxsphere query --mirror``; a stored object only).
 
         Returns:
             ``[(id, distance), ...]``, nearest first (a stored object finds itself at 0).
@@ -490,11 +493,34 @@ class Store:
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
             raise InvalidInput(f"k: {k!r} is not an integer")
         if isinstance(id_or_mask, str):
-            return self._store.query_id(id_or_mask, int(k), str(metric))
+            return self._store.query_id(id_or_mask, int(k), str(metric), bool(mirror))
+        if mirror:
+            raise InvalidInput("mirror: for a stored object only")
         values = _mask_array(id_or_mask)
         s, o, d = _frame(spacing, origin, direction)
         lab = -1 if label is None else _label(label)
         return self._store.query_mask(values, s, o, d, lab, int(k), str(metric))
+
+    def describe(self, id: str, **settings: Any) -> tuple[np.ndarray, np.ndarray]:
+        """The descriptor of a stored object under other ``descriptors.*`` settings, computed
+        by the pipeline's descriptors stage from the stored surface and coefficients (so that
+        descriptor kinds can be compared on one store).
+
+        Args:
+            id: a done object of the store.
+            settings: ``descriptors`` keys and values, e.g. ``kind="normalized_energies"``,
+                ``aligned_degree=5``.
+
+        Returns:
+            ``(descriptor, factors)``: the descriptor (D,) float64 and the diagonals of the 8
+            sign patterns p = 0..7 (8, D) float32 (``s_k = -1`` where bit k of p is set; the
+            rotations are p = 0, 3, 5, 6; all ones for kinds compared without patterns).
+
+        Raises:
+            InvalidInput: unknown id, an object not done; ConfigError: a bad setting.
+        """
+        pairs = [f"descriptors.{k}={v}" for k, v in settings.items()]
+        return self._store.describe(id, pairs)
 
     def stats(self, group_by: str = "label", level: int | None = None) -> dict:
         """Mean shapes per group (``voxsphere stats --group-by``).

@@ -86,5 +86,9 @@ class Store:
         label: int | None = None,
         origin: Sequence[float] | None = None,
         direction: npt.ArrayLike | None = None,
+        mirror: bool = False,
     ) -> list[tuple[str, float]]: ...
+    def describe(
+        self, id: str, **settings: Any
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float32]]: ...
     def stats(self, group_by: str = "label", level: int | None = None) -> dict[str, dict[str, Any]]: ...
