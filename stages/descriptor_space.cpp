@@ -83,12 +83,23 @@ std::vector<float> pattern_factors(const DescriptorOptions& options, int32_t pat
                                    " outside 0..7");
     std::vector<float> f(static_cast<size_t>(descriptor_dimension(options)), 1.0F);
     if (options.kind != DescriptorKind::aligned) return f;
+    const auto c = coefficient_pattern_factors(options.aligned_degree, pattern);
+    // The descriptor holds rows 1.. of the coefficients after its head.
+    for (size_t i = 3; i < c.size(); ++i) f[kAlignedHead + i - 3] = static_cast<float>(c[i]);
+    return f;
+}
+
+std::vector<double> coefficient_pattern_factors(int32_t degree, int32_t pattern) {
+    if (pattern < 0 || pattern > 7 || degree < 0)
+        throw engine::InvalidInput("sign pattern " + std::to_string(pattern) + " of degree " +
+                                   std::to_string(degree));
     const int s[3] = {(pattern & 1) ? -1 : 1, (pattern & 2) ? -1 : 1, (pattern & 4) ? -1 : 1};
-    size_t d = kAlignedHead;
-    for (int32_t l = 1; l <= options.aligned_degree; ++l)
+    std::vector<double> f;
+    f.reserve(3 * static_cast<size_t>(sh_count(degree)));
+    for (int32_t l = 0; l <= degree; ++l)
         for (int32_t m = -l; m <= l; ++m) {
             const int p = parity(l, m, s);
-            for (int k = 0; k < 3; ++k) f[d++] = static_cast<float>(p * s[k]);
+            for (int k = 0; k < 3; ++k) f.push_back(static_cast<double>(p * s[k]));
         }
     return f;
 }

@@ -44,6 +44,11 @@ inline constexpr int32_t kLowDegreeMax = 2;
 [[nodiscard]] std::vector<float> pattern_factors(const DescriptorOptions& options,
                                                  int32_t pattern);
 
+/// The factors (±1, (degree+1)²×3 row-major) of S applied to the object and its parameter space
+/// on an expansion's coefficients: the parities above times s_k of column k.
+/// \throws engine::InvalidInput for a pattern outside 0..7 or degree < 0.
+[[nodiscard]] std::vector<double> coefficient_pattern_factors(int32_t degree, int32_t pattern);
+
 /// The transformed queries T_S q for the given patterns, patterns.size() × D row-major.
 /// \throws engine::InvalidInput if the query is not of dimension D.
 [[nodiscard]] std::vector<float> transformed_queries(std::span<const float> query,
