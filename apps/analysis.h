@@ -10,6 +10,7 @@
 #include "io/store.h"
 #include "stages/descriptor_space.h"
 #include "stages/reconstruct.h"
+#include "stages/refine_alignment.h"
 #include "stages/search.h"
 
 namespace voxsphere::apps {
@@ -71,6 +72,23 @@ struct SearchSpace {
 [[nodiscard]] std::vector<stages::DistanceParts> explain_neighbors(
     const io::DescriptorMatrixReader& matrix, std::span<const float> query,
     const std::vector<stages::Neighbor>& found, const SearchSpace& space);
+
+/// The aligned coefficients of a done object for stages::refined_distance: its normalized
+/// coefficients × shape_scale / size, degrees 0..degree ((degree+1)²×3; zeros above the fitted
+/// degree). \throws engine::InvalidInput if the object has no normalized coefficients.
+[[nodiscard]] std::vector<double> refine_coefficients(const engine::ObjectRecord& record,
+                                                      int32_t degree);
+
+/// Re-ranks the hits of an aligned search by the refined distance: √(head² + refined²) with
+/// head the size and shape dimensions of query and row, refined the coefficient distance of
+/// stages::refined_distance over the space's sign patterns. Nearest first (ties by row);
+/// Neighbor::query keeps the pattern of the unrefined distance.
+/// \throws engine::InvalidInput if the store's kind is not aligned.
+[[nodiscard]] std::vector<stages::Neighbor> refine_neighbors(
+    const io::StoreReader& store, const io::DescriptorMatrixReader& matrix,
+    std::span<const float> query, const std::vector<double>& query_coefficients,
+    std::vector<stages::Neighbor> found, const SearchSpace& space,
+    const stages::RefineOptions& options);
 
 /// The mean shape of one group of a store's done objects.
 struct GroupMean {

@@ -115,9 +115,10 @@ struct QueryRequest {
     int32_t nprobe = 32;       ///< inverted lists probed by the approximate search
     bool mirror = false;       ///< aligned descriptors: reflections allowed (8 sign patterns)
     bool explain = false;      ///< per hit: the distance's parts (size, shape, low, high degrees)
+    int32_t refine = 0;        ///< re-rank the `refine` nearest by the refined distance (0: off)
 };
 /// `voxsphere query STORE (--id ID | --input FILE [--label L]) -k K [--metric] [--json]
-/// [--mirror] [--explain]`: exact k nearest neighbours over the store's descriptor matrix (for
+/// [--mirror] [--explain | --refine K]`: exact k nearest neighbours over the store's descriptor matrix (for
 /// aligned descriptors the minimum over the sign patterns of the aligned frame).
 int query_command(const QueryRequest& request);
 

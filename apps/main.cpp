@@ -272,6 +272,10 @@ int main(int argc, char** argv) {
     query_cmd->add_flag("--explain", query.explain,
                         "Per hit, the distance's parts: size, shape, low degrees (1-2), high "
                         "degrees (they add up to the distance)");
+    query_cmd->add_option("--refine", query.refine,
+                          "Aligned descriptors, --id queries: re-rank the K nearest by the "
+                          "distance refined over rotations of the aligned frame (degrees 1-5)")
+        ->check(CLI::NonNegativeNumber);
     query_cmd->add_flag("--approximate", query.approximate,
                         "Search the approximate index STORE.ivf (voxsphere index; l2 only)");
     query_cmd->add_option("--nprobe", query.nprobe, "Lists probed by --approximate")

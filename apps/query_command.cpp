@@ -169,6 +169,11 @@ int query_command(const QueryRequest& request) {
         const SearchSpace space = search_space(store, request.store, request.mirror);
         if (request.explain && metric != stages::Metric::l2)
             throw engine::InvalidInput("--explain: the parts are of the l2 distance (--metric l2)");
+        if (request.refine < 0) throw engine::InvalidInput("--refine: must be >= 0");
+        if (request.refine > 0 && (request.id.empty() || request.explain ||
+                                   metric != stages::Metric::l2))
+            throw engine::InvalidInput("--refine: for --id queries, --metric l2, without --explain");
+        const int32_t k = std::max(request.k, request.refine);
         const auto start = std::chrono::steady_clock::now();
         std::vector<stages::Neighbor> found;
         if (request.approximate) {
@@ -180,11 +185,18 @@ int query_command(const QueryRequest& request) {
                                            std::to_string(ivf.dimension()) +
                                            " differs from the store's (rebuild it)");
             const auto queries = stages::transformed_queries(query, space.options, space.patterns);
-            found = stages::merge_neighbors(ivf.search_batch(queries, request.k, request.nprobe),
-                                            request.k);
+            found = stages::merge_neighbors(ivf.search_batch(queries, k, request.nprobe), k);
         } else {
-            found = space_neighbors(matrix, query, request.k, metric, space);
+            found = space_neighbors(matrix, query, k, metric, space);
         }
+        if (request.refine > 0) {
+            const stages::RefineOptions ro;
+            found = refine_neighbors(store, matrix, query,
+                                     refine_coefficients(store.read_object(request.id), ro.degree),
+                                     std::move(found), space, ro);
+        }
+        if (found.size() > static_cast<size_t>(request.k))
+            found.resize(static_cast<size_t>(request.k));
         const double seconds =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         std::vector<stages::DistanceParts> parts;
@@ -226,13 +238,14 @@ int query_command(const QueryRequest& request) {
             }
             if (!request.quiet)
                 std::fprintf(stderr, "%s: %lld descriptors of dimension %lld searched in %.3f s "
-                             "(%s, %s, %s, %zu sign pattern%s)\n", query_name.c_str(),
+                             "(%s, %s, %s, %zu sign pattern%s%s)\n", query_name.c_str(),
                              static_cast<long long>(matrix.rows()),
                              static_cast<long long>(matrix.dimension()), seconds,
                              request.approximate ? "approximate" : "exact",
                              request.metric.c_str(),
                              stages::descriptor_kind_name(space.options.kind),
-                             space.patterns.size(), space.patterns.size() == 1 ? "" : "s");
+                             space.patterns.size(), space.patterns.size() == 1 ? "" : "s",
+                             request.refine > 0 ? ", refined" : "");
         }
     } catch (const std::exception& e) {
         std::fprintf(stderr, "voxsphere: %s\n", e.what());

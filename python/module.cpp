@@ -315,10 +315,10 @@ public:
     }
 
     py::list query_id(const std::string& id, int32_t k, const std::string& metric,
-                      bool mirror) const {
+                      bool mirror, int32_t refine) const {
         return neighbours(k, metric, mirror, [&](const io::DescriptorMatrixReader& m) {
             return apps::stored_descriptor(path_, *reader_, m, id);
-        }, id);
+        }, id, refine);
     }
 
     /// The descriptor of stored object `id` under the store's config with `settings` applied
@@ -413,7 +413,7 @@ private:
 
     template <class Q>
     py::list neighbours(int32_t k, const std::string& metric, bool mirror, Q&& query_of,
-                        const std::string& name) const {
+                        const std::string& name, int32_t refine = 0) const {
         std::vector<stages::Neighbor> found;
         guarded([&] {
             if (k < 1) throw engine::InvalidInput("k: must be >= 1");
@@ -422,7 +422,18 @@ private:
             const std::vector<float> query = query_of(*matrix);
             apps::check_dimension(query, name, *matrix);
             const auto space = apps::search_space(*reader_, path_, mirror);
-            found = apps::space_neighbors(*matrix, query, k, m, space);
+            if (refine < 0) throw engine::InvalidInput("refine: must be >= 0");
+            if (refine > 0 && m != stages::Metric::l2)
+                throw engine::InvalidInput("refine: for metric l2");
+            found = apps::space_neighbors(*matrix, query, std::max(k, refine), m, space);
+            if (refine > 0) {
+                const stages::RefineOptions ro;
+                found = apps::refine_neighbors(
+                    *reader_, *matrix, query,
+                    apps::refine_coefficients(reader_->read_object(name), ro.degree),
+                    std::move(found), space, ro);
+            }
+            if (found.size() > static_cast<size_t>(k)) found.resize(static_cast<size_t>(k));
         });
         py::list out;
         for (const auto& n : found)
@@ -485,7 +496,7 @@ PYBIND11_MODULE(_voxsphere, m) {
         .def("object", &Store::object, py::arg("id"))
         .def("descriptors", &Store::descriptors)
         .def("query_id", &Store::query_id, py::arg("id"), py::arg("k"), py::arg("metric"),
-             py::arg("mirror"))
+             py::arg("mirror"), py::arg("refine"))
         .def("describe", &Store::describe, py::arg("id"), py::arg("settings"))
         .def("query_mask", &Store::query_mask, py::arg("values"), py::arg("spacing"),
              py::arg("origin"), py::arg("direction"), py::arg("label"), py::arg("k"),

@@ -86,14 +86,52 @@ def test_descriptors_and_query_match_the_command_line(binary, demo_store):
     assert [oid for oid, _ in found] == [e["id"] for e in expected]
     assert [d for _, d in found] == pytest.approx([e["distance"] for e in expected], rel=1e-12)
     assert found[0] == ("ellipsoid", 0.0)
-    # The exact neighbours by hand: L2 distances over the matrix.
+    # The exact neighbours by hand: the minimum over the 4 rotation sign patterns of the L2
+    # distance (the default descriptors are aligned).
     row = matrix[ids.index("ellipsoid")].astype(np.float64)
-    by_hand = sorted(zip(np.linalg.norm(matrix.astype(np.float64) - row, axis=1), ids))[:3]
+    _, factors = store.describe("ellipsoid")
+    X = matrix.astype(np.float64)
+    dist = np.min([np.linalg.norm(X - row * factors[p], axis=1) for p in (0, 3, 5, 6)], axis=0)
+    by_hand = sorted(zip(dist, ids))[:3]
     assert [oid for _, oid in by_hand] == [oid for oid, _ in found]
+    assert [d for d, _ in by_hand] == pytest.approx([d for _, d in found], rel=1e-5, abs=1e-6)
     cosine = store.query("bar", k=2, metric="cosine")
     assert cosine[0][0] == "bar" and len(cosine) == 2
     with pytest.raises(voxsphere.InvalidInput, match="metric"):
         store.query("bar", metric="manhattan")
+
+
+def test_describe_mirror_refine_and_explain(binary, demo_store):
+    store_path, _ = demo_store
+    store = voxsphere.Store(store_path)
+    d, factors = store.describe("bent_bar")
+    stored_ids, stored = store.descriptors()
+    assert np.allclose(d, stored[stored_ids.index("bent_bar")], rtol=1e-6, atol=1e-6)
+    assert factors.shape == (8, d.size) and set(np.unique(factors)) <= {-1.0, 1.0}
+    e, ef = store.describe("bent_bar", kind="normalized_energies", degree=6)
+    assert e.shape == (7,) and np.all(ef == 1.0)
+    with pytest.raises(voxsphere.ConfigError, match="descriptors.kind"):
+        store.describe("bent_bar", kind="pca")
+    # Mirror allows more patterns: never farther; refine re-ranks (the object itself stays at 0).
+    plain = dict(store.query("bent_bar", k=5))
+    mirror = dict(store.query("bent_bar", k=5, mirror=True))
+    assert all(mirror[i] <= plain[i] + 1e-9 for i in plain if i in mirror)
+    refined = store.query("bent_bar", k=3, refine=5)
+    assert refined[0] == ("bent_bar", 0.0) and len(refined) == 3
+    out = cli(binary, "query", store_path, "--id", "bent_bar", "-k", 3, "--refine", 5,
+              "--json").stdout
+    assert [json.loads(x)["id"] for x in out.splitlines()] == [i for i, _ in refined]
+    # explain: the parts add up to the distance (the search sums in float, explain in double);
+    # every hit names its sign pattern.
+    out = cli(binary, "query", store_path, "--id", "bent_bar", "-k", 4, "--mirror", "--explain",
+              "--json").stdout
+    for line in out.splitlines():
+        j = json.loads(line)
+        assert j["pattern"].startswith("diag(")
+        assert j["size"] + j["shape"] + j["low"] + j["high"] == pytest.approx(j["distance"],
+                                                                              rel=1e-6, abs=1e-9)
+    with pytest.raises(voxsphere.InvalidInput, match="stored object"):
+        store.query(np.ones((3, 3, 3), np.uint8), refine=3)
 
 
 def test_query_by_mask_matches_the_command_lines_input_query(binary, demo_store):

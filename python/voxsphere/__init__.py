@@ -468,7 +468,8 @@ class Store:
     def query(self, id_or_mask: str | np.ndarray, k: int = 10, metric: str = "l2", *,
               spacing: Sequence[float] = (1.0, 1.0, 1.0), label: int | None = None,
               origin: Sequence[float] | None = None,
-              direction: Any = None, mirror: bool = False) -> list[tuple[str, float]]:
+              direction: Any = None, mirror: bool = False,
+              refine: int = 0) -> list[tuple[str, float]]:
         """The k stored objects nearest to a stored object or a new mask (``voxsphere query``).
 
         Exact k-nearest neighbours over the store's descriptors (``descriptors.kind``; for
@@ -483,6 +484,8 @@ class Store:
             k: neighbours to return (>= 1).
             metric: ``"l2"`` or ``"cosine"``.
             mirror: allow reflections (``voxsphere query --mirror``; a stored object only).
+            refine: re-rank the ``refine`` nearest by the distance refined over rotations of
+                the aligned frame (``voxsphere query --refine``; a stored object only).
 
         Returns:
             ``[(id, distance), ...]``, nearest first (a stored object finds itself at 0).
@@ -493,9 +496,10 @@ class Store:
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
             raise InvalidInput(f"k: {k!r} is not an integer")
         if isinstance(id_or_mask, str):
-            return self._store.query_id(id_or_mask, int(k), str(metric), bool(mirror))
-        if mirror:
-            raise InvalidInput("mirror: for a stored object only")
+            return self._store.query_id(id_or_mask, int(k), str(metric), bool(mirror),
+                                        int(refine))
+        if mirror or refine:
+            raise InvalidInput("mirror, refine: for a stored object only")
         values = _mask_array(id_or_mask)
         s, o, d = _frame(spacing, origin, direction)
         lab = -1 if label is None else _label(label)

@@ -87,6 +87,7 @@ class Store:
         origin: Sequence[float] | None = None,
         direction: npt.ArrayLike | None = None,
         mirror: bool = False,
+        refine: int = 0,
     ) -> list[tuple[str, float]]: ...
     def describe(
         self, id: str, **settings: Any
