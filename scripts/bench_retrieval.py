@@ -7,27 +7,35 @@ For each set (a label atlas of ../shared/data with left/right label names) the s
 _L/_R, tokens left/right), and counts, for every lateralized object, whether its partner is the
 nearest other object of the same atlas under each descriptor. The copies task writes, for a
 sample of objects of the first set, a copy at a random rotation and at another voxel size and
-anisotropy (nearest-neighbour resampling, scipy.ndimage), runs them into OUT/copies.h5, and
-counts how often the nearest object of the atlas + copies to a copy is its original.
+anisotropy (nearest-neighbour resampling, scipy.ndimage), runs them with the atlas into
+OUT/copies.h5, and counts how often the nearest object of the atlas + copies to a copy is its
+original.
 
-Descriptors, computed here from the stores (the same numbers for every descriptor, so the
-comparison is made in one run):
-  stored            the store's descriptor matrix (descriptors.kind), l2
-  stored, std       the same, each dimension standardized over the set
-  five numbers      log volume, log area, log of the 3 PCA eigenvalues of the vertices (baseline)
+Descriptors (the same objects for every descriptor, so the comparison is made in one run). The
+stores are written with the binary's default config (descriptors.kind = aligned); the engine's
+descriptor kinds are computed from the stores by the Python API (voxsphere.Store.describe: the
+pipeline's descriptors stage on the stored surface and coefficients) and compared with the
+search's distance (the minimum over the sign patterns of the aligned frame: all 8 for the
+left/right partners, which are mirror images, the 4 rotations for the copies); for the default
+kind the partners' rank 1 is also taken from Store.query(id, mirror=True) and must agree, and
+the refined re-ranking is Store.query(id, refine=10) (voxsphere query --refine 10):
+  aligned (default) the stored descriptor matrix: ellipsoid-aligned coefficients of degrees
+                    1..3 / size, 4 ln size and 0.75 x the five numbers (descriptors.kind)
+  aligned 3, no five   descriptors.shape_weight = 0
+  aligned 5         descriptors.aligned_degree = 5
+  normalized energies  descriptors.kind = normalized_energies (4 ln size, |C_l| / size, l = 1..10)
+  singular values   descriptors.kind = singular_values (the former default, 30 numbers), l2;
+                    and the same with each dimension standardized over the set
+Baselines, computed here:
+  five numbers      log volume, log area, log of the 3 PCA eigenvalues of the vertices
   closest point     PCA-aligned surfaces (400 vertices each, scaled by sqrt(A / 4 pi)),
                     symmetric mean closest-point distance, the 8 axis flips allowed
-                    (reflections included; baseline)
-  energies          log size and the per-degree energies |C_l| / size, l = 1..10 (rotation and
-                    reflection invariant)
-  aligned L         the ellipsoid-aligned coefficients of degrees 1..L / size (the store's
-                    normalized coefficients) and 4 x log size; the distance is the minimum over
-                    the 8 sign patterns of the aligned frame (the axes' signs and reflections)
-  aligned L + five  the same, with the five numbers added (weight 0.5)
+                    (reflections included)
 size = (3 V / 4 pi)^(1/3), V the voxel volume (the voxel surface's area changes with rotation
 and voxel size).
 
-Usage: scripts/bench_retrieval.py [--bin VOXSPHERE] [--out DIR] [--copies N] [--threads N]
+Usage: scripts/bench_retrieval.py [--bin VOXSPHERE] [--python DIR] [--out DIR] [--copies N]
+                                  [--threads N]
 Prints one table (rank-1 hits / objects per set) and writes it to OUT/retrieval.table.
 """
 import argparse
@@ -83,7 +91,9 @@ def side_key(name):
 
 def load_store(path, names=None):
     """The done objects of a store: id, label, coefficients, normalized coefficients, stored
-    descriptor, surface area and volume, the vertices."""
+    descriptor, surface area and volume, the vertices, and the store (voxsphere.Store)."""
+    import voxsphere
+    store = voxsphere.Store(path)
     objs = []
     with h5py.File(path, "r") as f:
         ix = f["index"]
@@ -101,7 +111,7 @@ def load_store(path, names=None):
             if status[i] != "done":
                 continue
             objs.append(dict(
-                id=ids[i], label=int(label[i]), degree=int(deg[i]),
+                store=store, id=ids[i], label=int(label[i]), degree=int(deg[i]),
                 C=f["sh/coefficients"][co[i]:co[i] + (deg[i] + 1) ** 2],
                 N=f["sh/normalized_coefficients"][no[i]:no[i] + nc[i]],
                 desc=np.asarray(desc[i], float), area=float(area[i]), volume=float(vol[i]),
@@ -134,65 +144,10 @@ def l2_matrix(X):
     return np.sqrt(np.maximum(sq[:, None] + sq[None, :] - 2 * X @ X.T, 0.0))
 
 
-def size(o):
-    """The radius of the ball of the object's volume: the voxel surface's area is not a size
-    (it grows with the staircase of a rotated or resampled copy, by up to ~1.5x)."""
-    return np.cbrt(3 * o["volume"] / (4 * np.pi))
-
-
 def five_numbers(o):
     V = o["V"] - o["V"].mean(0)
     ev = np.linalg.eigvalsh(np.cov(V.T))
     return np.array([np.log(o["volume"]), np.log(o["area"])] + list(np.log(np.maximum(ev, 1e-12))))
-
-
-def energies(o, degree=10):
-    C, s = o["C"], size(o)
-    e = [np.linalg.norm(C[l * l:(l + 1) ** 2]) / s if l <= o["degree"] else 0.0
-         for l in range(1, degree + 1)]
-    return np.array([np.log(s)] + e)
-
-
-def sign_factors(degree):
-    """For each of the 8 sign patterns S = diag(±1, ±1, ±1) of the aligned frame, the factor of
-    each coefficient row l² + l + m and column: the object flipped by S and its parameter space
-    by S (so the degree-1 part stays diagonal). The real SH of the store (stages/sh_fit.h:
-    cos mφ for m > 0, sin |m|φ for m < 0) change sign under x → −x as (−1)^m (m ≥ 0),
-    (−1)^(|m|+1) (m < 0); under y → −y as 1 (m ≥ 0), −1 (m < 0); under z → −z as (−1)^(l+|m|)."""
-    lm = [(l, m) for l in range(degree + 1) for m in range(-l, l + 1)]
-    out = []
-    for S in itertools.product([1, -1], repeat=3):
-        p = []
-        for l, m in lm:
-            v = 1
-            if S[0] < 0:
-                v *= (-1) ** m if m >= 0 else (-1) ** (abs(m) + 1)
-            if S[1] < 0:
-                v *= 1 if m >= 0 else -1
-            if S[2] < 0:
-                v *= (-1) ** (l + abs(m))
-            p.append(v)
-        out.append(np.array(p, float)[:, None] * np.array(S, float)[None, :])
-    return out
-
-
-def aligned_distances(objs, degree, size_weight=4.0):
-    n = (degree + 1) ** 2
-    X, logs = [], []
-    for o in objs:
-        N = np.zeros((n, 3))
-        k = min(n, len(o["N"]))
-        N[:k] = o["N"][:k]
-        N[0] = 0.0
-        X.append((N / size(o)).reshape(-1))
-        logs.append(np.log(size(o)))
-    X, logs = np.array(X), np.array(logs)
-    best = np.full((len(objs), len(objs)), np.inf)
-    for p in sign_factors(degree):
-        Y = X * p.reshape(-1)[None, :]
-        d2 = (X * X).sum(1)[:, None] + (Y * Y).sum(1)[None, :] - 2 * X @ Y.T
-        best = np.minimum(best, np.maximum(d2, 0.0))
-    return np.sqrt(best + (size_weight * (logs[:, None] - logs[None, :])) ** 2)
 
 
 def closest_point_distances(objs, points=400, seed=1):
@@ -219,22 +174,73 @@ def closest_point_distances(objs, points=400, seed=1):
     return D
 
 
-def descriptor_distances(objs):
-    stored = np.array([o["desc"] for o in objs])
-    std = (stored - stored.mean(0)) / np.where(stored.std(0) > 0, stored.std(0), 1.0)
-    five = l2_matrix([five_numbers(o) for o in objs])
-    out = {
-        "stored (l2)": l2_matrix(stored),
-        "stored, standardized": l2_matrix(std),
-        "five numbers": five,
-        "closest point": closest_point_distances(objs),
-        "energies": l2_matrix([energies(o) for o in objs]),
-    }
-    for degree in (3, 5):
-        a = aligned_distances(objs, degree)
-        out[f"aligned {degree}"] = a
-        out[f"aligned {degree} + five"] = np.sqrt(a ** 2 + (0.5 * five) ** 2)
+# The engine's descriptor kinds compared (name, descriptors.* settings for Store.describe;
+# None: the stored matrix).
+KINDS = [
+    ("aligned (default)", None),
+    ("aligned 3, no five", {"shape_weight": 0}),
+    ("aligned 5", {"aligned_degree": 5}),
+    ("normalized energies", {"kind": "normalized_energies"}),
+    ("singular values", {"kind": "singular_values"}),
+]
+PROPER = [0, 3, 5, 6]  # the sign patterns that are rotations (Store.describe's factor rows)
+
+
+def describe_all(objs):
+    """Per kind: the descriptor rows (n, D) and the 8 sign-pattern diagonals (8, D)."""
+    out = {}
+    for name, settings in KINDS:
+        rows, factors = [], None
+        for o in objs:
+            d, f = o["store"].describe(o["id"], **(settings or {}))
+            if settings is None:
+                # The stored row is what the pipeline wrote; describe recomputes it.
+                assert np.allclose(d, o["desc"], rtol=1e-5, atol=1e-5), o["id"]
+                d = o["desc"]
+            rows.append(d)
+            factors = f
+        out[name] = (np.array(rows, float), np.asarray(factors, float))
     return out
+
+
+def pattern_distances(X, factors, patterns):
+    """min over the patterns p of |T_p x_i - x_j| (T_p = diag(factors[p])), all pairs."""
+    best = np.full((len(X), len(X)), np.inf)
+    sq = (X * X).sum(1)
+    for p in patterns:
+        Y = X * factors[p][None, :]
+        best = np.minimum(best, np.maximum(sq[:, None] + sq[None, :] - 2 * Y @ X.T, 0.0))
+    return np.sqrt(best)
+
+
+def descriptor_distances(objs, mirror):
+    five = l2_matrix([five_numbers(o) for o in objs])
+    out = {}
+    for name, (X, factors) in describe_all(objs).items():
+        if name == "singular values":
+            std = (X - X.mean(0)) / np.where(X.std(0) > 0, X.std(0), 1.0)
+            out[name + " (l2)"] = l2_matrix(X)
+            out[name + ", standardized"] = l2_matrix(std)
+            continue
+        out[name] = pattern_distances(X, factors, range(8) if mirror else PROPER)
+    out["five numbers"] = five
+    out["closest point"] = closest_point_distances(objs)
+    return out
+
+
+def query_rank1(store_path, objs, pairs, mirror, refine=0):
+    """Rank-1 hits through the search itself (Store.query; the copies' store holds the atlas)."""
+    import voxsphere
+    store = voxsphere.Store(store_path)
+    hits = 0
+    for i, j in pairs.items():
+        found = [h for h, _ in store.query(objs[i]["id"], k=2, mirror=mirror, refine=refine)
+                 if h != objs[i]["id"]]
+        hits += int(found[0] == objs[j]["id"])
+    return hits
+
+
+REFINED = "aligned (default), refined (query --refine 10)"
 
 
 def rank1(D, pairs):
@@ -296,7 +302,10 @@ def main():
     ap.add_argument("--out", default="build/bench_retrieval")
     ap.add_argument("--copies", type=int, default=20)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--python", default="build/python",
+                    help="folder of the voxsphere Python package (the build's)")
     args = ap.parse_args()
+    sys.path.insert(0, os.path.abspath(args.python))
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     data = os.path.join(root, "..", "shared", "data")
     if not os.path.isdir(data):
@@ -304,40 +313,42 @@ def main():
     os.makedirs(args.out, exist_ok=True)
     version = subprocess.run([args.bin, "--version"], capture_output=True, text=True).stdout.strip()
     columns, table = [], {}
-    first_objs = None
     for name, image, names_file in SETS:
         store = os.path.join(args.out, f"{name}.h5")
         run(args.bin, [os.path.join(data, image)], store, args.threads)
         objs = load_store(store)
         pairs = partner_pairs(objs, read_names(os.path.join(data, names_file)))
         columns.append((f"{name} partners", len(pairs)))
-        for desc, D in descriptor_distances(objs).items():
+        for desc, D in descriptor_distances(objs, mirror=True).items():
             table.setdefault(desc, []).append(rank1(D, pairs))
-        if first_objs is None:
-            first_objs = objs
+        via_query = query_rank1(store, objs, pairs, mirror=True)
+        if via_query != table["aligned (default)"][-1]:
+            sys.exit(f"bench_retrieval: {name}: Store.query finds {via_query} partners, the "
+                     f"script's distance {table['aligned (default)'][-1]}")
+        table.setdefault(REFINED, []).append(query_rank1(store, objs, pairs, True, refine=10))
     if args.copies > 0:
         name, image, _ = SETS[0]
         folder = os.path.join(args.out, "copies")
         paths = write_copies(data, image, folder, args.copies, seed=7)
+        # One store of the atlas and its copies, so that the search itself can be asked.
         store = os.path.join(args.out, "copies.h5")
-        run(args.bin, [folder], store, args.threads)
-        copies = load_store(store)
+        run(args.bin, [os.path.join(data, image), folder], store, args.threads)
+        objs = load_store(store)
         label_of = {os.path.basename(p): l for l, p in paths.items()}
-        objs = list(first_objs)
+        atlas = {o["label"]: i for i, o in enumerate(objs) if not o["id"].startswith("copy_")}
         pairs = {}
-        for c in copies:
+        for i, c in enumerate(objs):
+            if not c["id"].startswith("copy_"):
+                continue
             # The id of a one-label file is its name, else the name + "_label<value>".
             label = label_of.get(c["id"] + ".nii.gz",
                                  label_of.get(c["id"].rsplit("_label", 1)[0] + ".nii.gz"))
-            if label is None:
-                continue
-            original = next((i for i, o in enumerate(first_objs) if o["label"] == label), None)
-            if original is not None:
-                pairs[len(objs)] = original
-                objs.append(c)
+            if label is not None and label in atlas:
+                pairs[i] = atlas[label]
         columns.append(("copies", len(pairs)))
-        for desc, D in descriptor_distances(objs).items():
+        for desc, D in descriptor_distances(objs, mirror=False).items():
             table.setdefault(desc, []).append(rank1(D, pairs))
+        table.setdefault(REFINED, []).append(query_rank1(store, objs, pairs, False, refine=10))
     lines = [f"bench_retrieval: {version}; rank-1 hits (nearest other object)",
              "| descriptor | " + " | ".join(f"{c} ({n})" for c, n in columns) + " |",
              "|---|" + "---|" * len(columns)]

@@ -88,7 +88,11 @@ TEST(RotatedCopiesSlowTest, copies_have_close_descriptors_and_find_their_sibling
     const auto path = voxsphere::testing::shared_data(kImage);
     if (path.empty()) GTEST_SKIP() << "../shared/data absent (" << kImage << ")";
     const engine::LabelImage image = io::read_label_image(path);
-    const engine::Config config;  // the defaults: descriptors of degrees 1..10, no scaling
+    // The rotation-invariant singular values of degrees 1..10, no scaling: compared by plain l2
+    // (the default aligned descriptors need their sign patterns: descriptor_space_test and the
+    // retrieval benchmark's rotated copies).
+    engine::Config config;
+    config.descriptors.kind = "singular_values";
     std::mt19937_64 rng(2026);
     std::normal_distribution<double> normal;
     std::uniform_real_distribution<double> uniform(-3.0, 3.0);
