@@ -121,6 +121,21 @@ const io::ApproximateIndex& index_of(const Fixture& f) {
     return *index;
 }
 
+/// recall@10 of `approximate` against `exact` (query → nearest first) over 100 queries drawn
+/// from the data kind's distribution.
+template <class Exact, class Approximate>
+double recall_at_10(int64_t dim, int64_t kind, Exact exact, Approximate approximate) {
+    constexpr int kQueries = 100;
+    double hits = 0.0;
+    for (int q = 0; q < kQueries; ++q) {
+        const auto query = query_vector(dim, 1000 + static_cast<uint64_t>(q), kind);
+        std::set<int64_t> truth;
+        for (const auto& n : exact(query)) truth.insert(n.row);
+        for (const auto& n : approximate(query)) hits += static_cast<double>(truth.count(n.row));
+    }
+    return hits / (10.0 * kQueries);
+}
+
 /// k = 10 and the metric of argument 2 (0: l2, 1: cosine).
 stages::SearchOptions options_of(const benchmark::State& state) {
     stages::SearchOptions o;
@@ -173,24 +188,18 @@ void BM_approximate_query(benchmark::State& state) {
     Fixture& f = fixture(rows, dim, kind);
     const stages::RowBlockReader read = reader_of(f);
     const io::ApproximateIndex* index = &index_of(f);
-    double hits = 0.0;
-    constexpr int kQueries = 100;
     stages::SearchOptions exact;
     exact.k = 10;
-    for (int q = 0; q < kQueries; ++q) {
-        const auto query = query_vector(dim, 1000 + static_cast<uint64_t>(q), kind);
-        std::set<int64_t> truth;
-        for (const auto& n : stages::exact_knn(rows, dim, read, query, exact)) truth.insert(n.row);
-        for (const auto& n : index->search(query, 10, nprobe))
-            hits += static_cast<double>(truth.count(n.row));
-    }
+    const double recall = recall_at_10(
+        dim, kind, [&](const auto& q) { return stages::exact_knn(rows, dim, read, q, exact); },
+        [&](const auto& q) { return index->search(q, 10, nprobe); });
     uint64_t seed = 1;
     for (auto _ : state) {
         const auto q = query_vector(dim, seed++, kind);
         auto r = index->search(q, 10, nprobe);
         benchmark::DoNotOptimize(r.data());
     }
-    state.counters["recall_at_10"] = hits / (10.0 * kQueries);
+    state.counters["recall_at_10"] = recall;
 }
 
 /// Aligned descriptors (data kind 2, degree 3): IVF-Flat searched with the transformed queries
@@ -211,18 +220,18 @@ void BM_approximate_aligned_query(benchmark::State& state) {
     const stages::RowBlockReader read = reader_of(f);
     const io::ApproximateIndex* index = &index_of(f);
     const auto patterns = stages::sign_patterns(d, mirror);
-    double hits = 0.0;
-    constexpr int kQueries = 100;
     stages::SearchOptions exact;
     exact.k = 10;
-    for (int q = 0; q < kQueries; ++q) {
-        const auto query = query_vector(dim, 1000 + static_cast<uint64_t>(q), kAlignedLike);
-        const auto t = stages::transformed_queries(query, d, patterns);
-        std::set<int64_t> truth;
-        for (const auto& n : stages::exact_knn_min(rows, dim, read, t, exact)) truth.insert(n.row);
-        for (const auto& n : stages::merge_neighbors(index->search_batch(t, 10, nprobe), 10))
-            hits += static_cast<double>(truth.count(n.row));
-    }
+    const double recall = recall_at_10(
+        dim, kAlignedLike,
+        [&](const auto& q) {
+            return stages::exact_knn_min(rows, dim, read,
+                                         stages::transformed_queries(q, d, patterns), exact);
+        },
+        [&](const auto& q) {
+            return stages::merge_neighbors(
+                index->search_batch(stages::transformed_queries(q, d, patterns), 10, nprobe), 10);
+        });
     uint64_t seed = 1;
     for (auto _ : state) {
         const auto q = query_vector(dim, seed++, kAlignedLike);
@@ -230,7 +239,7 @@ void BM_approximate_aligned_query(benchmark::State& state) {
         auto r = stages::merge_neighbors(index->search_batch(t, 10, nprobe), 10);
         benchmark::DoNotOptimize(r.data());
     }
-    state.counters["recall_at_10"] = hits / (10.0 * kQueries);
+    state.counters["recall_at_10"] = recall;
 }
 
 }  // namespace
