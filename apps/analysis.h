@@ -27,6 +27,12 @@ namespace voxsphere::apps {
                                                   const std::string& path,
                                                   const std::string& input);
 
+/// image_descriptor's whole record (descriptors, normalized coefficients, …), same throws.
+[[nodiscard]] engine::ObjectRecord image_record(const engine::LabelImage& image, int64_t label,
+                                                const io::StoreReader& store,
+                                                const std::string& path,
+                                                const std::string& input);
+
 /// The descriptor matrix of the store at `path` (rows: its index rows).
 /// \throws engine::InvalidInput if the store has none (descriptors.enabled = false).
 [[nodiscard]] std::unique_ptr<io::DescriptorMatrixReader> open_descriptors(

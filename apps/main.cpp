@@ -273,7 +273,7 @@ int main(int argc, char** argv) {
                         "Per hit, the distance's parts: size, shape, low degrees (1-2), high "
                         "degrees (they add up to the distance)");
     query_cmd->add_option("--refine", query.refine,
-                          "Aligned descriptors, --id queries: re-rank the K nearest by the "
+                          "Aligned descriptors: re-rank the K nearest by the "
                           "distance refined over rotations of the aligned frame (degrees 1-5)")
         ->check(CLI::NonNegativeNumber);
     query_cmd->add_flag("--approximate", query.approximate,

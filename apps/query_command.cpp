@@ -19,16 +19,16 @@ namespace voxsphere::apps {
 
 namespace {
 
-/// The descriptor of a new input, run through the store's own config (image_descriptor).
-std::vector<float> input_descriptor(const QueryRequest& request, const io::StoreReader& store) {
+/// The record of a new input, run through the store's own config (image_record).
+engine::ObjectRecord input_record(const QueryRequest& request, const io::StoreReader& store) {
     const engine::Config config =
         engine::parse_config(store.config_toml(), request.store + ": stored config");
     io::ReadOptions ro;
     ro.max_voxels = config.input.max_voxels;
     if (!config.descriptors.enabled)
         throw engine::InvalidInput(request.store + ": written with descriptors.enabled = false");
-    return image_descriptor(io::read_label_image(request.input, ro), request.label, store,
-                            request.store, request.input);
+    return image_record(io::read_label_image(request.input, ro), request.label, store,
+                        request.store, request.input);
 }
 
 }  // namespace
@@ -36,6 +36,12 @@ std::vector<float> input_descriptor(const QueryRequest& request, const io::Store
 std::vector<float> image_descriptor(const engine::LabelImage& image, int64_t label,
                                     const io::StoreReader& store, const std::string& path,
                                     const std::string& input) {
+    return image_record(image, label, store, path, input).descriptors;
+}
+
+engine::ObjectRecord image_record(const engine::LabelImage& image, int64_t label,
+                                  const io::StoreReader& store, const std::string& path,
+                                  const std::string& input) {
     const engine::Config config =
         engine::parse_config(store.config_toml(), path + ": stored config");
     if (!config.descriptors.enabled)
@@ -61,7 +67,7 @@ std::vector<float> image_descriptor(const engine::LabelImage& image, int64_t lab
         throw engine::InvalidInput(input + ": label " + std::to_string(label) + ": failed in " +
                                    record.failed_stage + ": " + e.what());
     }
-    return record.descriptors;
+    return record;
 }
 
 std::unique_ptr<io::DescriptorMatrixReader> open_descriptors(const std::string& path,
@@ -158,11 +164,13 @@ int query_command(const QueryRequest& request) {
         const io::DescriptorMatrixReader& matrix = *matrix_ptr;
         std::vector<float> query;
         std::string query_name;
+        engine::ObjectRecord input;  // the --input object (its coefficients for --refine)
         if (!request.id.empty()) {
             query = stored_descriptor(request.store, store, matrix, request.id);
             query_name = request.id;
         } else {
-            query = input_descriptor(request, store);
+            input = input_record(request, store);
+            query = input.descriptors;
             query_name = request.input;
         }
         check_dimension(query, query_name, matrix);
@@ -170,9 +178,8 @@ int query_command(const QueryRequest& request) {
         if (request.explain && metric != stages::Metric::l2)
             throw engine::InvalidInput("--explain: the parts are of the l2 distance (--metric l2)");
         if (request.refine < 0) throw engine::InvalidInput("--refine: must be >= 0");
-        if (request.refine > 0 && (request.id.empty() || request.explain ||
-                                   metric != stages::Metric::l2))
-            throw engine::InvalidInput("--refine: for --id queries, --metric l2, without --explain");
+        if (request.refine > 0 && (request.explain || metric != stages::Metric::l2))
+            throw engine::InvalidInput("--refine: for --metric l2, without --explain");
         const int32_t k = std::max(request.k, request.refine);
         const auto start = std::chrono::steady_clock::now();
         std::vector<stages::Neighbor> found;
@@ -191,9 +198,10 @@ int query_command(const QueryRequest& request) {
         }
         if (request.refine > 0) {
             const stages::RefineOptions ro;
-            found = refine_neighbors(store, matrix, query,
-                                     refine_coefficients(store.read_object(request.id), ro.degree),
-                                     std::move(found), space, ro);
+            const auto coefficients = refine_coefficients(
+                request.id.empty() ? input : store.read_object(request.id), ro.degree);
+            found = refine_neighbors(store, matrix, query, coefficients, std::move(found), space,
+                                     ro);
         }
         if (found.size() > static_cast<size_t>(request.k))
             found.resize(static_cast<size_t>(request.k));

@@ -316,9 +316,12 @@ public:
 
     py::list query_id(const std::string& id, int32_t k, const std::string& metric,
                       bool mirror, int32_t refine) const {
-        return neighbours(k, metric, mirror, [&](const io::DescriptorMatrixReader& m) {
-            return apps::stored_descriptor(path_, *reader_, m, id);
-        }, id, refine);
+        return neighbours(
+            k, metric, mirror, refine,
+            [&](const io::DescriptorMatrixReader& m) {
+                return apps::stored_descriptor(path_, *reader_, m, id);
+            },
+            [&] { return reader_->read_object(id); }, id);
     }
 
     /// The descriptor of stored object `id` under the store's config with `settings` applied
@@ -354,16 +357,22 @@ public:
 
     py::list query_mask(const py::array& values, const std::vector<double>& spacing,
                         const std::vector<double>& origin, const std::vector<double>& direction,
-                        int64_t label, int32_t k, const std::string& metric) const {
+                        int64_t label, int32_t k, const std::string& metric, bool mirror,
+                        int32_t refine) const {
         engine::LabelImage image;
         try {
             image = image_from_numpy(values, spacing, origin, direction, 0);
         } catch (...) {
             raise(std::current_exception());
         }
-        return neighbours(k, metric, false, [&](const io::DescriptorMatrixReader&) {
-            return apps::image_descriptor(image, label, *reader_, path_, "mask");
-        }, "mask");
+        engine::ObjectRecord record;
+        return neighbours(
+            k, metric, mirror, refine,
+            [&](const io::DescriptorMatrixReader&) {
+                record = apps::image_record(image, label, *reader_, path_, "mask");
+                return record.descriptors;
+            },
+            [&] { return record; }, "mask");
     }
 
     py::list stats(const std::string& group_by, int32_t level) const {
@@ -411,9 +420,10 @@ private:
         if (failure) raise(failure);
     }
 
-    template <class Q>
-    py::list neighbours(int32_t k, const std::string& metric, bool mirror, Q&& query_of,
-                        const std::string& name, int32_t refine = 0) const {
+    /// query_of(matrix): the query's descriptor; record_of(): its record (for refine).
+    template <class Q, class R>
+    py::list neighbours(int32_t k, const std::string& metric, bool mirror, int32_t refine,
+                        Q&& query_of, R&& record_of, const std::string& name) const {
         std::vector<stages::Neighbor> found;
         guarded([&] {
             if (k < 1) throw engine::InvalidInput("k: must be >= 1");
@@ -430,7 +440,7 @@ private:
                 const stages::RefineOptions ro;
                 found = apps::refine_neighbors(
                     *reader_, *matrix, query,
-                    apps::refine_coefficients(reader_->read_object(name), ro.degree),
+                    apps::refine_coefficients(record_of(), ro.degree),
                     std::move(found), space, ro);
             }
             if (found.size() > static_cast<size_t>(k)) found.resize(static_cast<size_t>(k));
@@ -500,7 +510,7 @@ PYBIND11_MODULE(_voxsphere, m) {
         .def("describe", &Store::describe, py::arg("id"), py::arg("settings"))
         .def("query_mask", &Store::query_mask, py::arg("values"), py::arg("spacing"),
              py::arg("origin"), py::arg("direction"), py::arg("label"), py::arg("k"),
-             py::arg("metric"))
+             py::arg("metric"), py::arg("mirror"), py::arg("refine"))
         .def("stats", &Store::stats, py::arg("group_by"), py::arg("level"))
         .def("config_toml", &Store::config_toml)
         .def("software_version", &Store::software_version)

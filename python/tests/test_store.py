@@ -130,8 +130,8 @@ def test_describe_mirror_refine_and_explain(binary, demo_store):
         assert j["pattern"].startswith("diag(")
         assert j["size"] + j["shape"] + j["low"] + j["high"] == pytest.approx(j["distance"],
                                                                               rel=1e-6, abs=1e-9)
-    with pytest.raises(voxsphere.InvalidInput, match="stored object"):
-        store.query(np.ones((3, 3, 3), np.uint8), refine=3)
+    with pytest.raises(voxsphere.InvalidInput, match="refine"):
+        store.query("bent_bar", refine=-1)
 
 
 def test_query_by_mask_matches_the_command_lines_input_query(binary, demo_store):
@@ -147,6 +147,14 @@ def test_query_by_mask_matches_the_command_lines_input_query(binary, demo_store)
     expected = [json.loads(line) for line in out.splitlines()]
     assert [oid for oid, _ in found] == [e["id"] for e in expected]
     assert [d for _, d in found] == pytest.approx([e["distance"] for e in expected], rel=1e-12)
+    refined = voxsphere.Store(store_path).query(np.asanyarray(img.dataobj), k=2, refine=4,
+                                                spacing=stored.spacing, origin=stored.origin,
+                                                direction=stored.direction)
+    out = cli(binary, "query", store_path, "--input", path, "-k", 2, "--refine", 4,
+              "--json").stdout
+    expected = [json.loads(line) for line in out.splitlines()]
+    assert [oid for oid, _ in refined] == [e["id"] for e in expected]
+    assert [d for _, d in refined] == pytest.approx([e["distance"] for e in expected], rel=1e-12)
     assert found[0][0] == "protrusions" and found[0][1] == pytest.approx(0.0, abs=1e-6)
 
 

@@ -483,9 +483,9 @@ class Store:
             id_or_mask: a stored object id, or a 3-D array.
             k: neighbours to return (>= 1).
             metric: ``"l2"`` or ``"cosine"``.
-            mirror: allow reflections (``voxsphere query --mirror``; a stored object only).
+            mirror: allow reflections (``voxsphere query --mirror``).
             refine: re-rank the ``refine`` nearest by the distance refined over rotations of
-                the aligned frame (``voxsphere query --refine``; a stored object only).
+                the aligned frame (``voxsphere query --refine``).
 
         Returns:
             ``[(id, distance), ...]``, nearest first (a stored object finds itself at 0).
@@ -498,12 +498,11 @@ class Store:
         if isinstance(id_or_mask, str):
             return self._store.query_id(id_or_mask, int(k), str(metric), bool(mirror),
                                         int(refine))
-        if mirror or refine:
-            raise InvalidInput("mirror, refine: for a stored object only")
         values = _mask_array(id_or_mask)
         s, o, d = _frame(spacing, origin, direction)
         lab = -1 if label is None else _label(label)
-        return self._store.query_mask(values, s, o, d, lab, int(k), str(metric))
+        return self._store.query_mask(values, s, o, d, lab, int(k), str(metric), bool(mirror),
+                                      int(refine))
 
     def describe(self, id: str, **settings: Any) -> tuple[np.ndarray, np.ndarray]:
         """The descriptor of a stored object under other ``descriptors.*`` settings, computed
