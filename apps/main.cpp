@@ -251,7 +251,8 @@ int main(int argc, char** argv) {
     apps::QueryRequest query;
     auto* query_cmd = app.add_subcommand(
         "query", "The objects of a store most similar to a stored object or a new image "
-                 "(exact k-nearest neighbours over the rotation-invariant descriptors)");
+                 "(exact k-nearest neighbours over the store's descriptors; aligned ones by the "
+                 "minimum over the sign patterns of their frame)");
     query_cmd->add_option("store", query.store, "HDF5 store")->required();
     auto* query_id = query_cmd->add_option("--id", query.id, "Query by a stored object");
     auto* query_input = query_cmd->add_option(
@@ -278,7 +279,7 @@ int main(int argc, char** argv) {
         ->check(CLI::NonNegativeNumber);
     query_cmd->add_flag("--approximate", query.approximate,
                         "Search the approximate index STORE.ivf (voxsphere index; l2 only)");
-    query_cmd->add_option("--nprobe", query.nprobe, "Lists probed by --approximate")
+    query_cmd->add_option("--nprobe", query.nprobe, "Lists probed by --approximate (per sign-pattern query)")
         ->capture_default_str()
         ->check(CLI::Range(1, 1 << 20));
     query_cmd->footer(kExitCodes);
