@@ -8,7 +8,9 @@
 #include <vector>
 
 #include "io/store.h"
+#include "stages/descriptor_space.h"
 #include "stages/reconstruct.h"
+#include "stages/refine_alignment.h"
 #include "stages/search.h"
 
 namespace voxsphere::apps {
@@ -24,6 +26,12 @@ namespace voxsphere::apps {
                                                   const io::StoreReader& store,
                                                   const std::string& path,
                                                   const std::string& input);
+
+/// image_descriptor's whole record (descriptors, normalized coefficients, …), same throws.
+[[nodiscard]] engine::ObjectRecord image_record(const engine::LabelImage& image, int64_t label,
+                                                const io::StoreReader& store,
+                                                const std::string& path,
+                                                const std::string& input);
 
 /// The descriptor matrix of the store at `path` (rows: its index rows).
 /// \throws engine::InvalidInput if the store has none (descriptors.enabled = false).
@@ -41,10 +49,52 @@ namespace voxsphere::apps {
 void check_dimension(std::span<const float> query, const std::string& query_name,
                      const io::DescriptorMatrixReader& matrix);
 
-/// The exact k nearest rows of the matrix to `query` (stages::exact_knn), nearest first.
+/// The exact k nearest rows of the matrix to `query` (stages::exact_knn), nearest first; `query`
+/// may hold several queries of the matrix's dimension, the distance of a row being the minimum
+/// over them (stages::exact_knn_min).
 [[nodiscard]] std::vector<stages::Neighbor> exact_neighbors(
     const io::DescriptorMatrixReader& matrix, std::span<const float> query, int32_t k,
     stages::Metric metric);
+
+/// How a store's descriptors are compared: their kind (from the store's config; stores written
+/// before `aligned` existed are singular_values or energies) and the sign patterns searched.
+struct SearchSpace {
+    stages::DescriptorOptions options;
+    std::vector<int32_t> patterns;  ///< sign patterns (stages/descriptor_space.h); {0}: plain
+};
+/// \param mirror allow reflections (8 patterns for aligned descriptors instead of 4).
+/// \throws engine::ConfigError if the stored config does not parse.
+[[nodiscard]] SearchSpace search_space(const io::StoreReader& store, const std::string& path,
+                                       bool mirror);
+
+/// The exact k nearest rows to `query` under the space's distance (the minimum over its sign
+/// patterns), nearest first; Neighbor::query indexes space.patterns.
+[[nodiscard]] std::vector<stages::Neighbor> space_neighbors(
+    const io::DescriptorMatrixReader& matrix, std::span<const float> query, int32_t k,
+    stages::Metric metric, const SearchSpace& space);
+
+/// The parts of each hit's distance (stages::explain_distance of the hit's row and the query
+/// transformed by the hit's pattern), in the order of `found`.
+[[nodiscard]] std::vector<stages::DistanceParts> explain_neighbors(
+    const io::DescriptorMatrixReader& matrix, std::span<const float> query,
+    const std::vector<stages::Neighbor>& found, const SearchSpace& space);
+
+/// The aligned coefficients of a done object for stages::refined_distance: its normalized
+/// coefficients × shape_scale / size, degrees 0..degree ((degree+1)²×3; zeros above the fitted
+/// degree). \throws engine::InvalidInput if the object has no normalized coefficients.
+[[nodiscard]] std::vector<double> refine_coefficients(const engine::ObjectRecord& record,
+                                                      int32_t degree);
+
+/// Re-ranks the hits of an aligned search by the refined distance: √(head² + refined²) with
+/// head the size and shape dimensions of query and row, refined the coefficient distance of
+/// stages::refined_distance over the space's sign patterns. Nearest first (ties by row);
+/// Neighbor::query keeps the pattern of the unrefined distance.
+/// \throws engine::InvalidInput if the store's kind is not aligned.
+[[nodiscard]] std::vector<stages::Neighbor> refine_neighbors(
+    const io::StoreReader& store, const io::DescriptorMatrixReader& matrix,
+    std::span<const float> query, const std::vector<double>& query_coefficients,
+    std::vector<stages::Neighbor> found, const SearchSpace& space,
+    const stages::RefineOptions& options);
 
 /// The mean shape of one group of a store's done objects.
 struct GroupMean {

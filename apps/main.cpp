@@ -251,7 +251,8 @@ int main(int argc, char** argv) {
     apps::QueryRequest query;
     auto* query_cmd = app.add_subcommand(
         "query", "The objects of a store most similar to a stored object or a new image "
-                 "(exact k-nearest neighbours over the rotation-invariant descriptors)");
+                 "(exact k-nearest neighbours over the store's descriptors; aligned ones by the "
+                 "minimum over the sign patterns of their frame)");
     query_cmd->add_option("store", query.store, "HDF5 store")->required();
     auto* query_id = query_cmd->add_option("--id", query.id, "Query by a stored object");
     auto* query_input = query_cmd->add_option(
@@ -267,9 +268,18 @@ int main(int argc, char** argv) {
         ->capture_default_str()
         ->check(CLI::IsMember({"l2", "cosine"}));
     query_cmd->add_flag("--json", query.json, "One JSON object per neighbour and line");
+    query_cmd->add_flag("--mirror", query.mirror,
+                        "Aligned descriptors: allow reflections (a left/right mirror image)");
+    query_cmd->add_flag("--explain", query.explain,
+                        "Per hit, the distance's parts: size, shape, low degrees (1-2), high "
+                        "degrees (they add up to the distance)");
+    query_cmd->add_option("--refine", query.refine,
+                          "Aligned descriptors: re-rank the K nearest by the "
+                          "distance refined over rotations of the aligned frame (degrees 1-5)")
+        ->check(CLI::NonNegativeNumber);
     query_cmd->add_flag("--approximate", query.approximate,
                         "Search the approximate index STORE.ivf (voxsphere index; l2 only)");
-    query_cmd->add_option("--nprobe", query.nprobe, "Lists probed by --approximate")
+    query_cmd->add_option("--nprobe", query.nprobe, "Lists probed by --approximate (per sign-pattern query)")
         ->capture_default_str()
         ->check(CLI::Range(1, 1 << 20));
     query_cmd->footer(kExitCodes);

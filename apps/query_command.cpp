@@ -11,22 +11,24 @@
 #include "io/store.h"
 #include "stages/extract.h"
 #include "stages/pipeline.h"
+#include "stages/descriptor_space.h"
+#include "stages/descriptors.h"
 #include "stages/search.h"
 
 namespace voxsphere::apps {
 
 namespace {
 
-/// The descriptor of a new input, run through the store's own config (image_descriptor).
-std::vector<float> input_descriptor(const QueryRequest& request, const io::StoreReader& store) {
+/// The record of a new input, run through the store's own config (image_record).
+engine::ObjectRecord input_record(const QueryRequest& request, const io::StoreReader& store) {
     const engine::Config config =
         engine::parse_config(store.config_toml(), request.store + ": stored config");
     io::ReadOptions ro;
     ro.max_voxels = config.input.max_voxels;
     if (!config.descriptors.enabled)
         throw engine::InvalidInput(request.store + ": written with descriptors.enabled = false");
-    return image_descriptor(io::read_label_image(request.input, ro), request.label, store,
-                            request.store, request.input);
+    return image_record(io::read_label_image(request.input, ro), request.label, store,
+                        request.store, request.input);
 }
 
 }  // namespace
@@ -34,6 +36,12 @@ std::vector<float> input_descriptor(const QueryRequest& request, const io::Store
 std::vector<float> image_descriptor(const engine::LabelImage& image, int64_t label,
                                     const io::StoreReader& store, const std::string& path,
                                     const std::string& input) {
+    return image_record(image, label, store, path, input).descriptors;
+}
+
+engine::ObjectRecord image_record(const engine::LabelImage& image, int64_t label,
+                                  const io::StoreReader& store, const std::string& path,
+                                  const std::string& input) {
     const engine::Config config =
         engine::parse_config(store.config_toml(), path + ": stored config");
     if (!config.descriptors.enabled)
@@ -59,7 +67,7 @@ std::vector<float> image_descriptor(const engine::LabelImage& image, int64_t lab
         throw engine::InvalidInput(input + ": label " + std::to_string(label) + ": failed in " +
                                    record.failed_stage + ": " + e.what());
     }
-    return record.descriptors;
+    return record;
 }
 
 std::unique_ptr<io::DescriptorMatrixReader> open_descriptors(const std::string& path,
@@ -101,10 +109,44 @@ std::vector<stages::Neighbor> exact_neighbors(const io::DescriptorMatrixReader& 
     stages::SearchOptions o;
     o.k = k;
     o.metric = metric;
-    return stages::exact_knn(
+    // One query or several (the minimum over them: stages::exact_knn_min).
+    return stages::exact_knn_min(
         matrix.rows(), matrix.dimension(),
         [&](int64_t first, int64_t count, float* out) { matrix.read(first, count, out); },
         query, o);
+}
+
+SearchSpace search_space(const io::StoreReader& store, const std::string& path, bool mirror) {
+    SearchSpace space;
+    space.options =
+        stages::descriptor_options(engine::parse_config(store.config_toml(), path + ": stored config"));
+    space.patterns = stages::sign_patterns(space.options, mirror);
+    return space;
+}
+
+std::vector<stages::Neighbor> space_neighbors(const io::DescriptorMatrixReader& matrix,
+                                              std::span<const float> query, int32_t k,
+                                              stages::Metric metric, const SearchSpace& space) {
+    if (space.patterns.size() <= 1) return exact_neighbors(matrix, query, k, metric);
+    return exact_neighbors(matrix,
+                           stages::transformed_queries(query, space.options, space.patterns), k,
+                           metric);
+}
+
+std::vector<stages::DistanceParts> explain_neighbors(const io::DescriptorMatrixReader& matrix,
+                                                     std::span<const float> query,
+                                                     const std::vector<stages::Neighbor>& found,
+                                                     const SearchSpace& space) {
+    const auto parts = stages::descriptor_parts(space.options);
+    std::vector<float> row(static_cast<size_t>(matrix.dimension()));
+    std::vector<stages::DistanceParts> out;
+    for (const auto& n : found) {
+        matrix.read(n.row, 1, row.data());
+        const int32_t pattern = space.patterns.at(static_cast<size_t>(n.query));
+        const auto q = stages::transformed_queries(query, space.options, {&pattern, 1});
+        out.push_back(stages::explain_distance(q, row, parts));
+    }
+    return out;
 }
 
 stages::Metric parse_metric(const std::string& name) {
@@ -122,14 +164,23 @@ int query_command(const QueryRequest& request) {
         const io::DescriptorMatrixReader& matrix = *matrix_ptr;
         std::vector<float> query;
         std::string query_name;
+        engine::ObjectRecord input;  // the --input object (its coefficients for --refine)
         if (!request.id.empty()) {
             query = stored_descriptor(request.store, store, matrix, request.id);
             query_name = request.id;
         } else {
-            query = input_descriptor(request, store);
+            input = input_record(request, store);
+            query = input.descriptors;
             query_name = request.input;
         }
         check_dimension(query, query_name, matrix);
+        const SearchSpace space = search_space(store, request.store, request.mirror);
+        if (request.explain && metric != stages::Metric::l2)
+            throw engine::InvalidInput("--explain: the parts are of the l2 distance (--metric l2)");
+        if (request.refine < 0) throw engine::InvalidInput("--refine: must be >= 0");
+        if (request.refine > 0 && (request.explain || metric != stages::Metric::l2))
+            throw engine::InvalidInput("--refine: for --metric l2, without --explain");
+        const int32_t k = std::max(request.k, request.refine);
         const auto start = std::chrono::steady_clock::now();
         std::vector<stages::Neighbor> found;
         if (request.approximate) {
@@ -140,12 +191,28 @@ int query_command(const QueryRequest& request) {
                 throw engine::InvalidInput(request.store + ".ivf: dimension " +
                                            std::to_string(ivf.dimension()) +
                                            " differs from the store's (rebuild it)");
-            found = ivf.search(query, request.k, request.nprobe);
+            const auto queries = stages::transformed_queries(query, space.options, space.patterns);
+            found = stages::merge_neighbors(ivf.search_batch(queries, k, request.nprobe), k);
         } else {
-            found = exact_neighbors(matrix, query, request.k, metric);
+            found = space_neighbors(matrix, query, k, metric, space);
         }
+        if (request.refine > 0) {
+            const stages::RefineOptions ro;
+            const auto coefficients = refine_coefficients(
+                request.id.empty() ? input : store.read_object(request.id), ro.degree);
+            found = refine_neighbors(store, matrix, query, coefficients, std::move(found), space,
+                                     ro);
+        }
+        if (found.size() > static_cast<size_t>(request.k))
+            found.resize(static_cast<size_t>(request.k));
         const double seconds =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        std::vector<stages::DistanceParts> parts;
+        if (request.explain) parts = explain_neighbors(matrix, query, found, space);
+        const bool patterned = space.patterns.size() > 1;
+        auto pattern_of = [&](const stages::Neighbor& n) {
+            return stages::pattern_name(space.patterns[static_cast<size_t>(n.query)]);
+        };
         if (request.json) {
             for (size_t i = 0; i < found.size(); ++i) {
                 const auto& r = index[static_cast<size_t>(found[i].row)];
@@ -155,24 +222,38 @@ int query_command(const QueryRequest& request) {
                 j["source"] = r.source;
                 j["label"] = r.label;
                 j["distance"] = found[i].distance;
+                if (patterned) j["pattern"] = pattern_of(found[i]);
+                if (request.explain)
+                    for (int p = 0; p < stages::kDistanceParts; ++p)
+                        j[stages::distance_part_name(static_cast<stages::DistancePart>(p))] =
+                            parts[i].part[p];
                 std::printf("%s\n", j.dump().c_str());
             }
         } else {
-            std::printf("%-4s  %-32s  %-6s  %-12s  %s\n", "rank", "id", "label", "distance",
-                        "source");
+            std::printf("%-4s  %-32s  %-6s  %-12s", "rank", "id", "label", "distance");
+            if (patterned) std::printf("  %-14s", "pattern");
+            if (request.explain)
+                std::printf("  %-10s  %-10s  %-10s  %-10s", "size", "shape", "low", "high");
+            std::printf("  %s\n", "source");
             for (size_t i = 0; i < found.size(); ++i) {
                 const auto& r = index[static_cast<size_t>(found[i].row)];
-                std::printf("%-4zu  %-32s  %-6lld  %-12.6g  %s\n", i + 1, r.id.c_str(),
-                            static_cast<long long>(r.label), found[i].distance,
-                            r.source.c_str());
+                std::printf("%-4zu  %-32s  %-6lld  %-12.6g", i + 1, r.id.c_str(),
+                            static_cast<long long>(r.label), found[i].distance);
+                if (patterned) std::printf("  %-14s", pattern_of(found[i]).c_str());
+                if (request.explain)
+                    for (double v : parts[i].part) std::printf("  %-10.4g", v);
+                std::printf("  %s\n", r.source.c_str());
             }
             if (!request.quiet)
                 std::fprintf(stderr, "%s: %lld descriptors of dimension %lld searched in %.3f s "
-                             "(%s, %s)\n", query_name.c_str(),
+                             "(%s, %s, %s, %zu sign pattern%s%s)\n", query_name.c_str(),
                              static_cast<long long>(matrix.rows()),
                              static_cast<long long>(matrix.dimension()), seconds,
                              request.approximate ? "approximate" : "exact",
-                             request.metric.c_str());
+                             request.metric.c_str(),
+                             stages::descriptor_kind_name(space.options.kind),
+                             space.patterns.size(), space.patterns.size() == 1 ? "" : "s",
+                             request.refine > 0 ? ", refined" : "");
         }
     } catch (const std::exception& e) {
         std::fprintf(stderr, "voxsphere: %s\n", e.what());

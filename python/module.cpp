@@ -22,6 +22,8 @@
 #include "io/image_io.h"
 #include "io/run_store.h"
 #include "io/store.h"
+#include "stages/descriptor_space.h"
+#include "stages/descriptors.h"
 #include "stages/extract.h"
 #include "stages/pipeline.h"
 #include "stages/reconstruct.h"
@@ -312,24 +314,65 @@ public:
         return py::make_tuple(ids, a);
     }
 
-    py::list query_id(const std::string& id, int32_t k, const std::string& metric) const {
-        return neighbours(k, metric, [&](const io::DescriptorMatrixReader& m) {
-            return apps::stored_descriptor(path_, *reader_, m, id);
-        }, id);
+    py::list query_id(const std::string& id, int32_t k, const std::string& metric,
+                      bool mirror, int32_t refine) const {
+        return neighbours(
+            k, metric, mirror, refine,
+            [&](const io::DescriptorMatrixReader& m) {
+                return apps::stored_descriptor(path_, *reader_, m, id);
+            },
+            [&] { return reader_->read_object(id); }, id);
+    }
+
+    /// The descriptor of stored object `id` under the store's config with `settings` applied
+    /// (`descriptors.kind=...`), computed by the pipeline's descriptors stage from the stored
+    /// surface and coefficients, and the diagonals of its 8 sign patterns (8 × D; all ones for
+    /// kinds without patterns).
+    py::tuple describe(const std::string& id, const std::vector<std::string>& settings) const {
+        std::vector<double> d;
+        std::vector<float> factors;
+        guarded([&] {
+            engine::Config config =
+                engine::parse_config(reader_->config_toml(), path_ + ": stored config");
+            for (const auto& s : settings) engine::apply_override(config, s);
+            engine::validate(config);
+            engine::ObjectRecord rec = reader_->read_object(id);
+            if (rec.status != engine::ObjectStatus::done)
+                throw engine::InvalidInput(path_ + ": object '" + id + "' is not done");
+            const auto options = stages::descriptor_options(config);
+            stages::describe_object(rec, options);
+            d.assign(rec.descriptors.begin(), rec.descriptors.end());
+            for (int32_t p = 0; p < 8; ++p) {
+                const auto f = stages::pattern_factors(options, p);
+                factors.insert(factors.end(), f.begin(), f.end());
+            }
+        });
+        py::array_t<double> a(static_cast<py::ssize_t>(d.size()));
+        if (!d.empty()) std::memcpy(a.mutable_data(), d.data(), d.size() * sizeof(double));
+        py::array_t<float> f({py::ssize_t{8}, static_cast<py::ssize_t>(d.size())});
+        if (!factors.empty())
+            std::memcpy(f.mutable_data(), factors.data(), factors.size() * sizeof(float));
+        return py::make_tuple(a, f);
     }
 
     py::list query_mask(const py::array& values, const std::vector<double>& spacing,
                         const std::vector<double>& origin, const std::vector<double>& direction,
-                        int64_t label, int32_t k, const std::string& metric) const {
+                        int64_t label, int32_t k, const std::string& metric, bool mirror,
+                        int32_t refine) const {
         engine::LabelImage image;
         try {
             image = image_from_numpy(values, spacing, origin, direction, 0);
         } catch (...) {
             raise(std::current_exception());
         }
-        return neighbours(k, metric, [&](const io::DescriptorMatrixReader&) {
-            return apps::image_descriptor(image, label, *reader_, path_, "mask");
-        }, "mask");
+        engine::ObjectRecord record;
+        return neighbours(
+            k, metric, mirror, refine,
+            [&](const io::DescriptorMatrixReader&) {
+                record = apps::image_record(image, label, *reader_, path_, "mask");
+                return record.descriptors;
+            },
+            [&] { return record; }, "mask");
     }
 
     py::list stats(const std::string& group_by, int32_t level) const {
@@ -377,9 +420,10 @@ private:
         if (failure) raise(failure);
     }
 
-    template <class Q>
-    py::list neighbours(int32_t k, const std::string& metric, Q&& query_of,
-                        const std::string& name) const {
+    /// query_of(matrix): the query's descriptor; record_of(): its record (for refine).
+    template <class Q, class R>
+    py::list neighbours(int32_t k, const std::string& metric, bool mirror, int32_t refine,
+                        Q&& query_of, R&& record_of, const std::string& name) const {
         std::vector<stages::Neighbor> found;
         guarded([&] {
             if (k < 1) throw engine::InvalidInput("k: must be >= 1");
@@ -387,7 +431,19 @@ private:
             const auto matrix = apps::open_descriptors(path_, *reader_);
             const std::vector<float> query = query_of(*matrix);
             apps::check_dimension(query, name, *matrix);
-            found = apps::exact_neighbors(*matrix, query, k, m);
+            const auto space = apps::search_space(*reader_, path_, mirror);
+            if (refine < 0) throw engine::InvalidInput("refine: must be >= 0");
+            if (refine > 0 && m != stages::Metric::l2)
+                throw engine::InvalidInput("refine: for metric l2");
+            found = apps::space_neighbors(*matrix, query, std::max(k, refine), m, space);
+            if (refine > 0) {
+                const stages::RefineOptions ro;
+                found = apps::refine_neighbors(
+                    *reader_, *matrix, query,
+                    apps::refine_coefficients(record_of(), ro.degree),
+                    std::move(found), space, ro);
+            }
+            if (found.size() > static_cast<size_t>(k)) found.resize(static_cast<size_t>(k));
         });
         py::list out;
         for (const auto& n : found)
@@ -449,10 +505,12 @@ PYBIND11_MODULE(_voxsphere, m) {
         .def("rows_json", &Store::rows_json)
         .def("object", &Store::object, py::arg("id"))
         .def("descriptors", &Store::descriptors)
-        .def("query_id", &Store::query_id, py::arg("id"), py::arg("k"), py::arg("metric"))
+        .def("query_id", &Store::query_id, py::arg("id"), py::arg("k"), py::arg("metric"),
+             py::arg("mirror"), py::arg("refine"))
+        .def("describe", &Store::describe, py::arg("id"), py::arg("settings"))
         .def("query_mask", &Store::query_mask, py::arg("values"), py::arg("spacing"),
              py::arg("origin"), py::arg("direction"), py::arg("label"), py::arg("k"),
-             py::arg("metric"))
+             py::arg("metric"), py::arg("mirror"), py::arg("refine"))
         .def("stats", &Store::stats, py::arg("group_by"), py::arg("level"))
         .def("config_toml", &Store::config_toml)
         .def("software_version", &Store::software_version)
