@@ -170,9 +170,6 @@ target_link_libraries(voxsphere_stages PUBLIC ${CHOLMOD_LIBRARY})
 # METIS for the nested-dissection ordering of the optimizer's preconditioner (stages/optimize.cpp).
 find_library(METIS_LIBRARY metis REQUIRED)
 target_link_libraries(voxsphere_stages PUBLIC ${METIS_LIBRARY})
-# Ceres' GradientProblemSolver: L-BFGS with a Wolfe line search (stages/optimize.cpp).
-find_package(Ceres REQUIRED)
-target_link_libraries(voxsphere_stages PRIVATE Ceres::ceres)
 
 # --- io: images (ITK, only in io/*.cpp), HDF5 store, meshes -----------------------------------
 file(GLOB VOXSPHERE_IO_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/io/*.cpp)

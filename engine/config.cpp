@@ -415,9 +415,8 @@ void validate(const Config& c) {
         bad("optimize.objective", "must be area, isometric or combined");
     if (o.variables != "tangent" && o.variables != "spherical")
         bad("optimize.variables", "must be tangent or spherical");
-    if (o.solver != "lbfgs" && o.solver != "ceres" && o.solver != "gauss_newton" &&
-        o.solver != "auto")
-        bad("optimize.solver", "must be auto, lbfgs, gauss_newton or ceres");
+    if (o.solver != "lbfgs" && o.solver != "gauss_newton" && o.solver != "auto")
+        bad("optimize.solver", "must be auto, lbfgs or gauss_newton");
     if (o.solver == "gauss_newton" && o.variables != "tangent")
         bad("optimize.solver", "gauss_newton needs optimize.variables = tangent");
     if (!(o.area_weight >= 0.0) || !(o.length_weight >= 0.0) ||

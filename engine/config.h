@@ -126,7 +126,7 @@ struct Config {
         double area_weight = 1.0;            ///< combined: weight of the area term
         double length_weight = 0.1;          ///< combined: weight of the isometric term
         std::string variables = "tangent";   ///< tangent (unit vectors) | spherical (θ, φ)
-        /// auto: L-BFGS up to the free start, Gauss–Newton from there | lbfgs | gauss_newton | ceres
+        /// auto: L-BFGS up to the free start, Gauss–Newton from there | lbfgs | gauss_newton
         std::string solver = "auto";
         bool preconditioner = true;          ///< Laplacian-preconditioned L-BFGS
         /// From this many vertices the preconditioner is a smoothed-aggregation multigrid cycle

@@ -9,7 +9,7 @@ PACKAGES=(
   libtbb-dev libeigen3-dev libsuitesparse-dev libmetis-dev libhdf5-dev hdf5-tools
   libcli11-dev libgtest-dev libgmock-dev libbenchmark-dev
   libinsighttoolkit5-dev libtiff-dev
-  libceres-dev libspdlog-dev libfmt-dev libtomlplusplus-dev
+  libspdlog-dev libfmt-dev libtomlplusplus-dev
   nlohmann-json3-dev libfaiss-dev
   libopenmpi-dev openmpi-bin
   python3-numpy python3-h5py python3-matplotlib python3-vtk9

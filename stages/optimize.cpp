@@ -14,11 +14,6 @@
 #include <iostream>  // Eigen/MetisSupport uses std::cerr without including it
 #include <Eigen/MetisSupport>
 #include <Eigen/SparseCore>
-#include <ceres/first_order_function.h>
-#include <ceres/gradient_problem.h>
-#include <ceres/gradient_problem_solver.h>
-#include <ceres/iteration_callback.h>
-#include <ceres/manifold.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
@@ -557,7 +552,6 @@ int64_t MapEnergy::freeze_blocking(std::span<const double> x, std::span<double> 
 const char* to_string(Solver solver) {
     switch (solver) {
         case Solver::lbfgs: return "lbfgs";
-        case Solver::ceres: return "ceres";
         case Solver::gauss_newton: return "gauss_newton";
         case Solver::automatic: return "auto";
     }
@@ -565,7 +559,7 @@ const char* to_string(Solver solver) {
 }
 
 bool solver_from_string(const std::string& name, Solver& out) {
-    for (Solver v : {Solver::lbfgs, Solver::ceres, Solver::gauss_newton, Solver::automatic})
+    for (Solver v : {Solver::lbfgs, Solver::gauss_newton, Solver::automatic})
         if (name == to_string(v)) return out = v, true;
     return false;
 }
@@ -1251,127 +1245,6 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
     }
 }
 
-// ---- Ceres (for comparison) -----------------------------------------------------------------
-
-class CeresFunction final : public ceres::FirstOrderFunction {
-public:
-    CeresFunction(Space& space, bool feasible_only, int64_t& evaluations)
-        : space_(space), feasible_only_(feasible_only), evaluations_(evaluations) {}
-    bool Evaluate(const double* p, double* cost, double* gradient) const override {
-        int64_t flips = 0;
-        *cost = space_.evaluate({p, space_.size()}, gradient, flips);
-        ++evaluations_;
-        if (feasible_only_ && flips > 0) return false;  // the line search contracts
-        return std::isfinite(*cost);
-    }
-    int NumParameters() const override { return static_cast<int>(space_.size()); }
-
-private:
-    Space& space_;
-    bool feasible_only_;
-    int64_t& evaluations_;
-};
-
-/// #V unit spheres in R^{3V}, tangent vectors in ambient coordinates (tangent size = ambient
-/// size, radial components dropped); Plus = step and re-projection.
-class UnitSpheres final : public ceres::Manifold {
-public:
-    explicit UnitSpheres(const Space& space) : space_(space) {}
-    int AmbientSize() const override { return static_cast<int>(space_.size()); }
-    int TangentSize() const override { return static_cast<int>(space_.size()); }
-    bool Plus(const double* x, const double* delta, double* out) const override {
-        std::vector<double> o;
-        space_.retract({x, space_.size()}, {delta, space_.size()}, 1.0, o);
-        std::copy(o.begin(), o.end(), out);
-        return std::all_of(o.begin(), o.end(), [](double v) { return std::isfinite(v); });
-    }
-    // The dense (3V)² Jacobians are never needed by the gradient solver.
-    bool PlusJacobian(const double*, double*) const override { return false; }
-    bool MinusJacobian(const double*, double*) const override { return false; }
-    bool RightMultiplyByPlusJacobian(const double* x, int rows, const double* ambient,
-                                     double* tangent) const override {
-        const size_t w = space_.size();
-        for (size_t r = 0; r < static_cast<size_t>(rows); ++r) {
-            std::copy(ambient + r * w, ambient + (r + 1) * w, tangent + r * w);
-            space_.project({x, w}, {tangent + r * w, w});
-        }
-        return true;
-    }
-    bool Minus(const double* y, const double* x, double* out) const override {
-        const size_t w = space_.size();
-        for (size_t k = 0; k < w; ++k) out[k] = y[k] - x[k];
-        space_.project({x, w}, {out, w});
-        return true;
-    }
-
-private:
-    const Space& space_;
-};
-
-class CeresMonitor final : public ceres::IterationCallback {
-public:
-    CeresMonitor(Space& space, const std::vector<double>& p, bool untangle, double target,
-                 double seconds)
-        : space_(space), p_(p), untangle_(untangle), target_(target), seconds_(seconds) {}
-    ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
-        if (s.iteration == 0) return ceres::SOLVER_CONTINUE;
-        // The time budget on the BudgetClock (Ceres' own max_solver_time_in_seconds is wall
-        // time): checked after each iteration, as lbfgs checks it before each.
-        if (budget_.seconds() >= seconds_) {
-            message = "time budget";
-            return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
-        }
-        if (untangle_ && space_.energy().count_flips(space_.positions(p_)) == 0) {
-            message = "untangled: no flipped triangle";
-            return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
-        }
-        if (!untangle_ && target_ > 0.0 && s.iteration % 10 == 0 &&
-            space_.energy().area_distortion(space_.positions(p_)) <= target_) {
-            message = "target area distortion reached";
-            return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
-        }
-        return ceres::SOLVER_CONTINUE;
-    }
-    std::string message;
-
-private:
-    Space& space_;
-    const std::vector<double>& p_;
-    bool untangle_;
-    double target_;
-    double seconds_;
-    engine::BudgetTimer budget_;
-};
-
-PhaseResult ceres_lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o,
-                        const PhaseLimits& limits, bool unit_vectors) {
-    PhaseResult r;
-    ceres::GradientProblem problem =
-        unit_vectors
-            ? ceres::GradientProblem(new CeresFunction(space, !limits.untangle, r.evaluations),
-                                     new UnitSpheres(space))
-            : ceres::GradientProblem(new CeresFunction(space, !limits.untangle, r.evaluations));
-    CeresMonitor monitor(space, p, limits.untangle, o.target_area_distortion, limits.seconds);
-    ceres::GradientProblemSolver::Options co;
-    co.line_search_direction_type = ceres::LBFGS;
-    co.line_search_type = ceres::WOLFE;
-    co.max_lbfgs_rank = o.lbfgs_rank;
-    co.use_approximate_eigenvalue_bfgs_scaling = true;
-    co.max_num_iterations = limits.max_iterations;
-    co.max_solver_time_in_seconds = 1e9;  // the monitor's BudgetClock bounds it
-    co.function_tolerance = o.relative_decrease;
-    co.gradient_tolerance = o.gradient_tolerance;
-    co.parameter_tolerance = 1e-15;  // stop on the objective, not on small steps
-    co.logging_type = ceres::SILENT;
-    co.update_state_every_iteration = true;
-    co.callbacks.push_back(&monitor);
-    ceres::GradientProblemSolver::Summary summary;
-    ceres::Solve(co, problem, p.data(), &summary);
-    r.iterations = static_cast<int32_t>(std::max<size_t>(summary.iterations.size(), 1) - 1);
-    r.message = "ceres: " + (monitor.message.empty() ? summary.message : monitor.message);
-    return r;
-}
-
 // ---- spherical coordinates: pole placement --------------------------------------------------
 
 using Matrix3 = std::array<double, 9>;  // row-major
@@ -1516,7 +1389,7 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
     std::unique_ptr<LaplacianPreconditioner> pre;
     if ((options.preconditioner || options.solver == Solver::gauss_newton ||
          options.solver == Solver::automatic) &&
-        options.variables == Variables::tangent && options.solver != Solver::ceres)
+        options.variables == Variables::tangent)
         pre = std::make_unique<LaplacianPreconditioner>(triangles, energy.vertex_count(),
                                                         options.multigrid_vertices);
 
@@ -1553,12 +1426,9 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
         limits.max_iterations = std::min(iteration_cap, options.max_iterations - report.iterations);
         limits.seconds = options.time_budget - budget.seconds();
         if (limits.max_iterations <= 0 || limits.seconds <= 0.0) return PhaseResult{};
-        const PhaseResult r =
-            options.solver != Solver::ceres
-                ? lbfgs(sp, p, po, limits,
-                        po.solver == Solver::gauss_newton || options.preconditioner ? pre.get()
-                                                                                     : nullptr)
-                : ceres_lbfgs(sp, p, options, limits, options.variables == Variables::tangent);
+        const PhaseResult r = lbfgs(
+            sp, p, po, limits,
+            po.solver == Solver::gauss_newton || options.preconditioner ? pre.get() : nullptr);
         report.iterations += r.iterations;
         report.evaluations += r.evaluations;
         report.cg_iterations += r.cg_iterations;
@@ -1631,7 +1501,7 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
     // gains (the 1:20 bar: 101 iterations instead of 30). Tangled at the end anyway: back to
     // where the free start began, and the flip-free phase goes on from there as without it.
     bool flip_free_done = false;
-    if (flips == 0 && options.free_iterations > 0 && options.solver != Solver::ceres) {
+    if (flips == 0 && options.free_iterations > 0) {
         const PhaseResult r = run_phase(energy, space, false, options.free_after);
         // Stopped by its own rule or budget; under auto a stall (not convergence, not the
         // plateau the area finish takes on) above the converged area distortion goes on to the
@@ -1679,11 +1549,8 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
         limits.seconds = options.time_budget - budget.seconds();
         if (limits.max_iterations > 0 && limits.seconds > 0.0) {
             const PhaseResult r =
-                options.solver != Solver::ceres
-                    ? lbfgs(area_space, p, newton_now ? newton_area : area, limits,
-                            newton_now || options.preconditioner ? pre.get() : nullptr)
-                    : ceres_lbfgs(area_space, p, area, limits,
-                                  options.variables == Variables::tangent);
+                lbfgs(area_space, p, newton_now ? newton_area : area, limits,
+                      newton_now || options.preconditioner ? pre.get() : nullptr);
             report.iterations += r.iterations;
             report.evaluations += r.evaluations;
             report.cg_iterations += r.cg_iterations;

@@ -1,8 +1,8 @@
 #pragma once
 /// Optimization of a sphere map (thesis §2.2.3, §3.2 Paper II, §3.4 Paper IV): move the vertices on
 /// the sphere to minimize area and/or length distortion while every triangle keeps (or regains)
-/// its orientation. Our L-BFGS (Laplacian-preconditioned, flip-bounded Armijo line search); Ceres'
-/// GradientProblemSolver is kept for comparison (`Solver::ceres`).
+/// its orientation. Our L-BFGS (Laplacian-preconditioned, flip-bounded Armijo line search) and
+/// Gauss–Newton directions along the same line search (docs/methods/optimizer.md).
 ///
 /// Energy, for a map u (unit vectors) of a surface with triangle areas A_t (total A) and edges
 /// of length ℓ_e, with T_t = 4π·A_t/A, T̄ = 4π/F and ℓ'_e = ℓ_e·sqrt(4π/A):
@@ -55,10 +55,8 @@ enum class Variables { tangent, spherical };
 /// factor (docs/methods/optimizer.md). `automatic` ("auto", the default): L-BFGS up to the free
 /// start, Gauss–Newton from there on (free start, its untangling, the flip-free phase after it,
 /// the area-bound finish): a map that L-BFGS converges on within free_after iterations is L-BFGS's
-/// bit for bit, one it crawls on gets the directions that open it. `ceres`: Ceres' L-BFGS with a
-/// Wolfe line search, infeasible trial points reported as failed evaluations — kept for
-/// comparison: it stalls on flip-free starts (README, benchmarks/optimize_bench).
-enum class Solver { lbfgs, ceres, gauss_newton, automatic };
+/// bit for bit, one it crawls on gets the directions that open it.
+enum class Solver { lbfgs, gauss_newton, automatic };
 
 struct OptimizeOptions {
     Objective objective = Objective::area;

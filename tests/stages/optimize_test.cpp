@@ -471,8 +471,9 @@ TEST(OptimizeTest, results_do_not_depend_on_the_thread_count) {
 }
 
 TEST(OptimizeTest, every_variant_keeps_a_flip_free_map_flip_free) {
-    // Spherical coordinates, unpreconditioned L-BFGS, Ceres and the pure isometric objective
-    // must all end flip-free from a flip-free start and not increase the objective.
+    // Spherical coordinates, unpreconditioned L-BFGS, L-BFGS alone, Gauss–Newton alone and the
+    // pure isometric objective must all end flip-free from a flip-free start and not increase
+    // the objective.
     const engine::ObjectRecord r = voxsphere::testing::map_record("ellipsoid", "harmonic", false);
     struct Variant {
         const char* name;
@@ -485,8 +486,10 @@ TEST(OptimizeTest, every_variant_keeps_a_flip_free_map_flip_free) {
     variants.back().o.variables = stages::Variables::spherical;
     variants.push_back({"no preconditioner", base});
     variants.back().o.preconditioner = false;
-    variants.push_back({"ceres", base});
-    variants.back().o.solver = stages::Solver::ceres;
+    variants.push_back({"lbfgs", base});
+    variants.back().o.solver = stages::Solver::lbfgs;
+    variants.push_back({"gauss_newton", base});
+    variants.back().o.solver = stages::Solver::gauss_newton;
     variants.push_back({"isometric", base});
     variants.back().o.objective = Objective::isometric;
     for (const auto& v : variants) {
