@@ -410,7 +410,8 @@ void MapEnergy::gauss_newton_product(std::span<const double> v, std::span<double
         const size_t ic = 3 * static_cast<size_t>(triangles_[3 * t + 2]);
         const Vec3 a = load(&u_[ia]), b = load(&u_[ib]), c = load(&u_[ic]);
         const Vec3 va = load(&v[ia]), vb = load(&v[ib]), vc = load(&v[ic]);
-        // d det[v] = (b×c)·v_a + (c×a)·v_b + (a×b)·v_c; d den[v] = (b+c)·v_a + (c+a)·v_b + (a+b)·v_c
+        // d det[v] = (b×c)·v_a + (c×a)·v_b + (a×b)·v_c,
+        // d den[v] = (b+c)·v_a + (c+a)·v_b + (a+b)·v_c
         const double w_det = dot(cross(b, c), va) + dot(cross(c, a), vb) + dot(cross(a, b), vc);
         double w_den = 0.0;
         for (size_t d = 0; d < 3; ++d)
@@ -1172,12 +1173,13 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
             const double sy = pdot(s, y);
             if (sy > 1e-12 * std::sqrt(pdot(s, s) * pdot(y, y))) {
                 rho[head] = 1.0 / sy;
-                // H0 = γ·M⁻¹ of the newest pair. Preconditioned: γ = sᵀMs / sᵀy (Barzilai–Borwein's
-                // long step in M's metric). Measured in session 6 (README "The optimizer"): it overshoots
-                // 3–10× on many flip-free iterations of easy shapes (1.8 evaluations per iteration);
-                // sᵀy/yᵀM⁻¹y stalled on clustered maps and the geometric mean of the two took 590
-                // iterations instead of 50 on the 101k-vertex ellipsoid benchmark, so this one stays.
-                // Plain: γ = sᵀy / yᵀy, Nocedal & Wright's (7.20).
+                // H0 = γ·M⁻¹ of the newest pair. Preconditioned: γ = sᵀMs / sᵀy
+                // (Barzilai–Borwein's long step in M's metric). Measured (README "The optimizer",
+                // Step scaling): it overshoots 3–10× on many flip-free iterations of easy shapes
+                // (1.8 evaluations per iteration); sᵀy/yᵀM⁻¹y stalled on clustered maps and the
+                // geometric mean of the two took 590 iterations instead of 50 on the 101k-vertex
+                // ellipsoid benchmark, so this one stays. Plain: γ = sᵀy / yᵀy, Nocedal &
+                // Wright's (7.20).
                 if (pre != nullptr) {
                     const double sms = pre->quadratic_form(s);
                     if (sms > 0.0) gamma = sms / sy;
