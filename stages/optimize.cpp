@@ -1515,7 +1515,12 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
         if (!flip_free_done &&
             energy.area_distortion(space.positions(p)) > options.converged_area_distortion) {
             std::vector<double> start_point = p;
-            if (options.solver == Solver::automatic) newton_now = true;
+            // auto switches here when there is work left for the free start (with the budget
+            // spent, the area finish stays L-BFGS's: a random mask's map with a triangle at
+            // area ratio 1e-21 from L-BFGS's phases, which L-BFGS's finish opens to 4e-14 and
+            // Gauss–Newton's finish does not, RandomMaskSlowTest).
+            if (options.solver == Solver::automatic && report.iterations < options.max_iterations)
+                newton_now = true;
             run_phase(energy, space, true, options.free_iterations, true);
             flips = energy.count_flips(space.positions(p));
             run_untangling(true);
