@@ -1024,6 +1024,8 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
     std::vector<double> g(n), d(n), trial, g_trial(n);
     PhaseResult r;
     int64_t flips = 0;
+    // Before the first evaluation: the first direction needs the curvature at p too.
+    if (newton) space.energy().set_gauss_newton_cache(true);
     double f = space.evaluate(p, g.data(), flips);
     ++r.evaluations;
     if (limits.untangle && !limits.free_start && flips == 0)
@@ -1036,7 +1038,6 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
         std::max(1, newton ? std::min(o.decrease_window, kNewtonWindow) : o.decrease_window));
     std::vector<double> recent(window + 1, f);
     const double decrease_tolerance = (newton ? kNewtonDecrease : 1.0) * o.relative_decrease;
-    if (newton) space.energy().set_gauss_newton_cache(true);
     double lambda = 0.0;
     int newton_failures = 0;
     for (;;) {
