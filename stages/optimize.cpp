@@ -1060,25 +1060,24 @@ PhaseResult lbfgs(Space& space, std::vector<double>& p, const OptimizeOptions& o
                 const double zmz = pdot(z, mz);
                 lambda = zmz > 0.0 ? std::max(1e-2 * pdot(z, hz) / zmz, 1e-12) : 1.0;
             }
-            const int32_t cg = newton_direction(space.energy(), space, p, g, *pre, lambda,
-                                                o.newton_cg_iterations, o.newton_cg_tolerance, d,
-                                                dhd);
-            r.cg_iterations += cg;
-        }
-        // d = −H·g
-        if (!newton) for (size_t k = 0; k < n; ++k) d[k] = -g[k];
-        for (size_t j = 0; !newton && j < stored; ++j) {
-            const size_t i = (head + m - 1 - j) % m;
-            alpha[i] = rho[i] * pdot(s_hist[i], d);
-            paxpy(-alpha[i], y_hist[i], d);
-        }
-        if (pre != nullptr && !newton) pre->solve(d);
-        if (stored > 0)
-            for (double& v : d) v *= gamma;
-        for (size_t j = stored; !newton && j-- > 0;) {
-            const size_t i = (head + m - 1 - j) % m;
-            const double beta = rho[i] * pdot(y_hist[i], d);
-            paxpy(alpha[i] - beta, s_hist[i], d);
+            r.cg_iterations += newton_direction(space.energy(), space, p, g, *pre, lambda,
+                                                o.newton_cg_iterations, o.newton_cg_tolerance,
+                                                d, dhd);
+        } else {  // d = −H·g, the two-loop recursion
+            for (size_t k = 0; k < n; ++k) d[k] = -g[k];
+            for (size_t j = 0; j < stored; ++j) {
+                const size_t i = (head + m - 1 - j) % m;
+                alpha[i] = rho[i] * pdot(s_hist[i], d);
+                paxpy(-alpha[i], y_hist[i], d);
+            }
+            if (pre != nullptr) pre->solve(d);
+            if (stored > 0)
+                for (double& v : d) v *= gamma;
+            for (size_t j = stored; j-- > 0;) {
+                const size_t i = (head + m - 1 - j) % m;
+                const double beta = rho[i] * pdot(y_hist[i], d);
+                paxpy(alpha[i] - beta, s_hist[i], d);
+            }
         }
         space.project(p, d);
         double slope = pdot(g, d);
@@ -1417,6 +1416,10 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
     OptimizeOptions newton_options = options;
     newton_options.solver = Solver::gauss_newton;
     bool newton_now = options.solver == Solver::gauss_newton;
+    // Gauss–Newton's conjugate gradients always use the factor; L-BFGS as configured.
+    const auto preconditioner_for = [&](const OptimizeOptions& po) {
+        return po.solver == Solver::gauss_newton || options.preconditioner ? pre.get() : nullptr;
+    };
     const auto run_phase = [&](MapEnergy& en, Space& sp, bool untangle, int32_t iteration_cap,
                                bool free_start = false) {
         const OptimizeOptions& po = newton_now ? newton_options : options;
@@ -1429,9 +1432,7 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
         limits.max_iterations = std::min(iteration_cap, options.max_iterations - report.iterations);
         limits.seconds = options.time_budget - budget.seconds();
         if (limits.max_iterations <= 0 || limits.seconds <= 0.0) return PhaseResult{};
-        const PhaseResult r = lbfgs(
-            sp, p, po, limits,
-            po.solver == Solver::gauss_newton || options.preconditioner ? pre.get() : nullptr);
+        const PhaseResult r = lbfgs(sp, p, po, limits, preconditioner_for(po));
         report.iterations += r.iterations;
         report.evaluations += r.evaluations;
         report.cg_iterations += r.cg_iterations;
@@ -1547,8 +1548,7 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
         OptimizeOptions area = options;
         area.objective = Objective::area;
         area.target_area_distortion = options.area_bound;
-        OptimizeOptions newton_area = area;
-        newton_area.solver = Solver::gauss_newton;
+        if (newton_now) area.solver = Solver::gauss_newton;
         MapEnergy area_energy(vertices, triangles, area);
         area_energy.set_barrier(area.barrier_weight > 0.0);
         Space area_space(area_energy, options.variables);
@@ -1557,8 +1557,7 @@ OptimizeReport optimize_map(std::span<const double> vertices, std::span<const in
         limits.seconds = options.time_budget - budget.seconds();
         if (limits.max_iterations > 0 && limits.seconds > 0.0) {
             const PhaseResult r =
-                lbfgs(area_space, p, newton_now ? newton_area : area, limits,
-                      newton_now || options.preconditioner ? pre.get() : nullptr);
+                lbfgs(area_space, p, area, limits, preconditioner_for(area));
             report.iterations += r.iterations;
             report.evaluations += r.evaluations;
             report.cg_iterations += r.cg_iterations;

@@ -119,23 +119,6 @@ TEST(OptimizeTest, gradient_matches_near_the_poles_and_with_active_constraints) 
 
 namespace {
 
-/// The spherical (Van Oosterom–Strackee) areas of a map's triangles.
-std::vector<double> spherical_areas(const std::vector<double>& u, const std::vector<int32_t>& tri) {
-    std::vector<double> areas(tri.size() / 3);
-    for (size_t t = 0; t < areas.size(); ++t) {
-        const double* a = &u[3 * static_cast<size_t>(tri[3 * t])];
-        const double* b = &u[3 * static_cast<size_t>(tri[3 * t + 1])];
-        const double* c = &u[3 * static_cast<size_t>(tri[3 * t + 2])];
-        const double det = a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) +
-                           a[2] * (b[0] * c[1] - b[1] * c[0]);
-        const double den = 1.0 + (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) +
-                           (b[0] * c[0] + b[1] * c[1] + b[2] * c[2]) +
-                           (c[0] * a[0] + c[1] * a[1] + c[2] * a[2]);
-        areas[t] = 2.0 * std::atan2(det, den);
-    }
-    return areas;
-}
-
 /// A random tangent field of the map u.
 std::vector<double> tangent_field(const std::vector<double>& u, uint64_t seed) {
     std::mt19937_64 rng(seed);
@@ -159,7 +142,7 @@ TEST(OptimizeTest, gauss_newton_product_is_the_hessian_where_the_area_residuals_
     for (const bool barrier : {false, true}) {
         auto f = fixture(2, 0.3, 5);
         OptimizeOptions o = with(Objective::area);
-        const std::vector<double> areas = spherical_areas(f.map, f.mesh.triangles);
+        const std::vector<double> areas = stages::spherical_areas(f.map, f.mesh.triangles);
         o.target_areas = areas;
         MapEnergy energy(f.mesh.vertices, f.mesh.triangles, o);
         energy.set_barrier(barrier);
@@ -191,7 +174,7 @@ TEST(OptimizeTest, gauss_newton_product_of_the_length_term_is_twice_the_squared_
     // (Jv)_e = √w (u_i − u_j)·(v_i − v_j)/λ_e. The triangles' constraint is inactive (s ≈ 1).
     auto f = fixture(2, 0.3, 6);
     OptimizeOptions o = with(Objective::isometric);
-    const std::vector<double> areas = spherical_areas(f.map, f.mesh.triangles);
+    const std::vector<double> areas = stages::spherical_areas(f.map, f.mesh.triangles);
     o.target_areas = areas;
     const MapEnergy energy(f.mesh.vertices, f.mesh.triangles, o);
     energy.set_gauss_newton_cache(true);
@@ -204,15 +187,9 @@ TEST(OptimizeTest, gauss_newton_product_of_the_length_term_is_twice_the_squared_
     const auto& tri = f.mesh.triangles;
     const auto& s = f.mesh.vertices;
     double area = 0.0;
+    for (const double a : stages::surface_areas(s, tri)) area += a;
     std::vector<std::pair<int32_t, int32_t>> edges;
     for (size_t t = 0; t < tri.size() / 3; ++t) {
-        const double* a = &s[3 * static_cast<size_t>(tri[3 * t])];
-        const double* b = &s[3 * static_cast<size_t>(tri[3 * t + 1])];
-        const double* c = &s[3 * static_cast<size_t>(tri[3 * t + 2])];
-        const double ab[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
-        const double ac[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
-        area += 0.5 * std::hypot(ab[1] * ac[2] - ab[2] * ac[1], ab[2] * ac[0] - ab[0] * ac[2],
-                                 ab[0] * ac[1] - ab[1] * ac[0]);
         for (size_t k = 0; k < 3; ++k) {
             const int32_t i = tri[3 * t + k], j = tri[3 * t + (k + 1) % 3];
             if (i < j) edges.emplace_back(i, j);
